@@ -1,0 +1,1 @@
+//! Axis extraction node: one per camera, reads frames in place

@@ -1,0 +1,1 @@
+//! Camera capture node: writes frames in place into shared memory

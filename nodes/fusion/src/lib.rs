@@ -1,0 +1,1 @@
+//! Stereo fusion node: axis planes + attitude -> pile measurement

@@ -1,0 +1,1 @@
+//! Output publish node: JSONL, summary, human lines

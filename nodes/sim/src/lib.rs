@@ -1,0 +1,1 @@
+//! The built-in simulator: scene description, pile renderer, vessel attitude

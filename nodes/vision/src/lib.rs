@@ -1,0 +1,1 @@
+//! Axis extraction: silhouette edges, undistortion, robust line fits, axis planes

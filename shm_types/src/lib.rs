@@ -1,0 +1,1 @@
+//! Wire types and service names shared over iceoryx2
