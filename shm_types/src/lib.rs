@@ -1,1 +1,313 @@
-//! Wire types and service names shared over iceoryx2
+//! Wire types and service names of the plumb graph: what crosses iceoryx2 shared memory.
+//!
+//! Every type is `#[repr(C)]`, fixed-size, pointer-free and `ZeroCopySend`, with documented
+//! units. Times are `i64` nanoseconds: `*_ns` fields that describe the world (exposure, sample
+//! time) are on the run clock (UNIX epoch), `Trace` stamps are on the host's monotonic clock
+//! (CLOCK_MONOTONIC, shared by all processes), so latency per stage is read from data.
+//! This crate knows nothing of OpenCV, Rerun or the model's math.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Service names, part of the contract (ARCHITECTURE.md): an integrator's node subscribes to
+/// any of them by name. Each publish-subscribe service has an event service of the same name
+/// beside it, so readers sleep until data arrives.
+pub mod names {
+    /// Frames of one camera: `[u8]` slices with a [`super::FrameHeader`] user header.
+    pub fn frames(camera: &str) -> String {
+        format!("plumb/{camera}/frames")
+    }
+    /// Axis observations of one camera: [`super::AxisObservation`].
+    pub fn axis(camera: &str) -> String {
+        format!("plumb/{camera}/axis")
+    }
+    /// Attitude samples: [`super::AttitudeSample`].
+    pub const ATTITUDE: &str = "plumb/attitude";
+    /// Fused pile measurements: [`super::PileMeasurement`].
+    pub const MEASUREMENT: &str = "plumb/measurement";
+}
+
+/// The stages a message passes through, as recorded in its [`Trace`].
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    Camera = 1,
+    Axis = 2,
+    Attitude = 3,
+    Fusion = 4,
+    Publish = 5,
+}
+
+impl Stage {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            1 => Self::Camera,
+            2 => Self::Axis,
+            3 => Self::Attitude,
+            4 => Self::Fusion,
+            5 => Self::Publish,
+            _ => return None,
+        })
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Camera => "camera",
+            Self::Axis => "axis",
+            Self::Attitude => "attitude",
+            Self::Fusion => "fusion",
+            Self::Publish => "publish",
+        }
+    }
+}
+
+/// No camera: the stamp belongs to a stage that is not per camera.
+pub const NO_CAMERA: u8 = u8::MAX;
+
+/// One stage's work on a message: monotonic ns when it started and finished.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+pub struct StageStamp {
+    /// A [`Stage`] as u8; 0 is an empty slot.
+    pub stage: u8,
+    /// Camera index in the rig (0, 1, ...) or [`NO_CAMERA`].
+    pub camera: u8,
+    pub _pad: [u8; 6],
+    pub start_mono_ns: i64,
+    pub end_mono_ns: i64,
+}
+
+/// Room for every stage of a fused measurement: 2 × (camera, axis), attitude, fusion, publish.
+pub const MAX_STAMPS: usize = 8;
+
+/// The per-stage trace a message carries; stages append, fusion merges its inputs' traces.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+pub struct Trace {
+    pub len: u32,
+    /// Stamps that did not fit (should stay 0; a wider graph needs a larger [`MAX_STAMPS`]).
+    pub overflow: u32,
+    pub stamps: [StageStamp; MAX_STAMPS],
+}
+
+impl Trace {
+    /// Appends a stamp; counts it in `overflow` when the trace is full.
+    pub fn push(&mut self, stage: Stage, camera: u8, start_mono_ns: i64, end_mono_ns: i64) {
+        let i = self.len as usize;
+        if let Some(slot) = self.stamps.get_mut(i) {
+            *slot = StageStamp {
+                stage: stage as u8,
+                camera,
+                _pad: [0; 6],
+                start_mono_ns,
+                end_mono_ns,
+            };
+            self.len += 1;
+        } else {
+            self.overflow += 1;
+        }
+    }
+
+    /// Appends all stamps of another trace (fusion merging its inputs).
+    pub fn extend(&mut self, other: &Trace) {
+        for s in other.iter() {
+            if let Some(stage) = Stage::from_u8(s.stage) {
+                self.push(stage, s.camera, s.start_mono_ns, s.end_mono_ns);
+            }
+        }
+        self.overflow += other.overflow;
+    }
+
+    /// The filled stamps (a corrupt `len` is clamped, never trusted).
+    pub fn iter(&self) -> impl Iterator<Item = &StageStamp> {
+        self.stamps.iter().take((self.len as usize).min(MAX_STAMPS))
+    }
+
+    /// The first stamp of a stage (and camera, unless [`NO_CAMERA`] is asked for any).
+    pub fn find(&self, stage: Stage, camera: u8) -> Option<&StageStamp> {
+        self.iter()
+            .find(|s| s.stage == stage as u8 && (camera == NO_CAMERA || s.camera == camera))
+    }
+}
+
+/// Pixel layouts of frame payloads.
+pub mod pixel_format {
+    /// 8-bit grey, row-major, `stride` bytes per row.
+    pub const GRAY8: u32 = 1;
+}
+
+/// The user header of a frame sample; the payload is the `[u8]` image itself.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("plumb::FrameHeader")]
+pub struct FrameHeader {
+    pub seq: u64,
+    /// Exposure mid-time on the run clock, ns.
+    pub exposure_ns: i64,
+    pub width: u32,
+    pub height: u32,
+    /// Bytes per row in the payload.
+    pub stride: u32,
+    /// One of [`pixel_format`].
+    pub pixel_format: u32,
+    /// Camera index in the rig.
+    pub camera: u32,
+    /// 1 = the source marked this frame bad (e.g. unreadable file); the payload is not an image.
+    pub flags: u32,
+    pub trace: Trace,
+}
+
+/// Frame flags.
+pub mod frame_flags {
+    /// The source could not produce this frame; the payload is empty.
+    pub const SOURCE_ERROR: u32 = 1;
+    /// The last frame of a finite source (replay): downstream may finish after it.
+    pub const END_OF_STREAM: u32 = 2;
+}
+
+/// One attitude sample, already mapped to `R_sg` (global_from_hull) by the attitude node:
+/// signs, mounting and reference attitude applied.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("plumb::AttitudeSample")]
+pub struct AttitudeSample {
+    pub seq: u64,
+    /// Sample time on the run clock, ns (sensor time, or arrival minus latency).
+    pub t_ns: i64,
+    /// `R_sg` as a unit quaternion `[w, x, y, z]`.
+    pub global_from_hull_wxyz: [f64; 4],
+    /// The same rotation as Euler angles (paper Eq. 6), degrees, for display and logs.
+    pub roll_deg: f64,
+    pub pitch_deg: f64,
+    pub yaw_deg: f64,
+    /// Heave, mm, positive up (NaN when the source has none).
+    pub heave_mm: f64,
+    /// Source-specific status bits; 0 = good.
+    pub flags: u32,
+    pub _pad: u32,
+    pub trace: Trace,
+}
+
+/// Status of a per-camera axis observation.
+pub mod axis_status {
+    pub const OK: u32 = 0;
+    /// Too few edge points on one or both sides of the pile.
+    pub const EDGES_NOT_FOUND: u32 = 1;
+    /// The edge fits are too poor to trust (residuals, or edges crossing).
+    pub const POOR_FIT: u32 = 2;
+    /// The frame could not be read (bad header, truncated payload, source error).
+    pub const BAD_FRAME: u32 = 3;
+}
+
+/// The axis plane seen by one camera: the plane through its optical centre that contains the
+/// pile's axis, in the hull frame, with the quality of the fit that produced it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("plumb::AxisObservation")]
+pub struct AxisObservation {
+    pub seq: u64,
+    /// Exposure mid-time of the frame, run clock, ns.
+    pub exposure_ns: i64,
+    pub camera: u32,
+    /// One of [`axis_status`].
+    pub status: u32,
+    /// Unit normal of the axis plane in the hull frame.
+    pub plane_normal_hull: [f64; 3],
+    /// Covariance of `plane_normal_hull` (row-major 3×3), from the edge-fit covariances.
+    pub plane_normal_cov: [f64; 9],
+    /// The two silhouette edges as lines `a·u + b·v + c = 0` in undistorted pixels.
+    pub edge_lines: [[f64; 3]; 2],
+    /// Edge points used by the two fits, together.
+    pub inliers: u32,
+    /// Edge points found before outlier rejection.
+    pub candidates: u32,
+    /// RMS residual of the edge fits, px.
+    pub residual_rms_px: f64,
+    /// Median grey-level step across the edges.
+    pub edge_contrast: f64,
+    pub trace: Trace,
+}
+
+/// Status of a pile measurement (INTERFACES.md §5 names these strings).
+pub mod measurement_status {
+    pub const OK: u32 = 0;
+    pub const ATTITUDE_STALE: u32 = 1;
+    pub const ATTITUDE_EXTRAPOLATED: u32 = 2;
+    pub const DEGENERATE_GEOMETRY: u32 = 3;
+    /// A camera's observation is missing or not ok; `status_camera` names which.
+    pub const CAMERA_LOST: u32 = 4;
+    pub const NO_ATTITUDE: u32 = 5;
+}
+
+/// Per-camera quality carried into the measurement.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct CameraQuality {
+    pub residual_rms_px: f64,
+    pub inliers: u32,
+    /// The camera's [`axis_status`], or `u32::MAX` when no observation was paired.
+    pub status: u32,
+}
+
+/// Room for the cameras of one rig.
+pub const MAX_CAMERAS: usize = 2;
+
+/// A fused pile measurement.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("plumb::PileMeasurement")]
+pub struct PileMeasurement {
+    pub seq: u64,
+    /// Exposure mid-time of the frame pair, run clock, ns.
+    pub t_ns: i64,
+    /// One of [`measurement_status`].
+    pub status: u32,
+    /// For `CAMERA_LOST`: the camera index at fault.
+    pub status_camera: u32,
+    pub verticality_deg: f64,
+    pub roll_deg: f64,
+    pub pitch_deg: f64,
+    pub inclination_deg: f64,
+    pub azimuth_deg: f64,
+    /// Unit pile axis, upward, global frame.
+    pub axis_global: [f64; 3],
+    /// Unit pile axis, hull frame (same orientation before R_sg).
+    pub axis_hull: [f64; 3],
+    /// 1σ of the verticality, degrees.
+    pub sigma_deg: f64,
+    /// The attitude used (R_sg as Euler), degrees.
+    pub attitude_deg: [f64; 3],
+    pub cameras: [CameraQuality; MAX_CAMERAS],
+    pub trace: Trace,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trace_appends_merges_and_counts_overflow() {
+        let mut a = Trace::default();
+        a.push(Stage::Camera, 0, 10, 20);
+        a.push(Stage::Axis, 0, 30, 40);
+        let mut b = Trace::default();
+        b.push(Stage::Camera, 1, 11, 21);
+        b.extend(&a);
+        assert_eq!(b.len, 3);
+        assert_eq!(b.find(Stage::Axis, 0).map(|s| s.end_mono_ns), Some(40));
+        assert!(b.find(Stage::Axis, 1).is_none());
+        for _ in 0..10 {
+            b.push(Stage::Fusion, NO_CAMERA, 0, 0);
+        }
+        assert_eq!(b.len as usize, MAX_STAMPS);
+        assert_eq!(b.overflow, 5);
+        // A corrupt length is clamped.
+        b.len = 1000;
+        assert_eq!(b.iter().count(), MAX_STAMPS);
+    }
+
+    #[test]
+    fn service_names_follow_the_contract() {
+        assert_eq!(names::frames("left"), "plumb/left/frames");
+        assert_eq!(names::axis("right"), "plumb/right/axis");
+    }
+}

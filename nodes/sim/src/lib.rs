@@ -1,1 +1,8 @@
-//! The built-in simulator: scene description, pile renderer, vessel attitude
+//! The built-in simulator: a scene (pile, camera layout, vessel), its exact truth, and a renderer
+//! of each camera's view with an area-sampled silhouette, so that the truth is known exactly.
+
+pub mod render;
+pub mod scene;
+
+pub use render::render_gray;
+pub use scene::{Scene, SceneError, SimCamera};

@@ -1,0 +1,112 @@
+//! The extractor on rendered frames of the built-in simulator recovers the true axis plane, and
+//! agrees with OpenCV's own point undistortion.
+
+use opencv::core::{Mat, Point2f, Vector};
+use plumb_model::camera::Intrinsics;
+use plumb_sim::{render_gray, Scene};
+use plumb_vision::{extract_axis, ExtractError, ExtractParams, GrayView, Scratch};
+
+fn scene(dist: [f64; 5]) -> Scene {
+    let mut t: plumb_sim::scene::SceneToml = toml::from_str(
+        r#"
+        pile_diameter_mm = 5000.0
+        pile_top_mm = 25000.0
+        inclination_deg = 0.5
+        azimuth_deg = 30.0
+        [layout]
+        distance_s_mm = 30000.0
+        axis_angle_deg = 90.0
+        [camera]
+        width = 2048
+        height = 4096
+        fx = 7360.27
+        fy = 7359.57
+        cx = 1043.91
+        cy = 2071.70
+        "#,
+    )
+    .unwrap();
+    t.camera.dist = dist;
+    Scene::from_toml(&t).unwrap()
+}
+
+fn true_axis_normal(scene: &Scene, i: usize) -> plumb_model::Vec3 {
+    // The plane through the camera centre containing the pile axis.
+    let cam = &scene.cameras[i].model;
+    let r = scene.global_from_hull().transpose();
+    let (p0, d) = (r * scene.pile_base_global_mm, r * scene.axis_global);
+    (p0 - cam.centre_in_hull_mm()).cross(&d).normalize()
+}
+
+fn check(dist: [f64; 5], tol_rad: f64) {
+    let scene = scene(dist);
+    let mut s = Scratch::default();
+    for i in 0..2 {
+        let cam = &scene.cameras[i].model;
+        let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+        let mut img = vec![0u8; w * h];
+        assert!(render_gray(&scene, cam, &scene.global_from_hull(), &mut img, w));
+        let view = GrayView::new(&img, w, h, w).unwrap();
+        let fit = extract_axis(&view, cam, &ExtractParams::default(), &mut s).unwrap();
+        let truth = true_axis_normal(&scene, i);
+        let err = fit.normal_hull.cross(&truth).norm();
+        assert!(err < tol_rad, "camera {i}: plane normal off by {err:.2e} rad");
+        assert!(fit.residual_rms_px < 0.05, "rms {}", fit.residual_rms_px);
+        // The propagated uncertainty is small but not zero.
+        let sigma = fit.normal_cov.trace().sqrt();
+        assert!(sigma > 0.0 && sigma < 1e-4, "sigma {sigma}");
+    }
+}
+
+#[test]
+fn recovers_the_axis_plane_of_a_pinhole_camera() {
+    check([0.0; 5], 2e-5);
+}
+
+#[test]
+fn recovers_the_axis_plane_through_lens_distortion() {
+    check([-0.08, 0.12, 2e-4, -1e-4, 0.0], 2e-5);
+}
+
+#[test]
+fn a_blank_frame_is_an_error_not_a_measurement() {
+    let scene = scene([0.0; 5]);
+    let cam = &scene.cameras[0].model;
+    let img = vec![90u8; 2048 * 4096];
+    let view = GrayView::new(&img, 2048, 4096, 2048).unwrap();
+    let r = extract_axis(&view, cam, &ExtractParams::default(), &mut Scratch::default());
+    assert!(matches!(r, Err(ExtractError::EdgesNotFound { .. })), "{r:?}");
+    assert!(GrayView::new(&img[..100], 2048, 4096, 2048).is_none());
+}
+
+#[test]
+fn undistortion_agrees_with_opencv() {
+    let k = Intrinsics {
+        width: 2048,
+        height: 4096,
+        fx: 7360.27,
+        fy: 7359.57,
+        cx: 1043.91,
+        cy: 2071.70,
+        dist: [-0.08, 0.12, 2e-4, -1e-4, 0.01],
+    };
+    let kmat = Mat::from_slice_2d(&[[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]]).unwrap();
+    let dmat = Mat::from_slice(&k.dist).unwrap();
+    let pixels = [(10.0f32, 20.0f32), (1024.0, 2048.0), (2000.0, 4000.0), (300.0, 3500.0)];
+    let src: Vector<Point2f> = pixels.iter().map(|&(u, v)| Point2f::new(u, v)).collect();
+    let mut dst = Vector::<Point2f>::new();
+    // OpenCV's iterative undistortion, run to tight convergence.
+    let criteria = opencv::core::TermCriteria::new(
+        opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS,
+        100,
+        1e-12,
+    )
+    .unwrap();
+    opencv::calib3d::undistort_points_iter(&src, &mut dst, &kmat, &dmat, &Mat::default(), &kmat, criteria).unwrap();
+    for (i, &(u, v)) in pixels.iter().enumerate() {
+        let ours = k.undistort_pixel(f64::from(u), f64::from(v)).unwrap();
+        let theirs = dst.get(i).unwrap();
+        assert!((ours.0 - f64::from(theirs.x)).abs() < 1e-2, "{ours:?} vs {theirs:?}");
+        assert!((ours.1 - f64::from(theirs.y)).abs() < 1e-2, "{ours:?} vs {theirs:?}");
+    }
+}
