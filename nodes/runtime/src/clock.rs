@@ -1,0 +1,19 @@
+//! The two clocks of a run: the run clock (UNIX epoch ns, for exposure and sample times) and
+//! the monotonic clock (CLOCK_MONOTONIC ns, shared by every process on the host, for traces).
+
+use rustix::time::{clock_gettime, ClockId};
+
+fn ns(id: ClockId) -> i64 {
+    let t = clock_gettime(id);
+    t.tv_sec.saturating_mul(1_000_000_000).saturating_add(t.tv_nsec)
+}
+
+/// Monotonic nanoseconds, comparable across the processes of one host.
+pub fn mono_ns() -> i64 {
+    ns(ClockId::Monotonic)
+}
+
+/// Run-clock nanoseconds (UNIX epoch, UTC).
+pub fn run_clock_ns() -> i64 {
+    ns(ClockId::Realtime)
+}

@@ -1,0 +1,281 @@
+//! `pipeline.toml`: the run's settings, the QoS of its services, the rig, the simulated scene and
+//! the nodes. Parsed once into checked types; nothing downstream re-checks it.
+
+use crate::rig::{Rig, RigError};
+use plumb_sim::scene::{Scene, SceneToml};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// A pipeline file that cannot be run, naming the key at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: {message}")]
+    Invalid { path: String, message: String },
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    #[error("{path}: [scene]: {source}")]
+    Scene { path: String, source: plumb_sim::SceneError },
+}
+
+/// QoS of the graph's services. Every process creates or opens its services from these numbers
+/// (iceoryx2 refuses an opener that asks for more than the creator configured).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Qos {
+    /// Frames a subscriber buffers; when full, the oldest is overwritten (a slow extractor
+    /// sees the newest frames, never a growing queue).
+    pub frames_buffer: usize,
+    pub frames_max_subscribers: usize,
+    /// Small messages (attitude, axis, measurements) a subscriber buffers.
+    pub messages_buffer: usize,
+    pub messages_max_subscribers: usize,
+    pub max_publishers: usize,
+    pub max_nodes: usize,
+}
+
+impl Default for Qos {
+    fn default() -> Self {
+        Self {
+            frames_buffer: 2,
+            frames_max_subscribers: 4,
+            messages_buffer: 64,
+            messages_max_subscribers: 8,
+            max_publishers: 2,
+            max_nodes: 16,
+        }
+    }
+}
+
+/// The built-in node kinds; `exec` runs an integrator's own executable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NodeKind {
+    Camera,
+    Attitude,
+    Axis,
+    Fusion,
+    Publish,
+    Exec,
+}
+
+impl NodeKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Camera => "camera",
+            Self::Attitude => "attitude",
+            Self::Axis => "axis",
+            Self::Fusion => "fusion",
+            Self::Publish => "publish",
+            Self::Exec => "exec",
+        }
+    }
+
+    /// Sources produce data from outside the graph; the launcher stops them first so that the
+    /// rest can drain.
+    pub fn is_source(self) -> bool {
+        matches!(self, Self::Camera | Self::Attitude)
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct NodeToml {
+    name: String,
+    kind: NodeKind,
+    #[serde(default)]
+    camera: Option<String>,
+    #[serde(default)]
+    exec: Option<PathBuf>,
+    #[serde(flatten)]
+    params: toml::Table,
+}
+
+/// One node of the graph.
+#[derive(Debug, Clone)]
+pub struct NodeSpec {
+    pub name: String,
+    pub kind: NodeKind,
+    /// For per-camera nodes: the rig camera it serves.
+    pub camera: Option<String>,
+    /// For `kind = "exec"`: the executable.
+    pub exec: Option<PathBuf>,
+    /// The node's own keys, read by the node itself ([`NodeSpec::params`]).
+    pub params: toml::Table,
+}
+
+impl NodeSpec {
+    /// The node's own keys as its parameter type (unknown keys are refused by that type).
+    pub fn params<T: serde::de::DeserializeOwned>(&self) -> Result<T, String> {
+        toml::Value::Table(self.params.clone())
+            .try_into()
+            .map_err(|e| format!("node {}: {e}", self.name))
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RunToml {
+    #[serde(default = "default_prefix")]
+    iceoryx_prefix: String,
+    frame_rate_hz: f64,
+    #[serde(default = "default_out")]
+    out: PathBuf,
+}
+
+fn default_prefix() -> String {
+    "plumb_".into()
+}
+fn default_out() -> PathBuf {
+    PathBuf::from("out")
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RigRefToml {
+    /// A rig file, relative to the pipeline file.
+    file: Option<PathBuf>,
+    /// Use the simulated scene's own cameras (a perfectly calibrated rig).
+    #[serde(default)]
+    from_scene: bool,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PipelineToml {
+    pipeline: RunToml,
+    #[serde(default)]
+    services: Qos,
+    rig: RigRefToml,
+    #[serde(default)]
+    scene: Option<SceneToml>,
+    /// `[attitude]` of a rig that comes from the scene.
+    #[serde(default)]
+    attitude: Option<crate::rig::AttitudeToml>,
+    node: Vec<NodeToml>,
+}
+
+/// A checked pipeline.
+#[derive(Debug, Clone)]
+pub struct PipelineConfig {
+    /// The file it was read from (nodes are handed this path).
+    pub path: PathBuf,
+    pub iceoryx_prefix: String,
+    pub frame_rate_hz: f64,
+    pub out: PathBuf,
+    pub qos: Qos,
+    pub rig: Rig,
+    pub scene: Option<Scene>,
+    pub nodes: Vec<NodeSpec>,
+}
+
+/// The environment variable that overrides `[pipeline] iceoryx_prefix` (tests isolate runs).
+pub const PREFIX_ENV: &str = "PLUMB_IOX_PREFIX";
+
+impl PipelineConfig {
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: name.clone(), source })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let name = path.display().to_string();
+        let invalid = |message: String| ConfigError::Invalid { path: name.clone(), message };
+        let raw: PipelineToml =
+            toml::from_str(text).map_err(|e| ConfigError::Parse { path: name.clone(), message: e.to_string() })?;
+        let p = &raw.pipeline;
+        if !(p.frame_rate_hz.is_finite() && p.frame_rate_hz > 0.0 && p.frame_rate_hz <= 1000.0) {
+            return Err(invalid(format!("pipeline.frame_rate_hz must be in (0, 1000], got {}", p.frame_rate_hz)));
+        }
+        let prefix = std::env::var(PREFIX_ENV).unwrap_or_else(|_| p.iceoryx_prefix.clone());
+        if prefix.is_empty() || !prefix.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.') {
+            return Err(invalid(format!("iceoryx prefix {prefix:?} must be non-empty ASCII letters, digits, '_', '-' or '.'")));
+        }
+        let q = &raw.services;
+        if q.frames_buffer == 0 || q.messages_buffer == 0 || q.max_publishers == 0 || q.max_nodes < 2 {
+            return Err(invalid("services: buffers and publishers must be ≥ 1, max_nodes ≥ 2".into()));
+        }
+        let scene = match &raw.scene {
+            Some(t) => Some(Scene::from_toml(t).map_err(|source| ConfigError::Scene { path: name.clone(), source })?),
+            None => None,
+        };
+        let rig = match (&raw.rig.file, raw.rig.from_scene, &scene) {
+            (Some(file), false, _) => {
+                let base = path.parent().unwrap_or(Path::new("."));
+                let mut rig = Rig::from_file(&base.join(file))?;
+                if raw.attitude.is_some() {
+                    return Err(invalid("[attitude] belongs in the rig file when [rig] file is used".into()));
+                }
+                rig.cameras.sort_by(|a, b| a.0.cmp(&b.0));
+                rig
+            }
+            (None, true, Some(s)) => scene_rig(s, raw.attitude.clone(), &name)?,
+            (None, true, None) => return Err(invalid("[rig] from_scene = true needs a [scene]".into())),
+            _ => return Err(invalid("[rig] needs exactly one of file = \"…\" or from_scene = true".into())),
+        };
+        let mut nodes = Vec::new();
+        for n in raw.node {
+            if nodes.iter().any(|m: &NodeSpec| m.name == n.name) {
+                return Err(invalid(format!("two nodes are named {:?}", n.name)));
+            }
+            if n.name.is_empty() || !n.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+                return Err(invalid(format!("node name {:?}: use letters, digits, '-' and '_'", n.name)));
+            }
+            let per_camera = matches!(n.kind, NodeKind::Camera | NodeKind::Axis);
+            match (&n.camera, per_camera) {
+                (Some(c), true) if rig.camera(c).is_none() => {
+                    return Err(invalid(format!("node {}: camera {c:?} is not in the rig", n.name)))
+                }
+                (None, true) => return Err(invalid(format!("node {}: a {} node needs camera = \"…\"", n.name, n.kind.as_str()))),
+                _ => {}
+            }
+            if n.kind == NodeKind::Exec && n.exec.is_none() {
+                return Err(invalid(format!("node {}: kind = \"exec\" needs exec = \"path\"", n.name)));
+            }
+            nodes.push(NodeSpec { name: n.name, kind: n.kind, camera: n.camera, exec: n.exec, params: n.params });
+        }
+        if nodes.is_empty() {
+            return Err(invalid("no [[node]] tables".into()));
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            iceoryx_prefix: prefix,
+            frame_rate_hz: p.frame_rate_hz,
+            out: p.out.clone(),
+            qos: raw.services,
+            rig,
+            scene,
+            nodes,
+        })
+    }
+
+    pub fn node(&self, name: &str) -> Option<&NodeSpec> {
+        self.nodes.iter().find(|n| n.name == name)
+    }
+
+    /// The frame period in ns.
+    pub fn frame_period_ns(&self) -> i64 {
+        (1e9 / self.frame_rate_hz).round() as i64
+    }
+
+    /// The iceoryx2 config of this run: the default with this run's prefix.
+    pub fn iceoryx_config(&self) -> Result<iceoryx2::config::Config, String> {
+        let mut cfg = iceoryx2::config::Config::default();
+        cfg.global.prefix = self
+            .iceoryx_prefix
+            .as_str()
+            .try_into()
+            .map_err(|e| format!("iceoryx prefix {:?}: {e:?}", self.iceoryx_prefix))?;
+        Ok(cfg)
+    }
+}
+
+fn scene_rig(scene: &Scene, attitude: Option<crate::rig::AttitudeToml>, origin: &str) -> Result<Rig, ConfigError> {
+    Ok(Rig {
+        cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
+        attitude: crate::rig::AttitudeSetup::from_toml(attitude.unwrap_or_default(), origin)?,
+    })
+}

@@ -1,0 +1,189 @@
+//! Ports of the graph: every service is created or opened here, from the pipeline's [`Qos`], so
+//! all processes agree on it. An [`Outlet`] is a publisher with a notifier beside it; an
+//! [`Inlet`] a subscriber with a listener, to attach to a WaitSet so that a reader sleeps until
+//! data arrives. Generic over the service type: `ipc::Service` between processes,
+//! `local::Service` inside one.
+
+use crate::config::Qos;
+use anyhow::{anyhow, Context, Result};
+use core::fmt::Debug;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use plumb_shm_types::FrameHeader;
+
+/// A publisher and the notifier that wakes its readers.
+pub struct Outlet<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend = ()> {
+    pub publisher: Publisher<S, T, H>,
+    notifier: Notifier<S>,
+    name: String,
+}
+
+impl<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend> Outlet<S, T, H> {
+    /// Wakes the readers after a `send`.
+    pub fn notify(&self) -> Result<()> {
+        self.notifier.notify().map_err(|e| anyhow!("{}: notify: {e:?}", self.name))?;
+        Ok(())
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outlet<S, T, ()> {
+    /// Sends a copy of a small message and wakes the readers.
+    pub fn send(&self, value: T) -> Result<()> {
+        self.publisher.send_copy(value).map_err(|e| anyhow!("{}: send: {e:?}", self.name))?;
+        self.notify()
+    }
+}
+
+/// A subscriber and the listener that wakes its reader.
+pub struct Inlet<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend = ()> {
+    pub subscriber: Subscriber<S, T, H>,
+    pub listener: Listener<S>,
+    name: String,
+}
+
+impl<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend> Inlet<S, T, H> {
+    /// Consumes the pending wake-ups; call on every wake-up, or the WaitSet fires again at once.
+    pub fn drain_events(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inlet<S, T, ()> {
+    /// Drains the wake-ups, then hands every waiting message to `f`.
+    pub fn for_each(&self, mut f: impl FnMut(T)) -> Result<()> {
+        self.drain_events();
+        while let Some(sample) = self.subscriber.receive().map_err(|e| anyhow!("{}: receive: {e:?}", self.name))? {
+            f(*sample.payload());
+        }
+        Ok(())
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName> {
+    name.try_into().map_err(|e| anyhow!("service name {name:?}: {e:?}"))
+}
+
+fn event_service<S: Service>(node: &Node<S>, name: &str, qos: &Qos) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(qos.max_publishers)
+        .max_listeners(qos.messages_max_subscribers.max(qos.frames_max_subscribers))
+        .max_nodes(qos.max_nodes)
+        .open_or_create()
+        .map_err(|e| anyhow!("event service {name}: {e:?}"))
+}
+
+fn message_service<S: Service, T: Debug + ZeroCopySend + 'static>(
+    node: &Node<S>,
+    name: &str,
+    qos: &Qos,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .subscriber_max_buffer_size(qos.messages_buffer)
+        .subscriber_max_borrowed_samples(2)
+        .max_subscribers(qos.messages_max_subscribers)
+        .max_publishers(qos.max_publishers)
+        .max_nodes(qos.max_nodes)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| anyhow!("service {name}: {e:?}"))
+}
+
+fn frames_service<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    qos: &Qos,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], FrameHeader>> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<FrameHeader>()
+        .subscriber_max_buffer_size(qos.frames_buffer)
+        .subscriber_max_borrowed_samples(1)
+        .max_subscribers(qos.frames_max_subscribers)
+        .max_publishers(1)
+        .max_nodes(qos.max_nodes)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| anyhow!("frame service {name}: {e:?}"))
+}
+
+/// A publisher of small messages on `name`.
+pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(node: &Node<S>, name: &str, qos: &Qos) -> Result<Outlet<S, T>> {
+    let service = message_service::<S, T>(node, name, qos)?;
+    let publisher = service
+        .publisher_builder()
+        .max_loaned_samples(2)
+        .create()
+        .map_err(|e| anyhow!("publisher on {name}: {e:?}"))?;
+    let notifier = event_service(node, name, qos)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
+    Ok(Outlet { publisher, notifier, name: name.into() })
+}
+
+/// A subscriber of small messages on `name`.
+pub fn message_inlet<S: Service, T: Debug + ZeroCopySend + 'static>(node: &Node<S>, name: &str, qos: &Qos) -> Result<Inlet<S, T>> {
+    let service = message_service::<S, T>(node, name, qos)?;
+    let subscriber = service.subscriber_builder().create().map_err(|e| anyhow!("subscriber on {name}: {e:?}"))?;
+    let listener = event_service(node, name, qos)?
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow!("listener on {name}: {e:?}"))?;
+    Ok(Inlet { subscriber, listener, name: name.into() })
+}
+
+/// The frame publisher of a camera, sized for frames of `max_bytes`: the camera loans a slice,
+/// writes the image in place and sends it.
+pub fn frames_outlet<S: Service>(node: &Node<S>, name: &str, qos: &Qos, max_bytes: usize) -> Result<Outlet<S, [u8], FrameHeader>> {
+    let service = frames_service(node, name, qos)?;
+    let publisher = service
+        .publisher_builder()
+        .initial_max_slice_len(max_bytes)
+        .allocation_strategy(AllocationStrategy::Static)
+        .max_loaned_samples(1)
+        .create()
+        .map_err(|e| anyhow!("frame publisher on {name}: {e:?}"))?;
+    let notifier = event_service(node, name, qos)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
+    Ok(Outlet { publisher, notifier, name: name.into() })
+}
+
+/// The frame subscriber of an extractor: it reads each frame in place.
+pub fn frames_inlet<S: Service>(node: &Node<S>, name: &str, qos: &Qos) -> Result<Inlet<S, [u8], FrameHeader>> {
+    let service = frames_service(node, name, qos)?;
+    let subscriber = service.subscriber_builder().create().map_err(|e| anyhow!("frame subscriber on {name}: {e:?}"))?;
+    let listener = event_service(node, name, qos)?
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow!("listener on {name}: {e:?}"))?;
+    Ok(Inlet { subscriber, listener, name: name.into() })
+}
+
+/// Creates this process's iceoryx2 node, named after the graph node, under the run's prefix.
+pub fn create_node<S: Service>(config: &crate::PipelineConfig, name: &str) -> Result<Node<S>> {
+    let cfg = config.iceoryx_config().map_err(|e| anyhow!(e))?;
+    let node_name: NodeName = name.try_into().map_err(|e| anyhow!("node name {name:?}: {e:?}"))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&cfg)
+        .create::<S>()
+        .map_err(|e| anyhow!("{e:?}"))
+        .with_context(|| format!("creating iceoryx2 node {name} (prefix {})", config.iceoryx_prefix))
+}

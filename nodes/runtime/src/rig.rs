@@ -1,0 +1,236 @@
+//! The rig file (INTERFACES.md §2): cameras with intrinsics and hull→camera poses, and the
+//! attitude sensor's setup.
+
+use plumb_model::attitude::EulerDeg;
+use plumb_model::camera::{CameraModel, Intrinsics};
+use plumb_model::{Mat3, Vec3};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// A rig that cannot be used, naming the key at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    #[error("{path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: camera {camera}: {source}")]
+    Camera { path: String, camera: String, source: plumb_model::ModelError },
+    #[error("{path}: {message}")]
+    Invalid { path: String, message: String },
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraToml {
+    width: u32,
+    height: u32,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    #[serde(default)]
+    dist: Vec<f64>,
+    #[serde(rename = "R_hull_cam")]
+    r_hull_cam: Vec<f64>,
+    t_hull_cam_mm: Vec<f64>,
+}
+
+/// `[attitude]` of the rig, as written.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct AttitudeToml {
+    pub reference_deg: Option<[f64; 3]>,
+    pub protocol: Option<String>,
+    pub signs: Option<[f64; 3]>,
+    pub latency_ms: Option<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigToml {
+    #[serde(default)]
+    attitude: Option<AttitudeToml>,
+    cameras: BTreeMap<String, CameraToml>,
+}
+
+/// The attitude sensor's setup, checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AttitudeSetup {
+    /// The attitude at which the global frame was set up (paper Eq. 26–27).
+    pub reference: Option<EulerDeg>,
+    pub protocol: String,
+    pub signs: [f64; 3],
+    pub latency_ms: f64,
+}
+
+impl Default for AttitudeSetup {
+    fn default() -> Self {
+        Self { reference: None, protocol: "csv".into(), signs: [1.0; 3], latency_ms: 0.0 }
+    }
+}
+
+impl AttitudeSetup {
+    /// Checks an `[attitude]` table.
+    pub fn from_toml(a: AttitudeToml, origin: &str) -> Result<Self, RigError> {
+        let invalid = |message: String| RigError::Invalid { path: origin.into(), message };
+        let reference = match a.reference_deg {
+            Some([r, p, y]) => {
+                let e = EulerDeg::new(r, p, y);
+                if !e.is_finite() {
+                    return Err(invalid("attitude.reference_deg must be finite".into()));
+                }
+                Some(e)
+            }
+            None => None,
+        };
+        let signs = a.signs.unwrap_or([1.0; 3]);
+        if signs.iter().any(|s| s.abs() != 1.0) {
+            return Err(invalid(format!("attitude.signs must be ±1, got {signs:?}")));
+        }
+        let latency_ms = a.latency_ms.unwrap_or(0.0);
+        if !latency_ms.is_finite() {
+            return Err(invalid("attitude.latency_ms must be finite".into()));
+        }
+        let protocol = a.protocol.unwrap_or_else(|| "csv".into());
+        const PROTOCOLS: [&str; 6] = ["csv", "tss1", "pashr", "psxn23", "phtro_hdt", "inclinometer"];
+        if !PROTOCOLS.contains(&protocol.as_str()) {
+            return Err(invalid(format!("attitude.protocol {protocol:?} is not one of {PROTOCOLS:?}")));
+        }
+        Ok(Self { reference, protocol, signs, latency_ms })
+    }
+
+    /// `R_sg` for a sensor reading, with the reference attitude applied when there is one.
+    pub fn global_from_hull(&self, reading: &EulerDeg) -> Mat3 {
+        match &self.reference {
+            Some(r) => plumb_model::global_from_hull_relative(r, reading),
+            None => reading.global_from_hull(),
+        }
+    }
+}
+
+/// A checked rig: cameras in name order (their index is their position here).
+#[derive(Debug, Clone)]
+pub struct Rig {
+    pub cameras: Vec<(String, CameraModel)>,
+    pub attitude: AttitudeSetup,
+}
+
+impl Rig {
+    /// Reads and checks a rig file.
+    pub fn from_file(path: &Path) -> Result<Self, RigError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| RigError::Read { path: name.clone(), source })?;
+        Self::from_toml_str(&text, &name)
+    }
+
+    /// Parses and checks a rig from TOML text; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, RigError> {
+        let raw: RigToml =
+            toml::from_str(text).map_err(|e| RigError::Parse { path: origin.into(), message: e.to_string() })?;
+        Self::from_raw(raw, origin)
+    }
+
+    pub fn from_raw(raw: RigToml, origin: &str) -> Result<Self, RigError> {
+        let invalid = |message: String| RigError::Invalid { path: origin.into(), message };
+        if raw.cameras.len() != 2 {
+            return Err(invalid(format!("a rig needs exactly two [cameras.NAME] tables, found {}", raw.cameras.len())));
+        }
+        let mut cameras = Vec::new();
+        for (name, c) in raw.cameras {
+            let dist: [f64; 5] = match c.dist.len() {
+                0 => [0.0; 5],
+                4 => [c.dist[0], c.dist[1], c.dist[2], c.dist[3], 0.0],
+                5 => [c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]],
+                n => return Err(invalid(format!("cameras.{name}.dist needs 4 or 5 coefficients [k1, k2, p1, p2, k3], got {n}"))),
+            };
+            if c.r_hull_cam.len() != 9 {
+                return Err(invalid(format!("cameras.{name}.R_hull_cam needs 9 numbers (row-major), got {}", c.r_hull_cam.len())));
+            }
+            if c.t_hull_cam_mm.len() != 3 {
+                return Err(invalid(format!("cameras.{name}.t_hull_cam_mm needs 3 numbers, got {}", c.t_hull_cam_mm.len())));
+            }
+            let intrinsics = Intrinsics { width: c.width, height: c.height, fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, dist };
+            let r = Mat3::from_row_slice(&c.r_hull_cam);
+            let t = Vec3::from_column_slice(&c.t_hull_cam_mm);
+            let model = CameraModel::new(intrinsics, r, t)
+                .map_err(|source| RigError::Camera { path: origin.into(), camera: name.clone(), source })?;
+            cameras.push((name, model));
+        }
+        let attitude = AttitudeSetup::from_toml(raw.attitude.unwrap_or_default(), origin)?;
+        Ok(Self { cameras, attitude })
+    }
+
+    /// The index and model of a camera by name.
+    pub fn camera(&self, name: &str) -> Option<(usize, &CameraModel)> {
+        self.cameras.iter().enumerate().find(|(_, (n, _))| n == name).map(|(i, (_, m))| (i, m))
+    }
+
+    /// Writes the rig in the rig-file form (INTERFACES.md §2).
+    pub fn to_toml(&self) -> String {
+        let mut s = String::new();
+        if let Some(r) = &self.attitude.reference {
+            s.push_str(&format!("[attitude]\nreference_deg = [{}, {}, {}]\n\n", r.roll_deg, r.pitch_deg, r.yaw_deg));
+        }
+        for (name, m) in &self.cameras {
+            let k = &m.intrinsics;
+            let r: Vec<String> = (0..9).map(|i| format!("{:.12}", m.cam_from_hull[(i / 3, i % 3)])).collect();
+            let t = &m.t_cam_from_hull_mm;
+            s.push_str(&format!(
+                "[cameras.{name}]\nwidth = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\nR_hull_cam = [{}]\nt_hull_cam_mm = [{:.6}, {:.6}, {:.6}]\n\n",
+                k.width, k.height, k.fx, k.fy, k.cx, k.cy, k.dist, r.join(", "), t.x, t.y, t.z
+            ));
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RIG: &str = r#"
+        [attitude]
+        reference_deg = [0.82, -0.69, 84.31]
+        protocol = "tss1"
+        [cameras.left]
+        width = 2048
+        height = 4096
+        fx = 7360.27
+        fy = 7359.57
+        cx = 1043.91
+        cy = 2071.70
+        dist = [0.0, 0.0, 0.0, 0.0, 0.0]
+        R_hull_cam = [1, 0, 0, 0, 1, 0, 0, 0, 1]
+        t_hull_cam_mm = [0, 0, 0]
+        [cameras.right]
+        width = 2048
+        height = 4096
+        fx = 7360.27
+        fy = 7359.57
+        cx = 1043.91
+        cy = 2071.70
+        R_hull_cam = [0, 0, 1, 0, 1, 0, -1, 0, 0]
+        t_hull_cam_mm = [0, 0, 3000]
+    "#;
+
+    #[test]
+    fn reads_the_contract_form_and_round_trips() {
+        let rig = Rig::from_toml_str(RIG, "rig.toml").unwrap();
+        assert_eq!(rig.cameras[0].0, "left");
+        assert_eq!(rig.attitude.protocol, "tss1");
+        let again = Rig::from_toml_str(&rig.to_toml(), "again").unwrap();
+        assert_eq!(again.cameras[1].1.cam_from_hull, rig.cameras[1].1.cam_from_hull);
+    }
+
+    #[test]
+    fn a_missing_key_is_named() {
+        let broken = RIG.replacen("fx = 7360.27\n", "", 1);
+        let e = Rig::from_toml_str(&broken, "rig.toml").unwrap_err().to_string();
+        assert!(e.contains("rig.toml") && e.contains("fx"), "{e}");
+        let bad_r = RIG.replace("R_hull_cam = [0, 0, 1, 0, 1, 0, -1, 0, 0]", "R_hull_cam = [2, 0, 1, 0, 1, 0, -1, 0, 0]");
+        let e = Rig::from_toml_str(&bad_r, "rig.toml").unwrap_err().to_string();
+        assert!(e.contains("right") && e.contains("rotation"), "{e}");
+    }
+}
