@@ -236,6 +236,19 @@ pub mod measurement_status {
     /// A camera's observation is missing or not ok; `status_camera` names which.
     pub const CAMERA_LOST: u32 = 4;
     pub const NO_ATTITUDE: u32 = 5;
+
+    /// The status as written in `measurements.jsonl` (INTERFACES.md §5); `camera` names the
+    /// camera at fault for [`CAMERA_LOST`].
+    pub fn name(status: u32, camera: Option<&str>) -> String {
+        match status {
+            OK => "ok".into(),
+            ATTITUDE_STALE | NO_ATTITUDE => "attitude_stale".into(),
+            ATTITUDE_EXTRAPOLATED => "attitude_extrapolated".into(),
+            DEGENERATE_GEOMETRY => "degenerate_geometry".into(),
+            CAMERA_LOST => format!("camera_lost:{}", camera.unwrap_or("?")),
+            other => format!("unknown_status_{other}"),
+        }
+    }
 }
 
 /// Per-camera quality carried into the measurement.
@@ -246,6 +259,8 @@ pub struct CameraQuality {
     pub inliers: u32,
     /// The camera's [`axis_status`], or `u32::MAX` when no observation was paired.
     pub status: u32,
+    /// Sequence number of the camera's frame (`u64::MAX` when none was paired).
+    pub frame_seq: u64,
 }
 
 /// Room for the cameras of one rig.

@@ -1,1 +1,156 @@
-//! Axis extraction node: one per camera, reads frames in place
+//! Axis extraction node, one per camera: reads each frame in place from
+//! `plumb/<camera>/frames`, finds the pile's silhouette edges and publishes the axis plane on
+//! `plumb/<camera>/axis`.
+//!
+//! When frames arrive faster than they are processed, the newest is taken and the skipped ones
+//! are counted; an extractor never works through a backlog.
+
+use anyhow::{anyhow, Context, Result};
+use iceoryx2::prelude::*;
+use plumb_runtime::clock::mono_ns;
+use plumb_runtime::{ports, NodeSpec, PipelineConfig};
+use plumb_shm_types::{axis_status, frame_flags, names, pixel_format, AxisObservation, FrameHeader, Stage};
+use plumb_vision::{extract_axis, EdgeParams, ExtractError, ExtractParams, GrayView, Scratch};
+use serde::Deserialize;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    #[serde(default = "default_row_step")]
+    row_step: usize,
+    #[serde(default = "default_min_contrast")]
+    min_contrast: f32,
+    #[serde(default = "default_min_points")]
+    min_points: usize,
+}
+
+fn default_row_step() -> usize {
+    2
+}
+fn default_min_contrast() -> f32 {
+    12.0
+}
+fn default_min_points() -> usize {
+    50
+}
+
+/// Why a frame header cannot be read as the rig's camera.
+fn check_header(h: &FrameHeader, len: usize, width: u32, height: u32) -> Result<(), String> {
+    if h.flags & frame_flags::SOURCE_ERROR != 0 {
+        return Err("the source marked the frame bad".into());
+    }
+    if h.pixel_format != pixel_format::GRAY8 {
+        return Err(format!("pixel format {} is not GRAY8", h.pixel_format));
+    }
+    if (h.width, h.height) != (width, height) {
+        return Err(format!("frame is {}×{}, the rig says {width}×{height}", h.width, h.height));
+    }
+    let need = (h.stride as usize).saturating_mul(h.height.saturating_sub(1) as usize) + h.width as usize;
+    if h.stride < h.width || len < need {
+        return Err(format!("payload of {len} bytes is too short for {}×{} at stride {}", h.width, h.height, h.stride));
+    }
+    Ok(())
+}
+
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
+    let params: Params = spec.params().map_err(|e| anyhow!(e))?;
+    let camera = spec.camera.as_deref().context("axis node without camera")?;
+    let (index, cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
+    let cam = *cam;
+    let extract = ExtractParams {
+        edges: EdgeParams { row_step: params.row_step.max(1), min_contrast: params.min_contrast, ..EdgeParams::default() },
+        min_points: params.min_points,
+        ..ExtractParams::default()
+    };
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let inlet = ports::frames_inlet(&node, &names::frames(camera), &cfg.qos)?;
+    let outlet = ports::message_outlet::<ipc::Service, AxisObservation>(&node, &names::axis(camera), &cfg.qos)?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let guard = waitset.attach_notification(&inlet.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?;
+    tracing::info!(node = %spec.name, "extracting the axis of camera {camera} from {}", inlet.name());
+
+    let mut scratch = Scratch::default();
+    let (mut processed, mut skipped, mut failed) = (0u64, 0u64, 0u64);
+    let mut error: Option<anyhow::Error> = None;
+    let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
+        if !id.has_event_from(&guard) {
+            return CallbackProgression::Continue;
+        }
+        inlet.drain_events();
+        // Take the newest waiting frame; count the older ones as skipped.
+        let mut newest = None;
+        loop {
+            match inlet.subscriber.receive() {
+                Ok(Some(s)) => {
+                    if newest.replace(s).is_some() {
+                        skipped += 1;
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    error = Some(anyhow!("{}: receive: {e:?}", inlet.name()));
+                    return CallbackProgression::Stop;
+                }
+            }
+        }
+        let Some(frame) = newest else { return CallbackProgression::Continue };
+        let start = mono_ns();
+        let header = *frame.user_header();
+        let mut obs = AxisObservation {
+            seq: header.seq,
+            exposure_ns: header.exposure_ns,
+            camera: index as u32,
+            trace: header.trace,
+            ..AxisObservation::default()
+        };
+        match check_header(&header, frame.payload().len(), cam.intrinsics.width, cam.intrinsics.height) {
+            Err(why) => {
+                tracing::warn!(node = %spec.name, seq = header.seq, "bad frame: {why}");
+                obs.status = axis_status::BAD_FRAME;
+            }
+            Ok(()) => {
+                let view = GrayView::new(frame.payload(), header.width as usize, header.height as usize, header.stride as usize);
+                match view.map(|v| extract_axis(&v, &cam, &extract, &mut scratch)) {
+                    Some(Ok(fit)) => {
+                        obs.status = axis_status::OK;
+                        obs.plane_normal_hull = fit.normal_hull.into();
+                        obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
+                        for (dst, l) in obs.edge_lines.iter_mut().zip(fit.edge_lines.iter()) {
+                            *dst = [l.a, l.b, l.c];
+                        }
+                        obs.inliers = fit.inliers as u32;
+                        obs.candidates = fit.candidates as u32;
+                        obs.residual_rms_px = fit.residual_rms_px;
+                        obs.edge_contrast = fit.contrast;
+                    }
+                    Some(Err(e)) => {
+                        failed += 1;
+                        obs.status = match e {
+                            ExtractError::PoorFit { .. } | ExtractError::Geometry => axis_status::POOR_FIT,
+                            _ => axis_status::EDGES_NOT_FOUND,
+                        };
+                        if failed.is_power_of_two() {
+                            tracing::warn!(node = %spec.name, seq = header.seq, "no axis ({failed} frames so far): {e}");
+                        }
+                    }
+                    None => obs.status = axis_status::BAD_FRAME,
+                }
+            }
+        }
+        // Release the frame before publishing: the camera can reuse its memory sooner.
+        drop(frame);
+        obs.trace.push(Stage::Axis, index as u8, start, mono_ns());
+        if let Err(e) = outlet.send(obs) {
+            error = Some(e);
+            return CallbackProgression::Stop;
+        }
+        processed += 1;
+        CallbackProgression::Continue
+    };
+    let result = waitset.wait_and_process(on_event).map_err(|e| anyhow!("waitset: {e:?}"));
+    tracing::info!(node = %spec.name, "stopped: {processed} frames processed, {skipped} skipped, {failed} without axis");
+    if let Some(e) = error {
+        return Err(e);
+    }
+    result.map(|_| ())
+}

@@ -1,1 +1,139 @@
-//! Stereo fusion node: axis planes + attitude -> pile measurement
+//! Stereo fusion node: pairs the two cameras' axis planes by exposure time, interpolates the
+//! attitude to that time, intersects the planes into the pile axis (paper Eq. 5), turns it into
+//! the global frame (Eq. 7) and publishes a measurement on `plumb/measurement`.
+//!
+//! Every pair becomes a measurement, `ok` or flagged: a missing camera (`camera_lost`), an
+//! attitude that does not bracket the exposure (`attitude_extrapolated`, `attitude_stale`), or
+//! nearly parallel planes (`degenerate_geometry`).
+
+pub mod solve;
+
+use anyhow::{anyhow, Result};
+use iceoryx2::prelude::*;
+use plumb_runtime::clock::mono_ns;
+use plumb_runtime::{ports, NodeSpec, PipelineConfig};
+use plumb_shm_types::{measurement_status, names, AttitudeSample, AxisObservation, PileMeasurement, Stage, NO_CAMERA};
+use serde::Deserialize;
+use solve::{AttitudeBuffer, Pairing};
+use std::time::Duration;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    #[serde(default = "default_tolerance")]
+    pair_tolerance_ms: f64,
+    #[serde(default = "default_wait")]
+    attitude_wait_ms: f64,
+    #[serde(default = "default_stale")]
+    attitude_stale_ms: f64,
+    /// Planes meeting at less than this angle are degenerate, degrees.
+    #[serde(default = "default_min_angle")]
+    min_plane_angle_deg: f64,
+}
+
+fn default_tolerance() -> f64 {
+    20.0
+}
+fn default_wait() -> f64 {
+    150.0
+}
+fn default_stale() -> f64 {
+    500.0
+}
+fn default_min_angle() -> f64 {
+    5.0
+}
+
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
+    let p: Params = spec.params().map_err(|e| anyhow!(e))?;
+    for (name, v) in [("pair_tolerance_ms", p.pair_tolerance_ms), ("attitude_wait_ms", p.attitude_wait_ms), ("attitude_stale_ms", p.attitude_stale_ms)] {
+        if !(v.is_finite() && v >= 0.0) {
+            anyhow::bail!("node {}: {name} must be finite and ≥ 0, got {v}", spec.name);
+        }
+    }
+    let ms = |v: f64| (v * 1e6).round() as i64;
+    let cameras: Vec<_> = cfg.rig.cameras.iter().map(|(_, m)| *m).collect();
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let axis_in: Vec<_> = cfg
+        .rig
+        .cameras
+        .iter()
+        .map(|(name, _)| ports::message_inlet::<ipc::Service, AxisObservation>(&node, &names::axis(name), &cfg.qos))
+        .collect::<Result<_>>()?;
+    let attitude_in = ports::message_inlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
+    let outlet = ports::message_outlet::<ipc::Service, PileMeasurement>(&node, names::MEASUREMENT, &cfg.qos)?;
+
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let mut guards = Vec::new();
+    for inlet in &axis_in {
+        guards.push(waitset.attach_notification(&inlet.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?);
+    }
+    guards.push(waitset.attach_notification(&attitude_in.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?);
+    // A tick to release pairs whose attitude never came within the wait.
+    let tick = waitset
+        .attach_interval(Duration::from_nanos((ms(p.attitude_wait_ms) / 4).max(5_000_000) as u64))
+        .map_err(|e| anyhow!("waitset interval: {e:?}"))?;
+
+    let mut pairing = Pairing::new(cameras.len(), ms(p.pair_tolerance_ms), 3 * cfg.frame_period_ns());
+    let mut attitude = AttitudeBuffer::new(ms(p.attitude_wait_ms), ms(p.attitude_stale_ms));
+    let min_sine = p.min_plane_angle_deg.to_radians().sin();
+    let mut seq = 0u64;
+    let mut error: Option<anyhow::Error> = None;
+    let mut counts = [0u64; 6];
+    let mut rejected_attitude = 0u64;
+    tracing::info!(node = %spec.name, "fusing {} cameras with attitude into {}", cameras.len(), names::MEASUREMENT);
+
+    let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
+        let received = (|| -> Result<()> {
+            for inlet in &axis_in {
+                inlet.for_each(|obs| pairing.add(obs, mono_ns()))?;
+            }
+            attitude_in.for_each(|s| {
+                if !attitude.add(s) {
+                    rejected_attitude += 1;
+                }
+            })?;
+            Ok(())
+        })();
+        if let Err(e) = received {
+            error = Some(e);
+            return CallbackProgression::Stop;
+        }
+        // Every wake-up (data or tick) releases what is ready.
+        let _ = id.has_event_from(&tick);
+        let now = mono_ns();
+        for pair in pairing.ready(now) {
+            let Some(interp) = attitude.at(pair.exposure_ns, now - pair.arrived_mono_ns) else {
+                // Not yet: the sample after the exposure may still come.
+                pairing.hold(pair);
+                continue;
+            };
+            let start = mono_ns();
+            let mut m = solve::measure(&pair, &cameras, &interp, min_sine);
+            m.seq = seq;
+            seq += 1;
+            for o in pair.obs.iter().flatten() {
+                m.trace.extend(&o.trace);
+            }
+            if let Some(t) = interp.trace {
+                m.trace.extend(&t);
+            }
+            m.trace.push(Stage::Fusion, NO_CAMERA, start, mono_ns());
+            counts[(m.status as usize).min(5)] += 1;
+            if m.status != measurement_status::OK && counts[(m.status as usize).min(5)].is_power_of_two() {
+                tracing::warn!(node = %spec.name, status = m.status, "measurement not ok ({} so far)", counts[(m.status as usize).min(5)]);
+            }
+            if let Err(e) = outlet.send(m) {
+                error = Some(e);
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    };
+    let result = waitset.wait_and_process(on_event).map_err(|e| anyhow!("waitset: {e:?}"));
+    tracing::info!(node = %spec.name, "stopped: {seq} measurements (by status {counts:?}), {rejected_attitude} attitude samples rejected");
+    if let Some(e) = error {
+        return Err(e);
+    }
+    result.map(|_| ())
+}

@@ -1,0 +1,306 @@
+//! The pure part of fusion: pairing observations by exposure time, attitude interpolation on
+//! rotations, and the measurement with its propagated uncertainty. No iceoryx2 here, so it is
+//! tested directly.
+
+use nalgebra::{Rotation3, UnitQuaternion};
+use plumb_model::angles::upward;
+use plumb_model::camera::CameraModel;
+use plumb_model::plane::{axis_from_planes, plane_intersection_sine};
+use plumb_model::{Mat3, PileAngles, Vec3};
+use plumb_shm_types::{axis_status, measurement_status, AttitudeSample, AxisObservation, CameraQuality, PileMeasurement, Trace, MAX_CAMERAS};
+use std::collections::VecDeque;
+
+/// The observations of one exposure, one slot per camera.
+#[derive(Debug, Clone)]
+pub struct Pair {
+    pub exposure_ns: i64,
+    pub obs: Vec<Option<AxisObservation>>,
+    /// When the first observation of the pair arrived, monotonic ns.
+    pub arrived_mono_ns: i64,
+}
+
+impl Pair {
+    fn complete(&self) -> bool {
+        self.obs.iter().all(Option::is_some)
+    }
+}
+
+/// Pairs observations of the cameras whose exposures lie within a tolerance.
+#[derive(Debug)]
+pub struct Pairing {
+    cameras: usize,
+    tolerance_ns: i64,
+    /// An incomplete pair is given up (one camera is lost) once the other cameras have moved on
+    /// by this much exposure time, or it has waited this long.
+    give_up_ns: i64,
+    pending: Vec<Pair>,
+    newest_exposure_ns: i64,
+}
+
+impl Pairing {
+    pub fn new(cameras: usize, tolerance_ns: i64, give_up_ns: i64) -> Self {
+        Self { cameras, tolerance_ns, give_up_ns, pending: Vec::new(), newest_exposure_ns: i64::MIN }
+    }
+
+    pub fn add(&mut self, obs: AxisObservation, now_mono_ns: i64) {
+        let cam = obs.camera as usize;
+        if cam >= self.cameras {
+            return;
+        }
+        self.newest_exposure_ns = self.newest_exposure_ns.max(obs.exposure_ns);
+        let tol = self.tolerance_ns;
+        if let Some(p) = self
+            .pending
+            .iter_mut()
+            .find(|p| p.obs[cam].is_none() && (p.exposure_ns - obs.exposure_ns).abs() <= tol)
+        {
+            p.obs[cam] = Some(obs);
+            return;
+        }
+        let mut slots = vec![None; self.cameras];
+        slots[cam] = Some(obs);
+        self.pending.push(Pair { exposure_ns: obs.exposure_ns, obs: slots, arrived_mono_ns: now_mono_ns });
+        self.pending.sort_by_key(|p| p.exposure_ns);
+    }
+
+    /// Takes the pairs that are complete, or incomplete for good, in exposure order.
+    pub fn ready(&mut self, now_mono_ns: i64) -> Vec<Pair> {
+        let (newest, give_up) = (self.newest_exposure_ns, self.give_up_ns);
+        let (ready, keep): (Vec<Pair>, Vec<Pair>) = self.pending.drain(..).partition(|p| {
+            p.complete() || newest - p.exposure_ns > give_up || now_mono_ns - p.arrived_mono_ns > give_up
+        });
+        self.pending = keep;
+        ready
+    }
+
+    /// Puts back a pair that must wait (for its attitude).
+    pub fn hold(&mut self, pair: Pair) {
+        self.pending.push(pair);
+        self.pending.sort_by_key(|p| p.exposure_ns);
+    }
+}
+
+/// The attitude at an exposure and how it was obtained.
+#[derive(Debug, Clone, Copy)]
+pub struct Interpolated {
+    pub global_from_hull: Option<Mat3>,
+    /// `measurement_status::OK`, `ATTITUDE_EXTRAPOLATED` or `ATTITUDE_STALE`.
+    pub status: u32,
+    pub trace: Option<Trace>,
+}
+
+/// Recent attitude samples in time order.
+#[derive(Debug)]
+pub struct AttitudeBuffer {
+    samples: VecDeque<AttitudeSample>,
+    wait_ns: i64,
+    stale_ns: i64,
+}
+
+fn rotation_of(s: &AttitudeSample) -> UnitQuaternion<f64> {
+    let [w, x, y, z] = s.global_from_hull_wxyz;
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+}
+
+fn valid(s: &AttitudeSample) -> bool {
+    let q = s.global_from_hull_wxyz;
+    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    q.iter().all(|v| v.is_finite()) && (n - 1.0).abs() < 1e-3
+}
+
+impl AttitudeBuffer {
+    const CAPACITY: usize = 4096;
+
+    pub fn new(wait_ns: i64, stale_ns: i64) -> Self {
+        Self { samples: VecDeque::new(), wait_ns, stale_ns }
+    }
+
+    /// Adds a sample; a non-finite or out-of-order one is dropped (returns false).
+    pub fn add(&mut self, s: AttitudeSample) -> bool {
+        if !valid(&s) || self.samples.back().is_some_and(|b| b.t_ns >= s.t_ns) {
+            return false;
+        }
+        if self.samples.len() == Self::CAPACITY {
+            self.samples.pop_front();
+        }
+        self.samples.push_back(s);
+        true
+    }
+
+    /// The attitude at `t_ns`. `None` means "wait": no sample after `t_ns` yet, and the pair has
+    /// waited less than the bounded wait.
+    pub fn at(&self, t_ns: i64, waited_ns: i64) -> Option<Interpolated> {
+        let after = self.samples.partition_point(|s| s.t_ns < t_ns);
+        let stale = Interpolated { global_from_hull: None, status: measurement_status::ATTITUDE_STALE, trace: None };
+        if let (Some(s1), Some(s0)) = (self.samples.get(after), after.checked_sub(1).and_then(|i| self.samples.get(i))) {
+            // Bracketed: slerp between the two samples.
+            let gap = s1.t_ns - s0.t_ns;
+            if gap > self.stale_ns {
+                let nearest = if t_ns - s0.t_ns < s1.t_ns - t_ns { s0 } else { s1 };
+                return Some(Interpolated { global_from_hull: Some(rotation_of(nearest).to_rotation_matrix().into_inner()), ..stale });
+            }
+            let f = if gap > 0 { (t_ns - s0.t_ns) as f64 / gap as f64 } else { 0.0 };
+            let q = rotation_of(s0).slerp(&rotation_of(s1), f);
+            return Some(Interpolated {
+                global_from_hull: Some(q.to_rotation_matrix().into_inner()),
+                status: measurement_status::OK,
+                trace: Some(if f < 0.5 { s0.trace } else { s1.trace }),
+            });
+        }
+        if let Some(s1) = self.samples.get(after).filter(|s| s.t_ns == t_ns) {
+            return Some(Interpolated { global_from_hull: Some(rotation_of(s1).to_rotation_matrix().into_inner()), status: measurement_status::OK, trace: Some(s1.trace) });
+        }
+        let Some(nearest) = (if after == 0 { self.samples.front() } else { self.samples.back() }) else {
+            return (waited_ns >= self.wait_ns).then_some(stale);
+        };
+        if after > 0 && waited_ns < self.wait_ns {
+            return None;
+        }
+        let r = rotation_of(nearest).to_rotation_matrix().into_inner();
+        let status = if (nearest.t_ns - t_ns).abs() <= self.stale_ns {
+            measurement_status::ATTITUDE_EXTRAPOLATED
+        } else {
+            measurement_status::ATTITUDE_STALE
+        };
+        Some(Interpolated { global_from_hull: Some(r), status, trace: Some(nearest.trace) })
+    }
+}
+
+fn skew(v: &Vec3) -> Mat3 {
+    Mat3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// 1σ of the inclination (= of the verticality), degrees, for a unit global axis with
+/// direction covariance `cov`.
+pub fn inclination_sigma_deg(axis: &Vec3, cov: &Mat3) -> f64 {
+    let h = axis.x.hypot(axis.y);
+    let var = if h > 1e-9 {
+        // The unit vector in which the inclination grows.
+        let e = Vec3::new(axis.z * axis.x / h, axis.z * axis.y / h, -h);
+        (e.transpose() * cov * e)[(0, 0)]
+    } else {
+        // Vertical: the inclination grows in any horizontal direction; take the worst.
+        let m = cov.fixed_view::<2, 2>(0, 0).into_owned();
+        m.symmetric_eigenvalues().max()
+    };
+    var.max(0.0).sqrt().to_degrees()
+}
+
+/// The measurement of one pair with the attitude at its exposure.
+pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, min_sine: f64) -> PileMeasurement {
+    let nan3 = [f64::NAN; 3];
+    let mut m = PileMeasurement {
+        t_ns: pair.exposure_ns,
+        verticality_deg: f64::NAN,
+        roll_deg: f64::NAN,
+        pitch_deg: f64::NAN,
+        inclination_deg: f64::NAN,
+        azimuth_deg: f64::NAN,
+        axis_global: nan3,
+        axis_hull: nan3,
+        sigma_deg: f64::NAN,
+        attitude_deg: nan3,
+        ..PileMeasurement::default()
+    };
+    for (i, q) in m.cameras.iter_mut().enumerate().take(MAX_CAMERAS) {
+        *q = match pair.obs.get(i).copied().flatten() {
+            Some(o) => CameraQuality { residual_rms_px: o.residual_rms_px, inliers: o.inliers, status: o.status, frame_seq: o.seq },
+            None => CameraQuality { residual_rms_px: f64::NAN, inliers: 0, status: u32::MAX, frame_seq: u64::MAX },
+        };
+    }
+    let lost = pair.obs.iter().position(|o| o.is_none_or(|o| o.status != axis_status::OK));
+    if let Some(i) = lost.or((cameras.len() < 2).then_some(0)) {
+        m.status = measurement_status::CAMERA_LOST;
+        m.status_camera = i as u32;
+        return m;
+    }
+    let obs: Vec<&AxisObservation> = pair.obs.iter().flatten().collect();
+    let (n_l, n_r) = (Vec3::from(obs[0].plane_normal_hull), Vec3::from(obs[1].plane_normal_hull));
+    let (c_l, c_r) = (Mat3::from_row_slice(&obs[0].plane_normal_cov), Mat3::from_row_slice(&obs[1].plane_normal_cov));
+    let Some(r) = att.global_from_hull else {
+        m.status = att.status;
+        return m;
+    };
+    let e = plumb_model::EulerDeg::from_global_from_hull(&r);
+    m.attitude_deg = [e.roll_deg, e.pitch_deg, e.yaw_deg];
+    let a = axis_from_planes(&n_l, &n_r);
+    let Some(mut axis_hull) = a.try_normalize(1e-300) else {
+        m.status = measurement_status::DEGENERATE_GEOMETRY;
+        return m;
+    };
+    if (r * axis_hull).z < 0.0 {
+        axis_hull = -axis_hull;
+    }
+    let axis_global = upward(&(r * axis_hull));
+    let Some(angles) = PileAngles::from_axis_global(&axis_global) else {
+        m.status = measurement_status::DEGENERATE_GEOMETRY;
+        return m;
+    };
+    // Uncertainty: da = dn_l × n_r + n_l × dn_r, then onto the unit sphere and into G.
+    let cov_a = skew(&n_r) * c_l * skew(&n_r).transpose() + skew(&n_l) * c_r * skew(&n_l).transpose();
+    let p = Mat3::identity() - axis_hull * axis_hull.transpose();
+    let cov_dir = p * cov_a * p / a.norm_squared();
+    let cov_g = r * cov_dir * r.transpose();
+    m.sigma_deg = inclination_sigma_deg(&axis_global, &cov_g);
+    m.verticality_deg = angles.verticality_deg;
+    m.roll_deg = angles.roll_deg;
+    m.pitch_deg = angles.pitch_deg;
+    m.inclination_deg = angles.inclination_deg;
+    m.azimuth_deg = angles.azimuth_deg;
+    m.axis_global = axis_global.into();
+    m.axis_hull = axis_hull.into();
+    m.status = if plane_intersection_sine(&n_l, &n_r) < min_sine { measurement_status::DEGENERATE_GEOMETRY } else { att.status };
+    m
+}
+
+/// `R_sg` of a rotation matrix as a checked rotation (for tests and tools).
+pub fn as_rotation(m: &Mat3) -> Rotation3<f64> {
+    Rotation3::from_matrix(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(t_ns: i64, roll_deg: f64) -> AttitudeSample {
+        let r = plumb_model::rotation_from_euler_deg(roll_deg, 0.0, 0.0);
+        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+        AttitudeSample { t_ns, global_from_hull_wxyz: [q.w, q.i, q.j, q.k], ..AttitudeSample::default() }
+    }
+
+    #[test]
+    fn interpolates_on_rotations_and_flags_what_it_cannot_bracket() {
+        let mut b = AttitudeBuffer::new(100, 1_000);
+        assert!(b.at(0, 0).is_none(), "waits for a first sample");
+        assert_eq!(b.at(0, 100).map(|i| i.status), Some(measurement_status::ATTITUDE_STALE));
+        b.add(sample(0, 0.0));
+        b.add(sample(100, 2.0));
+        assert!(!b.add(sample(50, 9.0)), "out of order is dropped");
+        let mid = b.at(25, 0).unwrap();
+        assert_eq!(mid.status, measurement_status::OK);
+        let e = plumb_model::EulerDeg::from_global_from_hull(&mid.global_from_hull.unwrap());
+        assert!((e.roll_deg - 0.5).abs() < 1e-9, "{e:?}");
+        assert!(b.at(150, 10).is_none(), "waits for the sample after the exposure");
+        assert_eq!(b.at(150, 100).unwrap().status, measurement_status::ATTITUDE_EXTRAPOLATED);
+        assert_eq!(b.at(5_000, 100).unwrap().status, measurement_status::ATTITUDE_STALE);
+        let mut nan = sample(200, 0.0);
+        nan.global_from_hull_wxyz[0] = f64::NAN;
+        assert!(!b.add(nan));
+    }
+
+    #[test]
+    fn pairs_by_exposure_and_gives_up_on_a_lost_camera() {
+        let mut p = Pairing::new(2, 10, 300);
+        let obs = |cam: u32, t: i64| AxisObservation { camera: cam, exposure_ns: t, ..AxisObservation::default() };
+        p.add(obs(0, 100), 0);
+        p.add(obs(1, 105), 0);
+        p.add(obs(0, 200), 0);
+        let r = p.ready(0);
+        assert_eq!(r.len(), 1);
+        assert!(r[0].complete());
+        p.add(obs(0, 600), 0);
+        let r = p.ready(0);
+        assert_eq!(r.len(), 1, "the pair at 200 is given up when camera 0 is 400 ns ahead");
+        assert!(r[0].obs[1].is_none());
+    }
+}
