@@ -1,1 +1,113 @@
-//! Output publish node: JSONL, summary, human lines
+//! Output publish node: turns measurements from `plumb/measurement` into the run's outputs
+//! (INTERFACES.md §5): `measurements.jsonl` (one line each, in time order, flushed as written),
+//! a human line per second on stdout, and `summary.json` with counts, latency percentiles per
+//! stage and, when the simulator knows the truth, the error statistics.
+
+pub mod summary;
+
+use anyhow::{anyhow, Context, Result};
+use iceoryx2::prelude::*;
+use plumb_runtime::clock::mono_ns;
+use plumb_runtime::{ports, NodeKind, NodeSpec, PipelineConfig};
+use plumb_shm_types::{measurement_status, names, PileMeasurement, Stage, NO_CAMERA};
+use serde::Deserialize;
+use std::io::Write;
+use std::path::Path;
+use summary::Summary;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {
+    #[serde(default = "default_print")]
+    print_every_s: f64,
+}
+
+fn default_print() -> f64 {
+    1.0
+}
+
+/// The truth of the run when every camera renders the simulator's scene.
+pub fn simulated_truth(cfg: &PipelineConfig) -> Option<plumb_model::PileAngles> {
+    let all_sim = cfg
+        .nodes
+        .iter()
+        .filter(|n| n.kind == NodeKind::Camera)
+        .all(|n| n.params.get("source").and_then(|v| v.as_str()) == Some("sim"));
+    cfg.scene.as_ref().filter(|_| all_sim).map(|s| s.truth())
+}
+
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path) -> Result<()> {
+    let params: Params = spec.params().map_err(|e| anyhow!(e))?;
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let jsonl_path = out_dir.join("measurements.jsonl");
+    let file = std::fs::File::create(&jsonl_path).with_context(|| format!("creating {}", jsonl_path.display()))?;
+    let mut jsonl = std::io::BufWriter::new(file);
+    let camera_names: Vec<String> = cfg.rig.cameras.iter().map(|(n, _)| n.clone()).collect();
+    let mut summary = Summary::new(camera_names.clone(), simulated_truth(cfg));
+
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let inlet = ports::message_inlet::<ipc::Service, PileMeasurement>(&node, names::MEASUREMENT, &cfg.qos)?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let guard = waitset.attach_notification(&inlet.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?;
+    let print_every_ns = (params.print_every_s.max(0.05) * 1e9) as i64;
+    let mut last_print = mono_ns();
+    let mut since_print = 0u32;
+    let mut error: Option<anyhow::Error> = None;
+    tracing::info!(node = %spec.name, "writing {}", jsonl_path.display());
+
+    let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
+        if !id.has_event_from(&guard) {
+            return CallbackProgression::Continue;
+        }
+        let mut latest = None;
+        let r = inlet.for_each(|mut m| {
+            let start = mono_ns();
+            // The publish stage is stamped before the line is formatted, so the line carries it.
+            m.trace.push(Stage::Publish, NO_CAMERA, start, start);
+            let line = summary::measurement_json(&m, &camera_names);
+            if let Err(e) = writeln!(jsonl, "{line}").and_then(|_| jsonl.flush()) {
+                error = Some(anyhow!("writing {}: {e}", jsonl_path.display()));
+            }
+            if let Some(last) = m.trace.stamps.get_mut((m.trace.len as usize).saturating_sub(1)) {
+                last.end_mono_ns = mono_ns();
+            }
+            summary.add(&m);
+            since_print += 1;
+            latest = Some(m);
+        });
+        if let Err(e) = r {
+            error = Some(e);
+        }
+        if error.is_some() {
+            return CallbackProgression::Stop;
+        }
+        let now = mono_ns();
+        if let Some(m) = latest.filter(|_| now - last_print >= print_every_ns) {
+            let rate = f64::from(since_print) * 1e9 / (now - last_print) as f64;
+            let camera = camera_names.get(m.status_camera as usize).map(String::as_str);
+            println!(
+                "verticality {:>8.4}°  inclination {:>7.4}°  azimuth {:>6.1}°  σ {:.4}°  {:>4.1} Hz  {}",
+                m.verticality_deg,
+                m.inclination_deg,
+                m.azimuth_deg,
+                m.sigma_deg,
+                rate,
+                measurement_status::name(m.status, camera)
+            );
+            last_print = now;
+            since_print = 0;
+        }
+        CallbackProgression::Continue
+    };
+    let result = waitset.wait_and_process(on_event).map_err(|e| anyhow!("waitset: {e:?}"));
+    // Whatever ended the run, the summary is written.
+    let path = out_dir.join("summary.json");
+    let report = summary.to_json();
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("writing {}", path.display()))?;
+    println!("{}", summary.human());
+    tracing::info!(node = %spec.name, "wrote {} and {}", jsonl_path.display(), path.display());
+    if let Some(e) = error {
+        return Err(e);
+    }
+    result.map(|_| ())
+}

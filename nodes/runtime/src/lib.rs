@@ -20,6 +20,7 @@ pub fn init_logging(node_name: &str) {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
+        .with_ansi(false)
         .try_init();
     tracing::debug!(node = node_name, "logging ready");
     // iceoryx2 logs through its own logger; keep it to warnings so node output stays readable.

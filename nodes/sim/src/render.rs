@@ -131,14 +131,22 @@ pub fn render_gray(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, ou
         };
         visible = true;
         let (ul, ur) = (a.min(b), a.max(b));
-        // Pixel i covers [i − 0.5, i + 0.5]; cover it by the part inside [ul, ur].
+        // Pixel i covers [i − 0.5, i + 0.5]; cover it by the part inside [ul, ur]. Only the
+        // pixels the edges pass through are mixed; the inside is filled.
         let first = (ul + 0.5).floor().max(0.0) as usize;
-        let end = ((ur + 0.5).floor() as usize).min(w - 1);
-        for (i, px) in row.iter_mut().enumerate().take(end + 1).skip(first) {
+        let end = ((ur + 0.5).floor().max(0.0) as usize).min(w - 1);
+        if first > end {
+            continue;
+        }
+        let pile = shades.pile.round().clamp(0.0, 255.0) as u8;
+        if end > first + 1 {
+            row[first + 1..end].fill(pile);
+        }
+        for i in [first, end] {
             let x = i as f64;
             let cover = ((x + 0.5).min(ur) - (x - 0.5).max(ul)).clamp(0.0, 1.0) as f32;
             let bg = if i < split_col { left_bg } else { right_bg };
-            *px = (bg + (shades.pile - bg) * cover).round().clamp(0.0, 255.0) as u8;
+            row[i] = (bg + (shades.pile - bg) * cover).round().clamp(0.0, 255.0) as u8;
         }
     }
     visible

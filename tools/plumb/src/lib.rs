@@ -1,1 +1,74 @@
-//! plumb CLI
+//! The `plumb` command line: `plumb run` (the launcher), `plumb node` (one node process, started
+//! by the launcher), and the tools. Every failure prints one line naming the input at fault and
+//! exits non-zero.
+
+pub mod launcher;
+pub mod node;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// The default pipeline, embedded so that `plumb run` works from any directory.
+pub const DEFAULT_PIPELINE: &str = include_str!("../../../pipeline.toml");
+
+#[derive(Debug, Parser)]
+#[command(name = "plumb", version, about = "Monopile verticality from two cameras and an attitude sensor")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Start every node of a pipeline as its own process and run until N seconds, Ctrl-C or
+    /// the end of the sources.
+    Run {
+        /// The pipeline file (default: ./pipeline.toml, else the built-in default).
+        pipeline: Option<PathBuf>,
+        /// Stop after this many seconds (default: run until Ctrl-C).
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// Where the outputs go (default: [pipeline] out, "out").
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run one node of a pipeline in this process (the launcher starts these).
+    #[command(hide = true)]
+    Node {
+        /// camera | attitude | axis | fusion | publish
+        kind: String,
+        #[arg(long)]
+        pipeline: PathBuf,
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    let result = match cli.command {
+        Command::Run { pipeline, seconds, out } => launcher::run(pipeline, seconds, out),
+        Command::Node { kind, pipeline, name, out } => node::run(&kind, &pipeline, &name, &out),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("plumb: {}", error_chain(&e));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// An error and its causes on one line.
+pub fn error_chain(e: &anyhow::Error) -> String {
+    e.chain().map(ToString::to_string).collect::<Vec<_>>().join(": ")
+}

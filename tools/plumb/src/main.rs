@@ -1,1 +1,5 @@
-fn main() {}
+//! `plumb`: the launcher, node runner and tools (see `plumb --help`).
+
+fn main() -> std::process::ExitCode {
+    plumb_cli::main()
+}

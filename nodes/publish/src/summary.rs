@@ -1,0 +1,266 @@
+//! The JSON form of a measurement and the run's summary: counts, drops, latency percentiles per
+//! stage (from the traces the stages stamped), and errors against the truth.
+
+use plumb_model::angles::{wrap_diff_deg, wrap_diff_half_turn_deg};
+use plumb_model::PileAngles;
+use plumb_shm_types::{measurement_status, PileMeasurement, Stage, NO_CAMERA};
+use serde_json::{json, Map, Value};
+use std::collections::BTreeMap;
+
+/// A finite number, or JSON null (NaN is not JSON).
+fn num(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        Value::Null
+    }
+}
+
+/// Per-stage latencies of a measurement in µs: each stage's own work (end − start), keyed
+/// `stage` or `stage:camera`, and `total` from the earliest camera start to the publish stamp.
+pub fn latencies_us(m: &PileMeasurement, cameras: &[String]) -> BTreeMap<String, f64> {
+    let mut out = BTreeMap::new();
+    let mut first_camera = i64::MAX;
+    let mut publish_end = None;
+    for s in m.trace.iter() {
+        let Some(stage) = Stage::from_u8(s.stage) else { continue };
+        let key = if s.camera == NO_CAMERA {
+            stage.name().to_string()
+        } else {
+            format!("{}:{}", stage.name(), cameras.get(s.camera as usize).map_or("?", String::as_str))
+        };
+        out.insert(key, (s.end_mono_ns - s.start_mono_ns) as f64 / 1e3);
+        if stage == Stage::Camera {
+            first_camera = first_camera.min(s.start_mono_ns);
+        }
+        if stage == Stage::Publish {
+            publish_end = Some(s.end_mono_ns);
+        }
+    }
+    if let Some(end) = publish_end.filter(|_| first_camera != i64::MAX) {
+        out.insert("total".into(), (end - first_camera) as f64 / 1e3);
+    }
+    out
+}
+
+/// One line of `measurements.jsonl` (INTERFACES.md §5).
+pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
+    let mut cams = Map::new();
+    for (i, name) in cameras.iter().enumerate() {
+        if let Some(q) = m.cameras.get(i) {
+            cams.insert(name.clone(), json!({ "residual_px": num(q.residual_rms_px), "inliers": q.inliers }));
+        }
+    }
+    let lat: Map<String, Value> = latencies_us(m, cameras).into_iter().map(|(k, v)| (k, json!(v.round()))).collect();
+    let camera = cameras.get(m.status_camera as usize).map(String::as_str);
+    json!({
+        "t_ns": m.t_ns,
+        "seq": m.seq,
+        "verticality_deg": num(m.verticality_deg),
+        "roll_deg": num(m.roll_deg),
+        "pitch_deg": num(m.pitch_deg),
+        "inclination_deg": num(m.inclination_deg),
+        "azimuth_deg": num(m.azimuth_deg),
+        "axis_global": m.axis_global.iter().map(|v| num(*v)).collect::<Vec<_>>(),
+        "axis_hull": m.axis_hull.iter().map(|v| num(*v)).collect::<Vec<_>>(),
+        "sigma_deg": num(m.sigma_deg),
+        "status": measurement_status::name(m.status, camera),
+        "cameras": cams,
+        "latency_us": lat,
+    })
+}
+
+/// Max |e| and RMS of a series of errors.
+#[derive(Debug, Default, Clone)]
+struct ErrorStats {
+    n: usize,
+    max_abs: f64,
+    sum_sq: f64,
+}
+
+impl ErrorStats {
+    fn add(&mut self, e: f64) {
+        if e.is_finite() {
+            self.n += 1;
+            self.max_abs = self.max_abs.max(e.abs());
+            self.sum_sq += e * e;
+        }
+    }
+    fn json(&self) -> Value {
+        if self.n == 0 {
+            return json!({ "n": 0 });
+        }
+        json!({ "n": self.n, "max_abs": self.max_abs, "rms": (self.sum_sq / self.n as f64).sqrt() })
+    }
+}
+
+/// The quantile q of sorted values (nearest rank).
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+    sorted[rank - 1]
+}
+
+/// Accumulates a run's measurements into its summary.
+#[derive(Debug)]
+pub struct Summary {
+    cameras: Vec<String>,
+    truth: Option<PileAngles>,
+    total: u64,
+    by_status: BTreeMap<String, u64>,
+    latencies: BTreeMap<String, Vec<f64>>,
+    /// Per camera: frames seen in measurements, first and last frame sequence numbers.
+    frames: Vec<(u64, u64, u64)>,
+    errors: BTreeMap<&'static str, ErrorStats>,
+    first_t_ns: Option<i64>,
+    last_t_ns: Option<i64>,
+}
+
+impl Summary {
+    pub fn new(cameras: Vec<String>, truth: Option<PileAngles>) -> Self {
+        let frames = vec![(0, u64::MAX, 0); cameras.len()];
+        Self {
+            cameras,
+            truth,
+            total: 0,
+            by_status: BTreeMap::new(),
+            latencies: BTreeMap::new(),
+            frames,
+            errors: BTreeMap::new(),
+            first_t_ns: None,
+            last_t_ns: None,
+        }
+    }
+
+    pub fn add(&mut self, m: &PileMeasurement) {
+        self.total += 1;
+        let camera = self.cameras.get(m.status_camera as usize).map(String::as_str);
+        *self.by_status.entry(measurement_status::name(m.status, camera)).or_default() += 1;
+        for (k, v) in latencies_us(m, &self.cameras) {
+            self.latencies.entry(k).or_default().push(v);
+        }
+        for (f, q) in self.frames.iter_mut().zip(m.cameras.iter()) {
+            if q.frame_seq != u64::MAX {
+                f.0 += 1;
+                f.1 = f.1.min(q.frame_seq);
+                f.2 = f.2.max(q.frame_seq);
+            }
+        }
+        self.first_t_ns.get_or_insert(m.t_ns);
+        self.last_t_ns = Some(m.t_ns);
+        if let (Some(t), measurement_status::OK) = (&self.truth, m.status) {
+            let e = &mut self.errors;
+            e.entry("verticality_deg").or_default().add(m.verticality_deg - t.verticality_deg);
+            e.entry("inclination_deg").or_default().add(m.inclination_deg - t.inclination_deg);
+            e.entry("roll_deg").or_default().add(wrap_diff_half_turn_deg(m.roll_deg, t.roll_deg));
+            e.entry("pitch_deg").or_default().add(wrap_diff_half_turn_deg(m.pitch_deg, t.pitch_deg));
+            // The lean direction is only defined for a pile that leans.
+            if t.inclination_deg > 0.05 {
+                e.entry("azimuth_deg").or_default().add(wrap_diff_deg(m.azimuth_deg, t.azimuth_deg));
+            }
+        }
+    }
+
+    pub fn ok_count(&self) -> u64 {
+        self.by_status.get("ok").copied().unwrap_or(0)
+    }
+
+    /// Latency statistics of one stage: count, p50, p90, p99, max (µs).
+    fn latency_json(v: &[f64]) -> Value {
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        json!({
+            "count": s.len(),
+            "p50_us": quantile(&s, 0.50),
+            "p90_us": quantile(&s, 0.90),
+            "p99_us": quantile(&s, 0.99),
+            "max_us": s.last().copied().unwrap_or(f64::NAN),
+        })
+    }
+
+    pub fn to_json(&self) -> Value {
+        let mut frames = Map::new();
+        for (name, (seen, first, last)) in self.cameras.iter().zip(&self.frames) {
+            let span = if *seen > 0 { last - first + 1 } else { 0 };
+            frames.insert(name.clone(), json!({ "in_measurements": seen, "dropped": span.saturating_sub(*seen) }));
+        }
+        let latency: Map<String, Value> = self.latencies.iter().map(|(k, v)| (k.clone(), Self::latency_json(v))).collect();
+        let mut out = json!({
+            "measurements": self.total,
+            "by_status": self.by_status,
+            "frames": frames,
+            "latency_us": latency,
+            "duration_s": match (self.first_t_ns, self.last_t_ns) { (Some(a), Some(b)) => json!((b - a) as f64 / 1e9), _ => Value::Null },
+        });
+        if let Some(t) = &self.truth {
+            out["truth"] = json!(t);
+            out["error"] = self.errors.iter().map(|(k, v)| ((*k).to_string(), v.json())).collect::<Map<_, _>>().into();
+        }
+        out
+    }
+
+    /// The final summary for a person.
+    pub fn human(&self) -> String {
+        let mut s = format!("summary: {} measurements, {} ok", self.total, self.ok_count());
+        for (k, v) in &self.by_status {
+            if k != "ok" {
+                s.push_str(&format!(", {v} {k}"));
+            }
+        }
+        if let Some(total) = self.latencies.get("total") {
+            let mut v = total.clone();
+            v.sort_by(f64::total_cmp);
+            s.push_str(&format!("\nlatency exposure→publish: p50 {:.1} ms, p99 {:.1} ms", quantile(&v, 0.5) / 1e3, quantile(&v, 0.99) / 1e3));
+        }
+        if let Some(t) = &self.truth {
+            s.push_str(&format!("\ntruth: verticality {:.4}°, inclination {:.4}°, azimuth {:.2}°", t.verticality_deg, t.inclination_deg, t.azimuth_deg));
+            for k in ["verticality_deg", "roll_deg", "pitch_deg"] {
+                if let Some(e) = self.errors.get(k).filter(|e| e.n > 0) {
+                    s.push_str(&format!("\nerror {k}: max {:.6}°, rms {:.6}°", e.max_abs, (e.sum_sq / e.n as f64).sqrt()));
+                }
+            }
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use plumb_shm_types::Trace;
+
+    #[test]
+    fn quantiles_by_nearest_rank() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(quantile(&v, 0.5), 50.0);
+        assert_eq!(quantile(&v, 0.99), 99.0);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
+
+    #[test]
+    fn latency_from_the_trace_and_errors_from_the_truth() {
+        let cams = vec!["left".to_string(), "right".to_string()];
+        let mut trace = Trace::default();
+        trace.push(Stage::Camera, 0, 1_000, 3_000);
+        trace.push(Stage::Axis, 0, 4_000, 9_000);
+        trace.push(Stage::Camera, 1, 2_000, 3_000);
+        trace.push(Stage::Publish, NO_CAMERA, 20_000, 21_000);
+        let m = PileMeasurement { verticality_deg: 89.6, roll_deg: -89.9, pitch_deg: 89.7, trace, ..PileMeasurement::default() };
+        let lat = latencies_us(&m, &cams);
+        assert_eq!(lat["camera:left"], 2.0);
+        assert_eq!(lat["axis:left"], 5.0);
+        assert_eq!(lat["total"], 20.0);
+        let truth = PileAngles { verticality_deg: 89.5, roll_deg: 89.9, pitch_deg: 89.7, inclination_deg: 0.5, azimuth_deg: 30.0 };
+        let mut s = Summary::new(cams.clone(), Some(truth));
+        s.add(&m);
+        let j = s.to_json();
+        assert!((j["error"]["verticality_deg"]["max_abs"].as_f64().unwrap() - 0.1).abs() < 1e-9);
+        // Roll wraps at ±90°: −89.9 is 0.2° from 89.9.
+        assert!((j["error"]["roll_deg"]["max_abs"].as_f64().unwrap() - 0.2).abs() < 1e-9);
+        let line = measurement_json(&m, &cams);
+        assert_eq!(line["status"], "ok");
+        assert!(line["sigma_deg"].is_number());
+    }
+}

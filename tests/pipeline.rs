@@ -1,0 +1,90 @@
+//! End to end: `plumb run` on the default pipeline starts the seven node processes, moves
+//! frames through iceoryx2 shared memory, and publishes verticality within 0.1° of the truth.
+
+mod util;
+
+use std::process::Stdio;
+use std::time::Duration;
+use util::*;
+
+const FIELDS: [&str; 14] = [
+    "t_ns",
+    "seq",
+    "verticality_deg",
+    "roll_deg",
+    "pitch_deg",
+    "inclination_deg",
+    "azimuth_deg",
+    "axis_global",
+    "axis_hull",
+    "sigma_deg",
+    "status",
+    "cameras",
+    "latency_us",
+    "t_ns",
+];
+
+#[test]
+fn default_pipeline_runs_seven_processes_and_measures_the_tilt() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("e2e");
+    let mut child = sb
+        .command()
+        .arg("run")
+        .arg(repo().join("pipeline.toml"))
+        .args(["--seconds", "10", "--out"])
+        .arg(sb.out())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut most_nodes = 0;
+    let mut kinds = std::collections::BTreeSet::new();
+    let status = wait_with(&mut child, Duration::from_secs(120), |c| {
+        let nodes: Vec<_> = children_of(c.id()).into_iter().filter(|(_, cmd)| cmd.contains(" node ")).collect();
+        most_nodes = most_nodes.max(nodes.len());
+        for (_, cmd) in nodes {
+            if let Some(name) = cmd.split(" --name ").nth(1).and_then(|s| s.split_whitespace().next()) {
+                kinds.insert(name.to_string());
+            }
+        }
+    });
+    let stdout = std::io::read_to_string(child.stdout.take().unwrap()).unwrap();
+    assert!(status.success(), "plumb run failed: {status}\n{stdout}");
+    assert!(most_nodes >= 7, "saw at most {most_nodes} node processes: {kinds:?}");
+    for n in ["camera-left", "camera-right", "attitude", "axis-left", "axis-right", "fusion", "publish"] {
+        assert!(kinds.contains(n), "no {n} process among {kinds:?}");
+    }
+
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    assert!(lines.len() >= 50, "only {} measurements", lines.len());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let truth = summary["truth"]["verticality_deg"].as_f64().expect("the simulator's truth in summary.json");
+    assert!((truth - 89.5).abs() < 1e-9, "truth {truth}");
+    let mut ok = 0;
+    let mut last_t = i64::MIN;
+    for l in &lines {
+        for f in FIELDS {
+            assert!(l.get(f).is_some(), "field {f} missing in {l}");
+        }
+        let t = l["t_ns"].as_i64().unwrap();
+        assert!(t > last_t, "measurements out of time order");
+        last_t = t;
+        for cam in ["left", "right"] {
+            assert!(l["cameras"][cam]["inliers"].is_u64(), "{l}");
+        }
+        assert!(l["latency_us"]["total"].as_f64().unwrap() > 0.0);
+        if l["status"] == "ok" {
+            ok += 1;
+            let v = l["verticality_deg"].as_f64().unwrap();
+            assert!((v - truth).abs() < 0.1, "verticality {v} vs truth {truth}");
+            assert!((l["inclination_deg"].as_f64().unwrap() - 0.5).abs() < 0.1);
+        }
+    }
+    assert!(ok >= 50, "only {ok} ok measurements");
+    let max_err = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
+    assert!(max_err < 0.1, "max verticality error {max_err}");
+    assert!(stdout.contains("verticality"), "no human lines on stdout:\n{stdout}");
+    assert!(stdout.contains("summary:"), "no final summary:\n{stdout}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}

@@ -1,0 +1,105 @@
+//! Helpers for tests that spawn the real `plumb` binary: each run gets its own iceoryx2 prefix
+//! and temp dir, a watchdog, and is checked for shared memory left behind.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// Pipelines use both cores; run them one at a time.
+pub static SERIAL: Mutex<()> = Mutex::new(());
+
+pub fn plumb() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_plumb"))
+}
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// One isolated run: a unique iceoryx2 prefix and a temp dir.
+pub struct Sandbox {
+    pub prefix: String,
+    pub dir: tempfile::TempDir,
+}
+
+impl Sandbox {
+    pub fn new(tag: &str) -> Self {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        Self { prefix: format!("plumbtest_{tag}_{}_{}_", std::process::id(), nanos % 1_000_000_000), dir: tempfile::tempdir().unwrap() }
+    }
+
+    pub fn out(&self) -> PathBuf {
+        self.dir.path().join("out")
+    }
+
+    pub fn command(&self) -> Command {
+        let mut c = Command::new(plumb());
+        c.env("PLUMB_IOX_PREFIX", &self.prefix).current_dir(self.dir.path()).stdin(Stdio::null());
+        c
+    }
+
+    /// Files of this run's prefix left in /dev/shm or under iceoryx2's root.
+    pub fn leftovers(&self) -> Vec<String> {
+        let mut found = Vec::new();
+        for dir in ["/dev/shm", "/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+            if let Ok(entries) = std::fs::read_dir(dir) {
+                for e in entries.flatten() {
+                    let name = e.file_name().to_string_lossy().to_string();
+                    if name.contains(&self.prefix) {
+                        found.push(format!("{dir}/{name}"));
+                    }
+                }
+            }
+        }
+        found
+    }
+}
+
+/// The pids of the children of `pid` (from /proc).
+pub fn children_of(pid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir("/proc") else { return out };
+    for e in entries.flatten() {
+        let Ok(child) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{child}/stat")) else { continue };
+        // The ppid is the 2nd field after the ")" that closes the command name.
+        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else { continue };
+        let ppid = rest.split_whitespace().nth(1).and_then(|p| p.parse::<u32>().ok());
+        if ppid == Some(pid) {
+            let cmd = std::fs::read(format!("/proc/{child}/cmdline")).unwrap_or_default();
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            out.push((child, cmd));
+        }
+    }
+    out
+}
+
+/// Waits for a child with a watchdog (a hung run fails the test instead of hanging CI), calling
+/// `each` while it runs.
+pub fn wait_with(child: &mut Child, watchdog: Duration, mut each: impl FnMut(&Child)) -> ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        if start.elapsed() > watchdog {
+            let _ = child.kill();
+            panic!("watchdog: the run did not end within {watchdog:?}");
+        }
+        each(child);
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+pub fn read_jsonl(path: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad line {l}: {e}"))).collect()
+}
+
+pub fn send_signal(pid: u32, signal: i32) {
+    let status = Command::new("kill").arg(format!("-{signal}")).arg(pid.to_string()).status().unwrap();
+    assert!(status.success());
+}

@@ -1,0 +1,344 @@
+//! `plumb run`: starts every node of a pipeline as its own process, watches them, and stops them
+//! all cleanly at the end of the run, on Ctrl-C or SIGTERM, or when one fails.
+//!
+//! Order matters twice. At start, readers come up before sources, so no early frame is lost.
+//! At stop, sources stop first and the rest drain before they are stopped in graph order,
+//! so the last measurements are written. Children are in their own process group (Ctrl-C
+//! reaches only the launcher, which stops them in order) and die with it if it is killed.
+
+use anyhow::{anyhow, bail, Context, Result};
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use plumb_runtime::config::PREFIX_ENV;
+use plumb_runtime::{NodeKind, NodeSpec, PipelineConfig};
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// How long a node may take to come up, and to stop once asked.
+const START_TIMEOUT: Duration = Duration::from_secs(30);
+const STOP_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long the graph drains after the sources stopped.
+const DRAIN: Duration = Duration::from_millis(600);
+
+/// A running node process.
+struct Running {
+    name: String,
+    kind: NodeKind,
+    child: Child,
+    /// The last lines it wrote to stderr, for the failure report.
+    tail: Arc<Mutex<VecDeque<String>>>,
+    forwarder: Option<std::thread::JoinHandle<()>>,
+    status: Option<ExitStatus>,
+}
+
+impl Running {
+    fn last_line(&self) -> String {
+        self.tail.lock().ok().and_then(|t| t.back().cloned()).unwrap_or_default()
+    }
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+}
+
+fn describe(status: &ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "ended".into(),
+    }
+}
+
+/// Resolves the pipeline file: the one given, else ./pipeline.toml, else the built-in default
+/// (written into the output folder so the nodes can read it).
+fn resolve_pipeline(given: Option<PathBuf>, out: Option<&Path>) -> Result<PathBuf> {
+    if let Some(p) = given {
+        return Ok(p);
+    }
+    let local = PathBuf::from("pipeline.toml");
+    if local.is_file() {
+        return Ok(local);
+    }
+    let dir = out.map_or_else(|| PathBuf::from("out"), Path::to_path_buf);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let path = dir.join("pipeline.toml");
+    std::fs::write(&path, crate::DEFAULT_PIPELINE).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+/// Names of the live iceoryx2 nodes under the run's prefix (dead ones are cleaned up).
+fn live_nodes(config: &iceoryx2::config::Config) -> Result<Vec<(String, u32)>> {
+    let mut out = Vec::new();
+    Node::<ipc::Service>::list(config, |state| {
+        match state {
+            NodeState::Alive(view) => {
+                if let Some(d) = view.details() {
+                    out.push((d.name().as_str().to_string(), d.process_id().value() as u32));
+                }
+            }
+            NodeState::Dead(view) => {
+                let _ = view.try_remove_stale_resources();
+            }
+            _ => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| anyhow!("listing iceoryx2 nodes: {e:?}"))?;
+    Ok(out)
+}
+
+/// Removes the 16-byte node counter that iceoryx2 keeps per prefix, the last file of a run.
+fn remove_domain_segment(iox: &iceoryx2::config::Config) {
+    // SAFETY: iceoryx2 requires that no process uses the prefix; the caller has just listed
+    // its nodes and found none, and this launcher's own node is dropped.
+    #[allow(unsafe_code)]
+    let removed = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(iox) };
+    if let Err(e) = removed {
+        eprintln!("plumb: could not remove the iceoryx2 domain segment: {e:?}");
+    }
+}
+
+fn spawn(spec: &NodeSpec, cfg_path: &Path, out: &Path, prefix: &str) -> Result<Running> {
+    let mut cmd = match (spec.kind, &spec.exec) {
+        (NodeKind::Exec, Some(exec)) => {
+            let mut c = Command::new(exec);
+            c.env("PLUMB_PIPELINE", cfg_path).env("PLUMB_NODE", &spec.name).env("PLUMB_OUT", out);
+            c
+        }
+        _ => {
+            let exe = std::env::current_exe().context("finding the plumb executable")?;
+            let mut c = Command::new(exe);
+            c.arg("node").arg(spec.kind.as_str()).arg("--pipeline").arg(cfg_path).arg("--name").arg(&spec.name).arg("--out").arg(out);
+            c
+        }
+    };
+    cmd.env(PREFIX_ENV, prefix).stdin(Stdio::null()).stdout(Stdio::inherit()).stderr(Stdio::piped()).process_group(0);
+    let mut child = cmd.spawn().with_context(|| format!("starting node {}", spec.name))?;
+    let tail = Arc::new(Mutex::new(VecDeque::new()));
+    let forwarder = child.stderr.take().map(|stderr| {
+        let (tail, name) = (tail.clone(), spec.name.clone());
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                eprintln!("[{name}] {line}");
+                if let Ok(mut t) = tail.lock() {
+                    if t.len() == 8 {
+                        t.pop_front();
+                    }
+                    t.push_back(line);
+                }
+            }
+        })
+    });
+    Ok(Running { name: spec.name.clone(), kind: spec.kind, child, tail, forwarder, status: None })
+}
+
+/// Polls the children; returns the first that ended.
+fn reap(children: &mut [Running]) -> Option<usize> {
+    let mut ended = None;
+    for (i, c) in children.iter_mut().enumerate() {
+        if c.status.is_none() {
+            if let Ok(Some(s)) = c.child.try_wait() {
+                c.status = Some(s);
+                ended.get_or_insert(i);
+            }
+        }
+    }
+    ended
+}
+
+fn terminate(c: &Running) {
+    if c.status.is_none() {
+        if let Some(pid) = rustix::process::Pid::from_raw(c.pid() as i32) {
+            let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
+        }
+    }
+}
+
+/// Asks the children of the given kinds to stop and waits for them (killing after a timeout).
+fn stop(children: &mut [Running], which: impl Fn(NodeKind) -> bool) {
+    for c in children.iter().filter(|c| which(c.kind)) {
+        terminate(c);
+    }
+    let deadline = Instant::now() + STOP_TIMEOUT;
+    loop {
+        reap(children);
+        let waiting: Vec<&mut Running> = children.iter_mut().filter(|c| which(c.kind) && c.status.is_none()).collect();
+        if waiting.is_empty() {
+            return;
+        }
+        if Instant::now() > deadline {
+            for c in waiting {
+                eprintln!("plumb: node {} did not stop within {:?}; killing it", c.name, STOP_TIMEOUT);
+                let _ = c.child.kill();
+                c.status = c.child.wait().ok();
+            }
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>) -> Result<ExitCode> {
+    if let Some(s) = seconds {
+        if !(s.is_finite() && s > 0.0) {
+            bail!("--seconds must be a positive number, got {s}");
+        }
+    }
+    let cfg_path = resolve_pipeline(pipeline, out.as_deref())?;
+    let cfg = PipelineConfig::from_file(&cfg_path)?;
+    let cfg_path = std::fs::canonicalize(&cfg_path).with_context(|| format!("{}", cfg_path.display()))?;
+    let out = out.unwrap_or_else(|| cfg.out.clone());
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let out = std::fs::canonicalize(&out)?;
+
+    let iox = cfg.iceoryx_config().map_err(|e| anyhow!(e))?;
+    let others = live_nodes(&iox)?;
+    if let Some((name, pid)) = others.first() {
+        bail!(
+            "another run is using iceoryx2 prefix {:?} (node {name}, pid {pid}); stop it or set {PREFIX_ENV}",
+            cfg.iceoryx_prefix
+        );
+    }
+    let launcher_name: NodeName = "plumb-launcher".try_into().map_err(|e| anyhow!("{e:?}"))?;
+    let node = NodeBuilder::new()
+        .name(&launcher_name)
+        .config(&iox)
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow!("creating the launcher's iceoryx2 node: {e:?}"))?;
+
+    println!(
+        "plumb: running {} ({} nodes, prefix {}) → {}{}",
+        cfg_path.display(),
+        cfg.nodes.len(),
+        cfg.iceoryx_prefix,
+        out.display(),
+        seconds.map_or(String::new(), |s| format!(" for {s} s"))
+    );
+    let mut children: Vec<Running> = Vec::new();
+    let failure = start_and_watch(&cfg, &cfg_path, &out, seconds, &node, &mut children);
+
+    // Stop: sources first, let the graph drain, then the rest in graph order.
+    stop(&mut children, NodeKind::is_source);
+    if failure.is_none() {
+        std::thread::sleep(DRAIN);
+    }
+    for kind in [NodeKind::Axis, NodeKind::Exec, NodeKind::Fusion, NodeKind::Publish] {
+        stop(&mut children, |k| k == kind);
+    }
+    for c in &mut children {
+        if let Some(f) = c.forwarder.take() {
+            let _ = f.join();
+        }
+    }
+    drop(node);
+    // Leave no shared memory behind, even of a node that was killed.
+    let stale = live_nodes(&iox)?;
+    if stale.is_empty() {
+        remove_domain_segment(&iox);
+    } else {
+        eprintln!("plumb: iceoryx2 nodes still listed after the run: {stale:?}");
+    }
+
+    let mut failed: Vec<String> = Vec::new();
+    if let Some(f) = failure {
+        failed.push(f);
+    }
+    for c in &children {
+        match c.status {
+            Some(s) if s.success() => {}
+            // SIGTERM/SIGKILL from us is a clean stop only when the node handled it.
+            Some(s) => {
+                let line = format!("node {} (pid {}) failed: {}: {}", c.name, c.pid(), describe(&s), c.last_line());
+                if !failed.iter().any(|f| f.starts_with(&format!("node {} ", c.name))) {
+                    failed.push(line);
+                }
+            }
+            None => failed.push(format!("node {} did not stop", c.name)),
+        }
+    }
+    if failed.is_empty() {
+        println!("plumb: all {} nodes stopped cleanly; outputs in {}", children.len(), out.display());
+        Ok(ExitCode::SUCCESS)
+    } else {
+        for f in &failed {
+            eprintln!("plumb: {f}");
+        }
+        Ok(ExitCode::FAILURE)
+    }
+}
+
+/// Starts the nodes and watches them until the end of the run. Returns why the run ended
+/// early, if a node failed.
+fn start_and_watch(
+    cfg: &PipelineConfig,
+    cfg_path: &Path,
+    out: &Path,
+    seconds: Option<f64>,
+    node: &Node<ipc::Service>,
+    children: &mut Vec<Running>,
+) -> Option<String> {
+    let iox = node.config().clone();
+    let fail_of = |c: &Running| {
+        format!(
+            "node {} (pid {}) failed: {}: {}",
+            c.name,
+            c.pid(),
+            c.status.as_ref().map_or("ended".into(), describe),
+            c.last_line()
+        )
+    };
+    // Readers first; wait until they are up, then the sources.
+    for sources in [false, true] {
+        for spec in cfg.nodes.iter().filter(|n| n.kind.is_source() == sources) {
+            match spawn(spec, cfg_path, out, &cfg.iceoryx_prefix) {
+                Ok(r) => children.push(r),
+                Err(e) => return Some(crate::error_chain(&e)),
+            }
+        }
+        let deadline = Instant::now() + START_TIMEOUT;
+        loop {
+            if let Some(i) = reap(children) {
+                return Some(fail_of(&children[i]));
+            }
+            let up = live_nodes(&iox).unwrap_or_default();
+            let waiting: Vec<&str> = children
+                .iter()
+                .filter(|c| c.kind != NodeKind::Exec && !up.iter().any(|(n, _)| *n == c.name))
+                .map(|c| c.name.as_str())
+                .collect();
+            if waiting.is_empty() {
+                break;
+            }
+            if Instant::now() > deadline {
+                return Some(format!("nodes did not come up within {START_TIMEOUT:?}: {}", waiting.join(", ")));
+            }
+            if node.wait(Duration::from_millis(20)).is_err() {
+                return None;
+            }
+        }
+    }
+    let started = Instant::now();
+    loop {
+        // iceoryx2's wait returns an error on SIGINT/SIGTERM: the user asked us to stop.
+        if node.wait(Duration::from_millis(100)).is_err() {
+            println!("plumb: stopping (signal)");
+            return None;
+        }
+        if let Some(i) = reap(children) {
+            let c = &children[i];
+            // A source that ends by itself with success has run out of data: the run is over.
+            if c.kind.is_source() && c.status.is_some_and(|s| s.success()) {
+                println!("plumb: source {} finished", c.name);
+                return None;
+            }
+            return Some(fail_of(c));
+        }
+        if seconds.is_some_and(|s| started.elapsed().as_secs_f64() >= s) {
+            return None;
+        }
+    }
+}
