@@ -2,6 +2,8 @@
 //! stop by SIGTERM. Each gets a clear message and the right exit code, and leaves no shared
 //! memory behind.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
+
 mod util;
 
 use std::process::Stdio;
@@ -31,7 +33,15 @@ fn a_node_that_fails_at_start_is_named() {
     let path = sb.dir.path().join("p.toml");
     let text = default_pipeline().replacen("row_step = 2", "row_step = 2\nno_such_key = 1", 1);
     std::fs::write(&path, text).unwrap();
-    let mut child = sb.command().arg("run").arg(&path).args(["--seconds", "20", "--out"]).arg(sb.out()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = sb
+        .command()
+        .arg("run")
+        .arg(&path)
+        .args(["--seconds", "20", "--out"])
+        .arg(sb.out())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let status = wait_with(&mut child, Duration::from_secs(60), |_| {});
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(!status.success());
@@ -59,7 +69,9 @@ fn a_node_killed_mid_run_fails_the_run_and_is_cleaned_up() {
             return;
         }
         // Once measurements flow, kill the left extractor.
-        let flowing = std::fs::read_to_string(sb.out().join("measurements.jsonl")).map(|t| t.lines().count() > 5).unwrap_or(false);
+        let flowing = std::fs::read_to_string(sb.out().join("measurements.jsonl"))
+            .map(|t| t.lines().count() > 5)
+            .unwrap_or(false);
         if flowing {
             if let Some((pid, _)) = children_of(c.id()).into_iter().find(|(_, cmd)| cmd.contains("--name axis-left")) {
                 send_signal(pid, 9);

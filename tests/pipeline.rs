@@ -1,6 +1,8 @@
 //! End to end: `plumb run` on the default pipeline starts the seven node processes, moves
 //! frames through iceoryx2 shared memory, and publishes verticality within 0.1° of the truth.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
+
 mod util;
 
 use std::process::Stdio;

@@ -1,7 +1,9 @@
 //! Helpers for tests that spawn the real `plumb` binary: each run gets its own iceoryx2 prefix
 //! and temp dir, a watchdog, and is checked for shared memory left behind.
 
-#![allow(dead_code)]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
+
+#![allow(dead_code)] // each test crate uses part of the helpers
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -27,8 +29,12 @@ pub struct Sandbox {
 
 impl Sandbox {
     pub fn new(tag: &str) -> Self {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-        Self { prefix: format!("plumbtest_{tag}_{}_{}_", std::process::id(), nanos % 1_000_000_000), dir: tempfile::tempdir().unwrap() }
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        Self {
+            prefix: format!("plumbtest_{tag}_{}_{}_", std::process::id(), nanos % 1_000_000_000),
+            dir: tempfile::tempdir().unwrap(),
+        }
     }
 
     pub fn out(&self) -> PathBuf {

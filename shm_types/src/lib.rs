@@ -94,13 +94,7 @@ impl Trace {
     pub fn push(&mut self, stage: Stage, camera: u8, start_mono_ns: i64, end_mono_ns: i64) {
         let i = self.len as usize;
         if let Some(slot) = self.stamps.get_mut(i) {
-            *slot = StageStamp {
-                stage: stage as u8,
-                camera,
-                _pad: [0; 6],
-                start_mono_ns,
-                end_mono_ns,
-            };
+            *slot = StageStamp { stage: stage as u8, camera, _pad: [0; 6], start_mono_ns, end_mono_ns };
             self.len += 1;
         } else {
             self.overflow += 1;
@@ -124,8 +118,7 @@ impl Trace {
 
     /// The first stamp of a stage (and camera, unless [`NO_CAMERA`] is asked for any).
     pub fn find(&self, stage: Stage, camera: u8) -> Option<&StageStamp> {
-        self.iter()
-            .find(|s| s.stage == stage as u8 && (camera == NO_CAMERA || s.camera == camera))
+        self.iter().find(|s| s.stage == stage as u8 && (camera == NO_CAMERA || s.camera == camera))
     }
 }
 

@@ -23,7 +23,8 @@ struct Params {
 /// An attitude sample for a sensor reading (signs and reference applied).
 pub fn sample_for(cfg: &PipelineConfig, seq: u64, t_ns: i64, reading: &EulerDeg, heave_mm: f64) -> AttitudeSample {
     let a = &cfg.rig.attitude;
-    let signed = EulerDeg::new(reading.roll_deg * a.signs[0], reading.pitch_deg * a.signs[1], reading.yaw_deg * a.signs[2]);
+    let signed =
+        EulerDeg::new(reading.roll_deg * a.signs[0], reading.pitch_deg * a.signs[1], reading.yaw_deg * a.signs[2]);
     let r = a.global_from_hull(&signed);
     let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
     let e = EulerDeg::from_global_from_hull(&r);

@@ -58,7 +58,11 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let (index, cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
     let cam = *cam;
     let extract = ExtractParams {
-        edges: EdgeParams { row_step: params.row_step.max(1), min_contrast: params.min_contrast, ..EdgeParams::default() },
+        edges: EdgeParams {
+            row_step: params.row_step.max(1),
+            min_contrast: params.min_contrast,
+            ..EdgeParams::default()
+        },
         min_points: params.min_points,
         ..ExtractParams::default()
     };
@@ -109,7 +113,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
                 obs.status = axis_status::BAD_FRAME;
             }
             Ok(()) => {
-                let view = GrayView::new(frame.payload(), header.width as usize, header.height as usize, header.stride as usize);
+                let view = GrayView::new(
+                    frame.payload(),
+                    header.width as usize,
+                    header.height as usize,
+                    header.stride as usize,
+                );
                 match view.map(|v| extract_axis(&v, &cam, &extract, &mut scratch)) {
                     Some(Ok(fit)) => {
                         obs.status = axis_status::OK;

@@ -34,8 +34,13 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     // The simulator renders with the scene's true camera; the rig may hold a calibration of it.
     let true_cam = scene.camera(camera).with_context(|| format!("the scene has no camera {camera}"))?.model;
     let (w, h) = (true_cam.intrinsics.width as usize, true_cam.intrinsics.height as usize);
-    if (rig_cam.intrinsics.width, rig_cam.intrinsics.height) != (true_cam.intrinsics.width, true_cam.intrinsics.height) {
-        bail!("camera {camera}: the rig says {}×{} but the scene renders {w}×{h}", rig_cam.intrinsics.width, rig_cam.intrinsics.height);
+    if (rig_cam.intrinsics.width, rig_cam.intrinsics.height) != (true_cam.intrinsics.width, true_cam.intrinsics.height)
+    {
+        bail!(
+            "camera {camera}: the rig says {}×{} but the scene renders {w}×{h}",
+            rig_cam.intrinsics.width,
+            rig_cam.intrinsics.height
+        );
     }
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, w * h)?;

@@ -46,7 +46,11 @@ fn default_min_angle() -> f64 {
 
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let p: Params = spec.params().map_err(|e| anyhow!(e))?;
-    for (name, v) in [("pair_tolerance_ms", p.pair_tolerance_ms), ("attitude_wait_ms", p.attitude_wait_ms), ("attitude_stale_ms", p.attitude_stale_ms)] {
+    for (name, v) in [
+        ("pair_tolerance_ms", p.pair_tolerance_ms),
+        ("attitude_wait_ms", p.attitude_wait_ms),
+        ("attitude_stale_ms", p.attitude_stale_ms),
+    ] {
         if !(v.is_finite() && v >= 0.0) {
             anyhow::bail!("node {}: {name} must be finite and ≥ 0, got {v}", spec.name);
         }

@@ -7,7 +7,10 @@ use plumb_model::angles::upward;
 use plumb_model::camera::CameraModel;
 use plumb_model::plane::{axis_from_planes, plane_intersection_sine};
 use plumb_model::{Mat3, PileAngles, Vec3};
-use plumb_shm_types::{axis_status, measurement_status, AttitudeSample, AxisObservation, CameraQuality, PileMeasurement, Trace, MAX_CAMERAS};
+use plumb_shm_types::{
+    axis_status, measurement_status, AttitudeSample, AxisObservation, CameraQuality, PileMeasurement, Trace,
+    MAX_CAMERAS,
+};
 use std::collections::VecDeque;
 
 /// The observations of one exposure, one slot per camera.
@@ -49,10 +52,8 @@ impl Pairing {
         }
         self.newest_exposure_ns = self.newest_exposure_ns.max(obs.exposure_ns);
         let tol = self.tolerance_ns;
-        if let Some(p) = self
-            .pending
-            .iter_mut()
-            .find(|p| p.obs[cam].is_none() && (p.exposure_ns - obs.exposure_ns).abs() <= tol)
+        if let Some(p) =
+            self.pending.iter_mut().find(|p| p.obs[cam].is_none() && (p.exposure_ns - obs.exposure_ns).abs() <= tol)
         {
             p.obs[cam] = Some(obs);
             return;
@@ -132,12 +133,16 @@ impl AttitudeBuffer {
     pub fn at(&self, t_ns: i64, waited_ns: i64) -> Option<Interpolated> {
         let after = self.samples.partition_point(|s| s.t_ns < t_ns);
         let stale = Interpolated { global_from_hull: None, status: measurement_status::ATTITUDE_STALE, trace: None };
-        if let (Some(s1), Some(s0)) = (self.samples.get(after), after.checked_sub(1).and_then(|i| self.samples.get(i))) {
+        if let (Some(s1), Some(s0)) = (self.samples.get(after), after.checked_sub(1).and_then(|i| self.samples.get(i)))
+        {
             // Bracketed: slerp between the two samples.
             let gap = s1.t_ns - s0.t_ns;
             if gap > self.stale_ns {
                 let nearest = if t_ns - s0.t_ns < s1.t_ns - t_ns { s0 } else { s1 };
-                return Some(Interpolated { global_from_hull: Some(rotation_of(nearest).to_rotation_matrix().into_inner()), ..stale });
+                return Some(Interpolated {
+                    global_from_hull: Some(rotation_of(nearest).to_rotation_matrix().into_inner()),
+                    ..stale
+                });
             }
             let f = if gap > 0 { (t_ns - s0.t_ns) as f64 / gap as f64 } else { 0.0 };
             let q = rotation_of(s0).slerp(&rotation_of(s1), f);
@@ -148,7 +153,11 @@ impl AttitudeBuffer {
             });
         }
         if let Some(s1) = self.samples.get(after).filter(|s| s.t_ns == t_ns) {
-            return Some(Interpolated { global_from_hull: Some(rotation_of(s1).to_rotation_matrix().into_inner()), status: measurement_status::OK, trace: Some(s1.trace) });
+            return Some(Interpolated {
+                global_from_hull: Some(rotation_of(s1).to_rotation_matrix().into_inner()),
+                status: measurement_status::OK,
+                trace: Some(s1.trace),
+            });
         }
         let Some(nearest) = (if after == 0 { self.samples.front() } else { self.samples.back() }) else {
             return (waited_ns >= self.wait_ns).then_some(stale);
@@ -204,7 +213,12 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, min_sin
     };
     for (i, q) in m.cameras.iter_mut().enumerate().take(MAX_CAMERAS) {
         *q = match pair.obs.get(i).copied().flatten() {
-            Some(o) => CameraQuality { residual_rms_px: o.residual_rms_px, inliers: o.inliers, status: o.status, frame_seq: o.seq },
+            Some(o) => CameraQuality {
+                residual_rms_px: o.residual_rms_px,
+                inliers: o.inliers,
+                status: o.status,
+                frame_seq: o.seq,
+            },
             None => CameraQuality { residual_rms_px: f64::NAN, inliers: 0, status: u32::MAX, frame_seq: u64::MAX },
         };
     }
@@ -249,7 +263,11 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, min_sin
     m.azimuth_deg = angles.azimuth_deg;
     m.axis_global = axis_global.into();
     m.axis_hull = axis_hull.into();
-    m.status = if plane_intersection_sine(&n_l, &n_r) < min_sine { measurement_status::DEGENERATE_GEOMETRY } else { att.status };
+    m.status = if plane_intersection_sine(&n_l, &n_r) < min_sine {
+        measurement_status::DEGENERATE_GEOMETRY
+    } else {
+        att.status
+    };
     m
 }
 

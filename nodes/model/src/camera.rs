@@ -134,11 +134,7 @@ pub struct CameraModel {
 
 impl CameraModel {
     /// Builds and validates a camera (K positive, R orthonormal with det +1, t finite).
-    pub fn new(
-        intrinsics: Intrinsics,
-        cam_from_hull: Mat3,
-        t_cam_from_hull_mm: Vec3,
-    ) -> Result<Self, ModelError> {
+    pub fn new(intrinsics: Intrinsics, cam_from_hull: Mat3, t_cam_from_hull_mm: Vec3) -> Result<Self, ModelError> {
         intrinsics.validate()?;
         let ortho = (cam_from_hull.transpose() * cam_from_hull - Mat3::identity()).norm();
         let det = cam_from_hull.determinant();
@@ -225,10 +221,7 @@ mod tests {
         k.fx = f64::NAN;
         assert!(k.validate().is_err());
         let r = Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0);
-        assert!(matches!(
-            CameraModel::new(lens(), r, Vec3::zeros()),
-            Err(ModelError::NotARotation(..))
-        ));
+        assert!(matches!(CameraModel::new(lens(), r, Vec3::zeros()), Err(ModelError::NotARotation(..))));
     }
 
     #[test]

@@ -12,9 +12,7 @@ pub mod error_model;
 pub mod plane;
 
 pub use angles::PileAngles;
-pub use attitude::{
-    global_from_hull_relative, rotation_from_euler_deg, EulerDeg, InclinometerDeg,
-};
+pub use attitude::{global_from_hull_relative, rotation_from_euler_deg, EulerDeg, InclinometerDeg};
 pub use camera::{CameraModel, Intrinsics, ModelError};
 pub use plane::{axis_from_planes, axis_plane_from_tangents, ImageLine};
 

@@ -1,10 +1,10 @@
 //! The worked examples of PAPER-NOTES.md (paper §3.5, §4.3, §4.4.2), to the printed precision.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
+
 use plumb_model::angles::PileAngles;
 use plumb_model::attitude::{global_from_hull_relative, EulerDeg, InclinometerDeg};
-use plumb_model::error_model::{
-    camera_distance, camera_spacing, error_at_axis_angle, verticality_error,
-};
+use plumb_model::error_model::{camera_distance, camera_spacing, error_at_axis_angle, verticality_error};
 use plumb_model::{Mat3, Vec3};
 
 fn angles(v: Vec3) -> PileAngles {
@@ -50,19 +50,13 @@ fn assert_matrix(m: &Mat3, printed: [f64; 9], tol: f64) {
 
 #[test]
 fn dynamic_inclinometer_to_euler() {
-    let e0 = InclinometerDeg { alpha_deg: -0.69, beta_deg: 0.82, kappa_deg: 84.31 }
-        .to_euler()
-        .unwrap();
-    let e1 = InclinometerDeg { alpha_deg: 2.95, beta_deg: 3.04, kappa_deg: 88.31 }
-        .to_euler()
-        .unwrap();
+    let e0 = InclinometerDeg { alpha_deg: -0.69, beta_deg: 0.82, kappa_deg: 84.31 }.to_euler().unwrap();
+    let e1 = InclinometerDeg { alpha_deg: 2.95, beta_deg: 3.04, kappa_deg: 88.31 }.to_euler().unwrap();
     assert!(close(e0.roll_deg, 0.8201, 5e-5), "{e0:?}");
     assert!(close(e0.pitch_deg, -0.69, 1e-12));
     assert!(close(e1.roll_deg, 3.0440, 5e-5), "{e1:?}");
     assert!(close(e1.pitch_deg, 2.95, 1e-12));
-    assert!(InclinometerDeg { alpha_deg: 0.0, beta_deg: f64::NAN, kappa_deg: 0.0 }
-        .to_euler()
-        .is_none());
+    assert!(InclinometerDeg { alpha_deg: 0.0, beta_deg: f64::NAN, kappa_deg: 0.0 }.to_euler().is_none());
 }
 
 #[test]
@@ -82,11 +76,7 @@ fn dynamic_rotation_matrices() {
         tol,
     );
     let r_sg = global_from_hull_relative(&e0, &e1);
-    assert_matrix(
-        &r_sg,
-        [0.9956, -0.0663, 0.0670, 0.0687, 0.9970, -0.0351, -0.0644, 0.0396, 0.9971],
-        1.2e-4,
-    );
+    assert_matrix(&r_sg, [0.9956, -0.0663, 0.0670, 0.0687, 0.9970, -0.0351, -0.0644, 0.0396, 0.9971], 1.2e-4);
     // Round trip of the Euler decomposition.
     let back = EulerDeg::from_global_from_hull(&e1.global_from_hull());
     assert!(close(back.roll_deg, e1.roll_deg, 1e-12));
@@ -118,13 +108,7 @@ fn dynamic_axis_in_global_frame() {
 #[test]
 fn error_model_figure_10() {
     let w0 = 0.5_f64.to_radians();
-    for (phi, expect) in [
-        (60.0, 0.5773),
-        (120.0, 0.5773),
-        (75.0, 0.5176),
-        (105.0, 0.5176),
-        (90.0, 0.5000),
-    ] {
+    for (phi, expect) in [(60.0, 0.5773), (120.0, 0.5773), (75.0, 0.5176), (105.0, 0.5176), (90.0, 0.5000)] {
         let w = error_at_axis_angle(w0, f64::to_radians(phi)).to_degrees();
         assert!(close(w, expect, 5e-5), "φ = {phi}: {w}");
     }

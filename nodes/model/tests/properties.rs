@@ -1,5 +1,7 @@
 //! Property tests: random rigs and random pile axes are recovered from exact image lines.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
+
 use plumb_model::angles::PileAngles;
 use plumb_model::camera::{CameraModel, Intrinsics};
 use plumb_model::plane::{axis_from_planes, axis_plane_from_tangents, ImageLine};

@@ -103,7 +103,8 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path) -> Result<()> 
     // Whatever ended the run, the summary is written.
     let path = out_dir.join("summary.json");
     let report = summary.to_json();
-    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("writing {}", path.display()))?;
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", summary.human());
     tracing::info!(node = %spec.name, "wrote {} and {}", jsonl_path.display(), path.display());
     if let Some(e) = error {

@@ -186,7 +186,8 @@ impl Summary {
             let span = if *seen > 0 { last - first + 1 } else { 0 };
             frames.insert(name.clone(), json!({ "in_measurements": seen, "dropped": span.saturating_sub(*seen) }));
         }
-        let latency: Map<String, Value> = self.latencies.iter().map(|(k, v)| (k.clone(), Self::latency_json(v))).collect();
+        let latency: Map<String, Value> =
+            self.latencies.iter().map(|(k, v)| (k.clone(), Self::latency_json(v))).collect();
         let mut out = json!({
             "measurements": self.total,
             "by_status": self.by_status,
@@ -212,13 +213,24 @@ impl Summary {
         if let Some(total) = self.latencies.get("total") {
             let mut v = total.clone();
             v.sort_by(f64::total_cmp);
-            s.push_str(&format!("\nlatency exposure→publish: p50 {:.1} ms, p99 {:.1} ms", quantile(&v, 0.5) / 1e3, quantile(&v, 0.99) / 1e3));
+            s.push_str(&format!(
+                "\nlatency exposure→publish: p50 {:.1} ms, p99 {:.1} ms",
+                quantile(&v, 0.5) / 1e3,
+                quantile(&v, 0.99) / 1e3
+            ));
         }
         if let Some(t) = &self.truth {
-            s.push_str(&format!("\ntruth: verticality {:.4}°, inclination {:.4}°, azimuth {:.2}°", t.verticality_deg, t.inclination_deg, t.azimuth_deg));
+            s.push_str(&format!(
+                "\ntruth: verticality {:.4}°, inclination {:.4}°, azimuth {:.2}°",
+                t.verticality_deg, t.inclination_deg, t.azimuth_deg
+            ));
             for k in ["verticality_deg", "roll_deg", "pitch_deg"] {
                 if let Some(e) = self.errors.get(k).filter(|e| e.n > 0) {
-                    s.push_str(&format!("\nerror {k}: max {:.6}°, rms {:.6}°", e.max_abs, (e.sum_sq / e.n as f64).sqrt()));
+                    s.push_str(&format!(
+                        "\nerror {k}: max {:.6}°, rms {:.6}°",
+                        e.max_abs,
+                        (e.sum_sq / e.n as f64).sqrt()
+                    ));
                 }
             }
         }
@@ -247,12 +259,24 @@ mod tests {
         trace.push(Stage::Axis, 0, 4_000, 9_000);
         trace.push(Stage::Camera, 1, 2_000, 3_000);
         trace.push(Stage::Publish, NO_CAMERA, 20_000, 21_000);
-        let m = PileMeasurement { verticality_deg: 89.6, roll_deg: -89.9, pitch_deg: 89.7, trace, ..PileMeasurement::default() };
+        let m = PileMeasurement {
+            verticality_deg: 89.6,
+            roll_deg: -89.9,
+            pitch_deg: 89.7,
+            trace,
+            ..PileMeasurement::default()
+        };
         let lat = latencies_us(&m, &cams);
         assert_eq!(lat["camera:left"], 2.0);
         assert_eq!(lat["axis:left"], 5.0);
         assert_eq!(lat["total"], 20.0);
-        let truth = PileAngles { verticality_deg: 89.5, roll_deg: 89.9, pitch_deg: 89.7, inclination_deg: 0.5, azimuth_deg: 30.0 };
+        let truth = PileAngles {
+            verticality_deg: 89.5,
+            roll_deg: 89.9,
+            pitch_deg: 89.7,
+            inclination_deg: 0.5,
+            azimuth_deg: 30.0,
+        };
         let mut s = Summary::new(cams.clone(), Some(truth));
         s.add(&m);
         let j = s.to_json();

@@ -109,9 +109,7 @@ pub struct NodeSpec {
 impl NodeSpec {
     /// The node's own keys as its parameter type (unknown keys are refused by that type).
     pub fn params<T: serde::de::DeserializeOwned>(&self) -> Result<T, String> {
-        toml::Value::Table(self.params.clone())
-            .try_into()
-            .map_err(|e| format!("node {}: {e}", self.name))
+        toml::Value::Table(self.params.clone()).try_into().map_err(|e| format!("node {}: {e}", self.name))
     }
 }
 
@@ -192,7 +190,9 @@ impl PipelineConfig {
         }
         let prefix = std::env::var(PREFIX_ENV).unwrap_or_else(|_| p.iceoryx_prefix.clone());
         if prefix.is_empty() || !prefix.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.') {
-            return Err(invalid(format!("iceoryx prefix {prefix:?} must be non-empty ASCII letters, digits, '_', '-' or '.'")));
+            return Err(invalid(format!(
+                "iceoryx prefix {prefix:?} must be non-empty ASCII letters, digits, '_', '-' or '.'"
+            )));
         }
         let q = &raw.services;
         if q.frames_buffer == 0 || q.messages_buffer == 0 || q.max_publishers == 0 || q.max_nodes < 2 {
@@ -229,7 +229,9 @@ impl PipelineConfig {
                 (Some(c), true) if rig.camera(c).is_none() => {
                     return Err(invalid(format!("node {}: camera {c:?} is not in the rig", n.name)))
                 }
-                (None, true) => return Err(invalid(format!("node {}: a {} node needs camera = \"…\"", n.name, n.kind.as_str()))),
+                (None, true) => {
+                    return Err(invalid(format!("node {}: a {} node needs camera = \"…\"", n.name, n.kind.as_str())))
+                }
                 _ => {}
             }
             if n.kind == NodeKind::Exec && n.exec.is_none() {

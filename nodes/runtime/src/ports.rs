@@ -74,7 +74,11 @@ fn service_name(name: &str) -> Result<ServiceName> {
     name.try_into().map_err(|e| anyhow!("service name {name:?}: {e:?}"))
 }
 
-fn event_service<S: Service>(node: &Node<S>, name: &str, qos: &Qos) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>> {
+fn event_service<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    qos: &Qos,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>> {
     node.service_builder(&service_name(name)?)
         .event()
         .max_notifiers(qos.max_publishers)
@@ -122,7 +126,11 @@ fn frames_service<S: Service>(
 }
 
 /// A publisher of small messages on `name`.
-pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(node: &Node<S>, name: &str, qos: &Qos) -> Result<Outlet<S, T>> {
+pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(
+    node: &Node<S>,
+    name: &str,
+    qos: &Qos,
+) -> Result<Outlet<S, T>> {
     let service = message_service::<S, T>(node, name, qos)?;
     let publisher = service
         .publisher_builder()
@@ -137,7 +145,11 @@ pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(node: &Node
 }
 
 /// A subscriber of small messages on `name`.
-pub fn message_inlet<S: Service, T: Debug + ZeroCopySend + 'static>(node: &Node<S>, name: &str, qos: &Qos) -> Result<Inlet<S, T>> {
+pub fn message_inlet<S: Service, T: Debug + ZeroCopySend + 'static>(
+    node: &Node<S>,
+    name: &str,
+    qos: &Qos,
+) -> Result<Inlet<S, T>> {
     let service = message_service::<S, T>(node, name, qos)?;
     let subscriber = service.subscriber_builder().create().map_err(|e| anyhow!("subscriber on {name}: {e:?}"))?;
     let listener = event_service(node, name, qos)?
@@ -149,7 +161,12 @@ pub fn message_inlet<S: Service, T: Debug + ZeroCopySend + 'static>(node: &Node<
 
 /// The frame publisher of a camera, sized for frames of `max_bytes`: the camera loans a slice,
 /// writes the image in place and sends it.
-pub fn frames_outlet<S: Service>(node: &Node<S>, name: &str, qos: &Qos, max_bytes: usize) -> Result<Outlet<S, [u8], FrameHeader>> {
+pub fn frames_outlet<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    qos: &Qos,
+    max_bytes: usize,
+) -> Result<Outlet<S, [u8], FrameHeader>> {
     let service = frames_service(node, name, qos)?;
     let publisher = service
         .publisher_builder()

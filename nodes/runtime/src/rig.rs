@@ -143,19 +143,33 @@ impl Rig {
                 0 => [0.0; 5],
                 4 => [c.dist[0], c.dist[1], c.dist[2], c.dist[3], 0.0],
                 5 => [c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]],
-                n => return Err(invalid(format!("cameras.{name}.dist needs 4 or 5 coefficients [k1, k2, p1, p2, k3], got {n}"))),
+                n => {
+                    return Err(invalid(format!(
+                        "cameras.{name}.dist needs 4 or 5 coefficients [k1, k2, p1, p2, k3], got {n}"
+                    )))
+                }
             };
             if c.r_hull_cam.len() != 9 {
-                return Err(invalid(format!("cameras.{name}.R_hull_cam needs 9 numbers (row-major), got {}", c.r_hull_cam.len())));
+                return Err(invalid(format!(
+                    "cameras.{name}.R_hull_cam needs 9 numbers (row-major), got {}",
+                    c.r_hull_cam.len()
+                )));
             }
             if c.t_hull_cam_mm.len() != 3 {
-                return Err(invalid(format!("cameras.{name}.t_hull_cam_mm needs 3 numbers, got {}", c.t_hull_cam_mm.len())));
+                return Err(invalid(format!(
+                    "cameras.{name}.t_hull_cam_mm needs 3 numbers, got {}",
+                    c.t_hull_cam_mm.len()
+                )));
             }
-            let intrinsics = Intrinsics { width: c.width, height: c.height, fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, dist };
+            let intrinsics =
+                Intrinsics { width: c.width, height: c.height, fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, dist };
             let r = Mat3::from_row_slice(&c.r_hull_cam);
             let t = Vec3::from_column_slice(&c.t_hull_cam_mm);
-            let model = CameraModel::new(intrinsics, r, t)
-                .map_err(|source| RigError::Camera { path: origin.into(), camera: name.clone(), source })?;
+            let model = CameraModel::new(intrinsics, r, t).map_err(|source| RigError::Camera {
+                path: origin.into(),
+                camera: name.clone(),
+                source,
+            })?;
             cameras.push((name, model));
         }
         let attitude = AttitudeSetup::from_toml(raw.attitude.unwrap_or_default(), origin)?;
@@ -229,7 +243,8 @@ mod tests {
         let broken = RIG.replacen("fx = 7360.27\n", "", 1);
         let e = Rig::from_toml_str(&broken, "rig.toml").unwrap_err().to_string();
         assert!(e.contains("rig.toml") && e.contains("fx"), "{e}");
-        let bad_r = RIG.replace("R_hull_cam = [0, 0, 1, 0, 1, 0, -1, 0, 0]", "R_hull_cam = [2, 0, 1, 0, 1, 0, -1, 0, 0]");
+        let bad_r =
+            RIG.replace("R_hull_cam = [0, 0, 1, 0, 1, 0, -1, 0, 0]", "R_hull_cam = [2, 0, 1, 0, 1, 0, -1, 0, 0]");
         let e = Rig::from_toml_str(&bad_r, "rig.toml").unwrap_err().to_string();
         assert!(e.contains("right") && e.contains("rotation"), "{e}");
     }

@@ -126,7 +126,8 @@ pub fn render_gray(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, ou
             continue;
         }
         let Some((l1, l2)) = edges else { continue };
-        let (Some(a), Some(b)) = (crossing(cam, &l1, vf, -0.5, last + 0.5), crossing(cam, &l2, vf, -0.5, last + 0.5)) else {
+        let (Some(a), Some(b)) = (crossing(cam, &l1, vf, -0.5, last + 0.5), crossing(cam, &l2, vf, -0.5, last + 0.5))
+        else {
             continue;
         };
         visible = true;

@@ -140,10 +140,7 @@ impl Scene {
         positive("pile_top_mm", t.pile_top_mm)?;
         positive("layout.distance_s_mm", t.layout.distance_s_mm)?;
         if !(t.inclination_deg.is_finite() && (0.0..45.0).contains(&t.inclination_deg)) {
-            return Err(SceneError::Invalid(format!(
-                "inclination_deg must be in [0, 45), got {}",
-                t.inclination_deg
-            )));
+            return Err(SceneError::Invalid(format!("inclination_deg must be in [0, 45), got {}", t.inclination_deg)));
         }
         if !t.azimuth_deg.is_finite() {
             return Err(SceneError::Invalid("azimuth_deg must be finite".into()));

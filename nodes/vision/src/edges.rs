@@ -13,8 +13,12 @@ impl<'a> GrayView<'a> {
     /// Wraps a buffer; `None` when it is too short for the stated size.
     pub fn new(data: &'a [u8], width: usize, height: usize, stride: usize) -> Option<Self> {
         let needed = if height == 0 { 0 } else { stride.checked_mul(height - 1)?.checked_add(width)? };
-        (width > 0 && height > 0 && stride >= width && data.len() >= needed)
-            .then_some(Self { data, width, height, stride })
+        (width > 0 && height > 0 && stride >= width && data.len() >= needed).then_some(Self {
+            data,
+            width,
+            height,
+            stride,
+        })
     }
 
     pub fn width(&self) -> usize {
@@ -128,8 +132,7 @@ pub fn find_edge_points(img: &GrayView, p: &EdgeParams, left: &mut Vec<EdgePoint
                 i
             }
         };
-        let (Some((ul, sl)), Some((ur, sr))) =
-            (subpixel_edge(row, pick(i_l), p), subpixel_edge(row, pick(i_r), p))
+        let (Some((ul, sl)), Some((ur, sr))) = (subpixel_edge(row, pick(i_l), p), subpixel_edge(row, pick(i_r), p))
         else {
             continue;
         };

@@ -154,7 +154,12 @@ fn axis_normal(cam: &CameraModel, l1: &ImageLine, l2: &ImageLine, interior: &Vec
 }
 
 /// Extracts the axis plane of the pile from one frame of camera `cam`.
-pub fn extract_axis(img: &GrayView, cam: &CameraModel, p: &ExtractParams, s: &mut Scratch) -> Result<AxisFit, ExtractError> {
+pub fn extract_axis(
+    img: &GrayView,
+    cam: &CameraModel,
+    p: &ExtractParams,
+    s: &mut Scratch,
+) -> Result<AxisFit, ExtractError> {
     find_edge_points(img, &p.edges, &mut s.left, &mut s.right);
     let need = p.min_points;
     if s.left.len() < need || s.right.len() < need {

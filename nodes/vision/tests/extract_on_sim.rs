@@ -1,6 +1,8 @@
 //! The extractor on rendered frames of the built-in simulator recovers the true axis plane, and
 //! agrees with OpenCV's own point undistortion.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
+
 use opencv::core::{Mat, Point2f, Vector};
 use plumb_model::camera::Intrinsics;
 use plumb_sim::{render_gray, Scene};
@@ -96,12 +98,9 @@ fn undistortion_agrees_with_opencv() {
     let src: Vector<Point2f> = pixels.iter().map(|&(u, v)| Point2f::new(u, v)).collect();
     let mut dst = Vector::<Point2f>::new();
     // OpenCV's iterative undistortion, run to tight convergence.
-    let criteria = opencv::core::TermCriteria::new(
-        opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS,
-        100,
-        1e-12,
-    )
-    .unwrap();
+    let criteria =
+        opencv::core::TermCriteria::new(opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS, 100, 1e-12)
+            .unwrap();
     opencv::calib3d::undistort_points_iter(&src, &mut dst, &kmat, &dmat, &Mat::default(), &kmat, criteria).unwrap();
     for (i, &(u, v)) in pixels.iter().enumerate() {
         let ours = k.undistort_pixel(f64::from(u), f64::from(v)).unwrap();

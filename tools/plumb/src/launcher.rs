@@ -112,7 +112,14 @@ fn spawn(spec: &NodeSpec, cfg_path: &Path, out: &Path, prefix: &str) -> Result<R
         _ => {
             let exe = std::env::current_exe().context("finding the plumb executable")?;
             let mut c = Command::new(exe);
-            c.arg("node").arg(spec.kind.as_str()).arg("--pipeline").arg(cfg_path).arg("--name").arg(&spec.name).arg("--out").arg(out);
+            c.arg("node")
+                .arg(spec.kind.as_str())
+                .arg("--pipeline")
+                .arg(cfg_path)
+                .arg("--name")
+                .arg(&spec.name)
+                .arg("--out")
+                .arg(out);
             c
         }
     };
