@@ -17,7 +17,8 @@ fn manifests() -> BTreeMap<String, Vec<String>> {
         let text = std::fs::read_to_string(root.join(m.as_str().unwrap()).join("Cargo.toml")).unwrap();
         let t: toml::Table = toml::from_str(&text).unwrap();
         let name = t["package"]["name"].as_str().unwrap().to_string();
-        let deps = t.get("dependencies").and_then(|d| d.as_table()).map(|d| d.keys().cloned().collect()).unwrap_or_default();
+        let deps =
+            t.get("dependencies").and_then(|d| d.as_table()).map(|d| d.keys().cloned().collect()).unwrap_or_default();
         out.insert(name, deps);
     }
     out

@@ -2,7 +2,6 @@
 //! and temp dir, a watchdog, and is checked for shared memory left behind.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
-
 #![allow(dead_code)] // each test crate uses part of the helpers
 
 use std::path::{Path, PathBuf};

@@ -106,12 +106,17 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         // Every wake-up (data or tick) releases what is ready.
         let _ = id.has_event_from(&tick);
         let now = mono_ns();
+        let mut waiting = false;
         for pair in pairing.ready(now) {
-            let Some(interp) = attitude.at(pair.exposure_ns, now - pair.arrived_mono_ns) else {
+            // Measurements leave in exposure order: once one pair waits, the later ones wait too.
+            let interp = if waiting { None } else { attitude.at(pair.exposure_ns, now - pair.arrived_mono_ns) };
+            let Some(interp) = interp else {
                 // Not yet: the sample after the exposure may still come.
+                waiting = true;
                 pairing.hold(pair);
                 continue;
             };
+            pairing.done(pair.exposure_ns);
             let start = mono_ns();
             let mut m = solve::measure(&pair, &cameras, &interp, min_sine);
             m.seq = seq;
@@ -135,7 +140,11 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         CallbackProgression::Continue
     };
     let result = waitset.wait_and_process(on_event).map_err(|e| anyhow!("waitset: {e:?}"));
-    tracing::info!(node = %spec.name, "stopped: {seq} measurements (by status {counts:?}), {rejected_attitude} attitude samples rejected");
+    tracing::info!(
+        node = %spec.name,
+        "stopped: {seq} measurements (by status {counts:?}), {} late observations, {rejected_attitude} attitude samples rejected",
+        pairing.late
+    );
     if let Some(e) = error {
         return Err(e);
     }

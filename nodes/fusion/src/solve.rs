@@ -38,11 +38,28 @@ pub struct Pairing {
     give_up_ns: i64,
     pending: Vec<Pair>,
     newest_exposure_ns: i64,
+    /// Per camera, the newest exposure it delivered: frames arrive in order per camera, so a
+    /// camera that delivered a later one will not fill an older pair.
+    newest_per_camera: Vec<i64>,
+    /// Exposure of the last pair that became a measurement: an observation older than this
+    /// arrived too late and is dropped (its pair was already given up).
+    done_up_to_ns: i64,
+    /// Observations dropped as late.
+    pub late: u64,
 }
 
 impl Pairing {
     pub fn new(cameras: usize, tolerance_ns: i64, give_up_ns: i64) -> Self {
-        Self { cameras, tolerance_ns, give_up_ns, pending: Vec::new(), newest_exposure_ns: i64::MIN }
+        Self {
+            cameras,
+            tolerance_ns,
+            give_up_ns,
+            pending: Vec::new(),
+            newest_exposure_ns: i64::MIN,
+            newest_per_camera: vec![i64::MIN; cameras],
+            done_up_to_ns: i64::MIN,
+            late: 0,
+        }
     }
 
     pub fn add(&mut self, obs: AxisObservation, now_mono_ns: i64) {
@@ -50,7 +67,12 @@ impl Pairing {
         if cam >= self.cameras {
             return;
         }
+        if obs.exposure_ns <= self.done_up_to_ns.saturating_add(self.tolerance_ns) && self.done_up_to_ns != i64::MIN {
+            self.late += 1;
+            return;
+        }
         self.newest_exposure_ns = self.newest_exposure_ns.max(obs.exposure_ns);
+        self.newest_per_camera[cam] = self.newest_per_camera[cam].max(obs.exposure_ns);
         let tol = self.tolerance_ns;
         if let Some(p) =
             self.pending.iter_mut().find(|p| p.obs[cam].is_none() && (p.exposure_ns - obs.exposure_ns).abs() <= tol)
@@ -64,14 +86,31 @@ impl Pairing {
         self.pending.sort_by_key(|p| p.exposure_ns);
     }
 
-    /// Takes the pairs that are complete, or incomplete for good, in exposure order.
+    /// Takes the pairs that are complete, or incomplete for good, in exposure order: a pair is
+    /// not released while an older one may still be completed, so measurements leave in time
+    /// order. An incomplete pair is given up when each missing camera has delivered a later
+    /// frame, or when the others moved on by `give_up_ns`, or after waiting `give_up_ns`.
     pub fn ready(&mut self, now_mono_ns: i64) -> Vec<Pair> {
-        let (newest, give_up) = (self.newest_exposure_ns, self.give_up_ns);
-        let (ready, keep): (Vec<Pair>, Vec<Pair>) = self.pending.drain(..).partition(|p| {
-            p.complete() || newest - p.exposure_ns > give_up || now_mono_ns - p.arrived_mono_ns > give_up
-        });
-        self.pending = keep;
-        ready
+        let mut out = Vec::new();
+        while let Some(p) = self.pending.first() {
+            let missing_moved_on = p
+                .obs
+                .iter()
+                .zip(&self.newest_per_camera)
+                .all(|(o, newest)| o.is_some() || *newest > p.exposure_ns + self.tolerance_ns);
+            let timed_out = self.newest_exposure_ns - p.exposure_ns > self.give_up_ns
+                || now_mono_ns - p.arrived_mono_ns > self.give_up_ns;
+            if !(missing_moved_on || timed_out) {
+                break;
+            }
+            out.push(self.pending.remove(0));
+        }
+        out
+    }
+
+    /// Records that the pair at this exposure became a measurement.
+    pub fn done(&mut self, exposure_ns: i64) {
+        self.done_up_to_ns = self.done_up_to_ns.max(exposure_ns);
     }
 
     /// Puts back a pair that must wait (for its attitude).
@@ -320,5 +359,21 @@ mod tests {
         let r = p.ready(0);
         assert_eq!(r.len(), 1, "the pair at 200 is given up when camera 0 is 400 ns ahead");
         assert!(r[0].obs[1].is_none());
+        // A complete pair waits behind an older incomplete one, until that one's missing
+        // camera delivers a later frame: measurements leave in time order.
+        let mut q = Pairing::new(2, 10, 1_000);
+        q.add(obs(0, 100), 0);
+        q.add(obs(0, 200), 0);
+        assert!(q.ready(0).is_empty(), "camera 1 may still deliver 100");
+        q.add(obs(1, 200), 0);
+        let r = q.ready(0);
+        assert_eq!(r.iter().map(|p| p.exposure_ns).collect::<Vec<_>>(), vec![100, 200]);
+        assert!(r[0].obs[1].is_none() && r[1].complete());
+        p.done(200);
+        // The right camera's observation of 200 comes too late: dropped, not a second pair.
+        p.add(obs(1, 205), 0);
+        assert_eq!(p.late, 1);
+        let r = p.ready(10_000);
+        assert_eq!(r.iter().map(|p| p.exposure_ns).collect::<Vec<_>>(), vec![600], "only the pair at 600 remains");
     }
 }
