@@ -100,7 +100,7 @@ impl Pairing {
                 .all(|(o, newest)| o.is_some() || *newest > p.exposure_ns + self.tolerance_ns);
             let timed_out = self.newest_exposure_ns - p.exposure_ns > self.give_up_ns
                 || now_mono_ns - p.arrived_mono_ns > self.give_up_ns;
-            if !(missing_moved_on || timed_out) {
+            if !(p.complete() || missing_moved_on || timed_out) {
                 break;
             }
             out.push(self.pending.remove(0));

@@ -210,14 +210,30 @@ impl Summary {
                 s.push_str(&format!(", {v} {k}"));
             }
         }
-        if let Some(total) = self.latencies.get("total") {
-            let mut v = total.clone();
-            v.sort_by(f64::total_cmp);
+        if !self.latencies.is_empty() {
             s.push_str(&format!(
-                "\nlatency exposure→publish: p50 {:.1} ms, p99 {:.1} ms",
-                quantile(&v, 0.5) / 1e3,
-                quantile(&v, 0.99) / 1e3
+                "\n{:<16} {:>6} {:>9} {:>9} {:>9} {:>9}",
+                "latency (ms)", "count", "p50", "p90", "p99", "max"
             ));
+            // Stages in graph order, then the end-to-end total.
+            let order = |k: &str| {
+                ["camera", "attitude", "axis", "fusion", "publish", "total"].iter().position(|p| k.starts_with(p))
+            };
+            let mut keys: Vec<&String> = self.latencies.keys().collect();
+            keys.sort_by_key(|k| (order(k), (*k).clone()));
+            for k in keys {
+                let mut v = self.latencies[k].clone();
+                v.sort_by(f64::total_cmp);
+                let q = |p: f64| quantile(&v, p) / 1e3;
+                let max = v.last().copied().unwrap_or(f64::NAN) / 1e3;
+                s.push_str(&format!(
+                    "\n{k:<16} {:>6} {:>9.3} {:>9.3} {:>9.3} {max:>9.3}",
+                    v.len(),
+                    q(0.5),
+                    q(0.9),
+                    q(0.99)
+                ));
+            }
         }
         if let Some(t) = &self.truth {
             s.push_str(&format!(
