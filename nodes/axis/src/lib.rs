@@ -10,7 +10,7 @@ use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{axis_status, frame_flags, names, pixel_format, AxisObservation, FrameHeader, Stage};
-use plumb_vision::{extract_axis, EdgeParams, ExtractError, ExtractParams, GrayView, Scratch};
+use plumb_vision::{EdgeParams, ExtractError, ExtractParams, Extractor, GrayView, Roi};
 use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
@@ -22,13 +22,23 @@ struct Params {
     min_contrast: f32,
     #[serde(default = "default_min_points")]
     min_points: usize,
+    /// Track the pile between frames (a full search on start-up and on loss).
+    #[serde(default = "default_track")]
+    track: bool,
+    /// The operator's region of interest `[u0, v0, u1, v1]`, pixels.
+    #[serde(default)]
+    roi: Option<[usize; 4]>,
+}
+
+fn default_track() -> bool {
+    true
 }
 
 fn default_row_step() -> usize {
     2
 }
 fn default_min_contrast() -> f32 {
-    12.0
+    8.0
 }
 fn default_min_points() -> usize {
     50
@@ -57,15 +67,18 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let camera = spec.camera.as_deref().context("axis node without camera")?;
     let (index, cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
     let cam = *cam;
-    let extract = ExtractParams {
-        edges: EdgeParams {
-            row_step: params.row_step.max(1),
-            min_contrast: params.min_contrast,
-            ..EdgeParams::default()
-        },
-        min_points: params.min_points,
-        ..ExtractParams::default()
+    let roi = match params.roi {
+        Some([u0, v0, u1, v1]) if u1 > u0 && v1 > v0 => Some(Roi { u0, v0, u1, v1 }),
+        Some(r) => anyhow::bail!("node {}: roi {r:?} must be [u0, v0, u1, v1] with u1 > u0 and v1 > v0", spec.name),
+        None => None,
     };
+    let mut extractor = Extractor::new(ExtractParams {
+        edges: EdgeParams { row_step: params.row_step.max(1), min_contrast: params.min_contrast, ..EdgeParams::default() },
+        min_points: params.min_points,
+        track: params.track,
+        roi,
+        ..ExtractParams::default()
+    });
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let inlet = ports::frames_inlet(&node, &names::frames(camera), &cfg.qos)?;
     let outlet = ports::message_outlet::<ipc::Service, AxisObservation>(&node, &names::axis(camera), &cfg.qos)?;
@@ -73,7 +86,6 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let guard = waitset.attach_notification(&inlet.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?;
     tracing::info!(node = %spec.name, "extracting the axis of camera {camera} from {}", inlet.name());
 
-    let mut scratch = Scratch::default();
     let (mut processed, mut skipped, mut failed) = (0u64, 0u64, 0u64);
     let mut error: Option<anyhow::Error> = None;
     let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
@@ -119,7 +131,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
                     header.height as usize,
                     header.stride as usize,
                 );
-                match view.map(|v| extract_axis(&v, &cam, &extract, &mut scratch)) {
+                match view.map(|v| extractor.extract(&v, &cam)) {
                     Some(Ok(fit)) => {
                         obs.status = axis_status::OK;
                         obs.plane_normal_hull = fit.normal_hull.into();
@@ -136,6 +148,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
                         failed += 1;
                         obs.status = match e {
                             ExtractError::PoorFit { .. } | ExtractError::Geometry => axis_status::POOR_FIT,
+                            ExtractError::Undistort => axis_status::POOR_FIT,
                             _ => axis_status::EDGES_NOT_FOUND,
                         };
                         if failed.is_power_of_two() {

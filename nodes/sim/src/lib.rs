@@ -4,5 +4,5 @@
 pub mod render;
 pub mod scene;
 
-pub use render::render_gray;
-pub use scene::{Scene, SceneError, SimCamera};
+pub use render::{render_clean, render_gray, Renderer};
+pub use scene::{Look, Occluder, Scene, SceneError, SimCamera};

@@ -42,32 +42,119 @@ fn default_aim_height() -> f64 {
     13_000.0
 }
 
-/// Grey levels of the simple renderer.
+/// How the scene looks (`[scene.look]`): paint, light, background, optics and sensor. Every
+/// effect defaults to off, which gives the clean scene.
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Shades {
-    #[serde(default = "default_sky")]
+#[serde(deny_unknown_fields, default)]
+pub struct Look {
+    /// "orange", "yellow", "grey", or a grey level 0–255 as a string ("140").
+    pub paint: String,
+    /// Share of the pile's brightness that does not depend on the light (0–1).
+    pub ambient: f32,
+    /// Where the light comes from, global frame, degrees.
+    pub light_azimuth_deg: f64,
+    pub light_elevation_deg: f64,
+    /// Sky brightness at the horizon, and how much darker it gets towards the zenith.
     pub sky: f32,
-    #[serde(default = "default_sea")]
+    pub sky_gradient: f32,
+    /// Sea brightness, and the amplitude of its wave texture.
     pub sea: f32,
-    #[serde(default = "default_pile")]
-    pub pile: f32,
+    pub sea_texture: f32,
+    /// Brightness of sun glints on the sea (0 = none) and how much of the sea glints (0–1).
+    pub glare: f32,
+    pub glare_share: f32,
+    /// Sensor noise, grey levels (1σ).
+    pub noise_sigma: f32,
+    /// Optical blur, Gaussian σ in pixels.
+    pub blur_sigma_px: f32,
+    /// Brightness lost at the image corners (0–1), falling off with r².
+    pub vignetting: f32,
+    /// Circumferential weld seams every this many mm (0 = none).
+    pub weld_spacing_mm: f64,
+    /// Seed of the textures and of the noise.
+    pub seed: u64,
 }
 
-fn default_sky() -> f32 {
-    200.0
-}
-fn default_sea() -> f32 {
-    60.0
-}
-fn default_pile() -> f32 {
-    140.0
-}
-
-impl Default for Shades {
+impl Default for Look {
     fn default() -> Self {
-        Self { sky: default_sky(), sea: default_sea(), pile: default_pile() }
+        Self {
+            paint: "140".into(),
+            ambient: 1.0,
+            light_azimuth_deg: 200.0,
+            light_elevation_deg: 35.0,
+            sky: 200.0,
+            sky_gradient: 0.0,
+            sea: 60.0,
+            sea_texture: 0.0,
+            glare: 0.0,
+            glare_share: 0.02,
+            noise_sigma: 0.0,
+            blur_sigma_px: 0.0,
+            vignetting: 0.0,
+            weld_spacing_mm: 0.0,
+            seed: 1,
+        }
     }
+}
+
+impl Look {
+    /// The paint's grey level.
+    pub fn albedo(&self) -> Result<f32, SceneError> {
+        let v = match self.paint.as_str() {
+            // Luminance (Rec. 601) of typical monopile paints.
+            "orange" => 147.0,
+            "yellow" => 199.0,
+            "grey" | "gray" => 128.0,
+            other => other
+                .parse::<f32>()
+                .map_err(|_| SceneError::Invalid(format!("look.paint {other:?}: use orange, yellow, grey or a grey level")))?,
+        };
+        if !(0.0..=255.0).contains(&v) {
+            return Err(SceneError::Invalid(format!("look.paint grey level {v} is outside 0–255")));
+        }
+        Ok(v)
+    }
+
+    fn validate(&self) -> Result<(), SceneError> {
+        let unit = [("ambient", self.ambient), ("glare_share", self.glare_share), ("vignetting", self.vignetting)];
+        for (name, v) in unit {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(SceneError::Invalid(format!("look.{name} must be in [0, 1], got {v}")));
+            }
+        }
+        let levels = [
+            ("sky", self.sky),
+            ("sky_gradient", self.sky_gradient),
+            ("sea", self.sea),
+            ("sea_texture", self.sea_texture),
+            ("glare", self.glare),
+            ("noise_sigma", self.noise_sigma),
+            ("blur_sigma_px", self.blur_sigma_px),
+        ];
+        for (name, v) in levels {
+            if !(v.is_finite() && (0.0..=255.0).contains(&v)) {
+                return Err(SceneError::Invalid(format!("look.{name} must be in [0, 255], got {v}")));
+            }
+        }
+        if self.blur_sigma_px > 5.0 {
+            return Err(SceneError::Invalid(format!("look.blur_sigma_px {} is more than 5 px", self.blur_sigma_px)));
+        }
+        if !(self.weld_spacing_mm.is_finite() && self.weld_spacing_mm >= 0.0) {
+            return Err(SceneError::Invalid("look.weld_spacing_mm must be ≥ 0".into()));
+        }
+        self.albedo().map(|_| ())
+    }
+}
+
+/// Things in front of the pile (`[[scene.occluders]]`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "lowercase")]
+pub enum Occluder {
+    /// A gripper or frame ring around the pile: a short coaxial cylinder.
+    Ring { height_mm: f64, thickness_mm: f64, radius_mm: f64, shade: f32 },
+    /// The dark positioning platform at the pile's foot (paper §4 (a)), up to `height_mm`
+    /// above the water line, `half_width_mm` to each side of the pile.
+    Platform { height_mm: f64, half_width_mm: f64, shade: f32 },
 }
 
 /// The `[scene]` table as written in TOML.
@@ -85,8 +172,13 @@ pub struct SceneToml {
     /// The vessel's attitude (static in this scene), degrees.
     #[serde(default)]
     pub vessel_deg: Option<[f64; 3]>,
+    /// The right camera's intrinsics, when they differ from `camera`.
     #[serde(default)]
-    pub shades: Shades,
+    pub camera_right: Option<Intrinsics>,
+    #[serde(default)]
+    pub look: Look,
+    #[serde(default)]
+    pub occluders: Vec<Occluder>,
 }
 
 /// One simulated camera: its name and its true model.
@@ -107,7 +199,10 @@ pub struct Scene {
     pub axis_global: Vec3,
     pub cameras: Vec<SimCamera>,
     pub vessel: EulerDeg,
-    pub shades: Shades,
+    pub look: Look,
+    /// The paint's grey level.
+    pub albedo: f32,
+    pub occluders: Vec<Occluder>,
 }
 
 /// A camera at `centre` (hull frame) whose optical axis points at `target`, rolled about it.
@@ -152,6 +247,23 @@ impl Scene {
             )));
         }
         t.camera.validate()?;
+        if let Some(c) = &t.camera_right {
+            c.validate()?;
+        }
+        t.look.validate()?;
+        for o in &t.occluders {
+            let ok = match *o {
+                Occluder::Ring { height_mm, thickness_mm, radius_mm, shade } => {
+                    height_mm.is_finite() && thickness_mm > 0.0 && radius_mm > t.pile_diameter_mm / 2.0 && (0.0..=255.0).contains(&shade)
+                }
+                Occluder::Platform { height_mm, half_width_mm, shade } => {
+                    height_mm > 0.0 && half_width_mm > 0.0 && (0.0..=255.0).contains(&shade)
+                }
+            };
+            if !ok {
+                return Err(SceneError::Invalid(format!("occluder {o:?}: sizes must be positive (a ring wider than the pile), shade in 0–255")));
+            }
+        }
         let vessel = match t.vessel_deg {
             Some([r, p, y]) => EulerDeg::new(r, p, y),
             None => EulerDeg::default(),
@@ -172,7 +284,8 @@ impl Scene {
         let mut cameras = Vec::new();
         for (i, (name, x)) in [("left", -spacing / 2.0), ("right", spacing / 2.0)].into_iter().enumerate() {
             let centre = Vec3::new(x, 0.0, h);
-            let model = look_at(t.camera, centre, aim_hull, t.layout.camera_roll_deg[i])?;
+            let intrinsics = if i == 1 { t.camera_right.unwrap_or(t.camera) } else { t.camera };
+            let model = look_at(intrinsics, centre, aim_hull, t.layout.camera_roll_deg[i])?;
             cameras.push(SimCamera { name: name.to_string(), model });
         }
         Ok(Self {
@@ -182,7 +295,9 @@ impl Scene {
             axis_global: axis,
             cameras,
             vessel,
-            shades: t.shades.clone(),
+            albedo: t.look.albedo()?,
+            look: t.look.clone(),
+            occluders: t.occluders.clone(),
         })
     }
 
@@ -195,6 +310,19 @@ impl Scene {
             inclination_deg: 0.0,
             azimuth_deg: 0.0,
         })
+    }
+
+    /// Reads a scene file: a `[scene]` table, or the scene's keys at the top level.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
+        let table: toml::Table = toml::from_str(&text).map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
+        let inner = match table.get("scene") {
+            Some(toml::Value::Table(t)) => t.clone(),
+            _ => table,
+        };
+        let raw: SceneToml =
+            toml::Value::Table(inner).try_into().map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
+        Self::from_toml(&raw)
     }
 
     /// `R_sg` of the vessel in this scene.

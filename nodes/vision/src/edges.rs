@@ -1,4 +1,5 @@
-//! Silhouette edge points along image rows, with subpixel positions by the area method.
+//! Silhouette edge points: along each row, the step nearest a predicted edge, located to a
+//! fraction of a pixel by the area method.
 
 /// A borrowed 8-bit grey image: `height` rows of `stride` bytes, `width` of them used.
 #[derive(Debug, Clone, Copy)]
@@ -13,12 +14,8 @@ impl<'a> GrayView<'a> {
     /// Wraps a buffer; `None` when it is too short for the stated size.
     pub fn new(data: &'a [u8], width: usize, height: usize, stride: usize) -> Option<Self> {
         let needed = if height == 0 { 0 } else { stride.checked_mul(height - 1)?.checked_add(width)? };
-        (width > 0 && height > 0 && stride >= width && data.len() >= needed).then_some(Self {
-            data,
-            width,
-            height,
-            stride,
-        })
+        (width > 0 && height > 0 && stride >= width && data.len() >= needed)
+            .then_some(Self { data, width, height, stride })
     }
 
     pub fn width(&self) -> usize {
@@ -36,22 +33,25 @@ impl<'a> GrayView<'a> {
     }
 }
 
-/// How edges are searched along rows.
+/// How edges are located along rows.
 #[derive(Debug, Clone, Copy)]
 pub struct EdgeParams {
-    /// Search every `row_step`-th row.
+    /// Use every `row_step`-th row.
     pub row_step: usize,
     /// Smallest grey-level step across an edge that counts.
     pub min_contrast: f32,
-    /// Half-width of the window over which an edge's area is summed, px.
+    /// Half-width of the window over which an edge's area is summed, px (covers the blur).
     pub half_window: usize,
-    /// Pixels beyond the window averaged for each side's level.
+    /// Pixels beyond the window that give each side's level (fitted as a line, so shading
+    /// that changes across the flank does not bias the edge).
     pub flank: usize,
+    /// How far from the predicted position the step is searched, px.
+    pub search_px: usize,
 }
 
 impl Default for EdgeParams {
     fn default() -> Self {
-        Self { row_step: 2, min_contrast: 12.0, half_window: 3, flank: 4 }
+        Self { row_step: 2, min_contrast: 8.0, half_window: 3, flank: 4, search_px: 8 }
     }
 }
 
@@ -63,82 +63,100 @@ pub struct EdgePoint {
     pub step: f32,
 }
 
-/// Subpixel position of a step edge between gradient index `i` and `i + 1`.
+/// The least-squares line through (x, y) samples, evaluated at x.
+fn flank_line(values: &[u8], first_x: f32) -> (f32, f32) {
+    let n = values.len() as f32;
+    let mean_x = first_x + (n - 1.0) / 2.0;
+    let mean_y = values.iter().map(|&v| f32::from(v)).sum::<f32>() / n;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, &v) in values.iter().enumerate() {
+        let dx = first_x + i as f32 - mean_x;
+        sxy += dx * (f32::from(v) - mean_y);
+        sxx += dx * dx;
+    }
+    let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    (mean_y - slope * mean_x, slope)
+}
+
+/// Subpixel position of a step edge centred near pixel `i`.
 ///
-/// The area method: with levels `a` left and `b` right of the window, each pixel's value is a
-/// mix `a + (b − a)·t`, and the `t`s add up to the length of the window lying right of the edge.
-/// That is exact for an area-sampled edge and unchanged by any symmetric blur.
-fn subpixel_edge(row: &[u8], i: usize, p: &EdgeParams) -> Option<(f64, f32)> {
+/// The area method: with levels `a(x)` left and `b(x)` right of the window (each a line fitted to
+/// its flank), each window pixel's value is a mix `a + (b − a)·t`, and the `t`s add up to the
+/// length of the window lying right of the edge. That is exact for an area-sampled edge, and a
+/// symmetric blur moves no area across it.
+pub fn subpixel_edge(row: &[u8], i: usize, p: &EdgeParams) -> Option<(f64, f32)> {
     let hw = p.half_window;
-    let lo = i.checked_sub(hw + p.flank)?.checked_add(1)?;
+    let lo = i.checked_sub(hw + p.flank)?;
     let hi = i + hw + p.flank;
-    if hi >= row.len() {
+    if hi >= row.len() || p.flank < 2 {
         return None;
     }
-    let mean = |s: &[u8]| s.iter().map(|&x| f32::from(x)).sum::<f32>() / s.len() as f32;
-    let a = mean(&row[lo..lo + p.flank]);
-    let b = mean(&row[i + hw + 1..=hi]);
-    let step = b - a;
+    let (ca, sa) = flank_line(&row[lo..lo + p.flank], lo as f32);
+    let (cb, sb) = flank_line(&row[i + hw + 1..=hi], (i + hw + 1) as f32);
+    // Levels at the window's middle decide the step's size and sign.
+    let mid = i as f32;
+    let step = (cb + sb * mid) - (ca + sa * mid);
     if step.abs() < p.min_contrast {
         return None;
     }
-    let window = &row[i + 1 - hw..=i + hw];
-    let covered: f32 = window.iter().map(|&x| ((f32::from(x) - a) / step).clamp(0.0, 1.0)).sum();
+    let mut covered = 0.0f32;
+    for x in i - hw..=i + hw {
+        let (a, b) = (ca + sa * x as f32, cb + sb * x as f32);
+        let d = b - a;
+        if d.abs() < 1e-3 {
+            return None;
+        }
+        covered += ((f32::from(row[x]) - a) / d).clamp(0.0, 1.0);
+    }
     let u = (i + hw) as f64 + 0.5 - f64::from(covered);
-    Some((u, step))
+    // An edge found outside its window is a poor fit of the model (e.g. two steps).
+    ((u - i as f64).abs() <= hw as f64).then_some((u, step))
 }
 
-/// Finds, in every `row_step`-th row, the strongest rising and falling steps and locates them to
-/// a fraction of a pixel. The pile lies between them; `left` and `right` receive the edge on each
-/// side. Rows where either edge is weak or the two are too close are skipped.
-pub fn find_edge_points(img: &GrayView, p: &EdgeParams, left: &mut Vec<EdgePoint>, right: &mut Vec<EdgePoint>) {
-    left.clear();
-    right.clear();
+/// The strongest step within ±`search_px` of `predicted` in a row: the pixel where the
+/// two-pixel difference peaks. `None` when it is weaker than the contrast floor or at the border.
+pub fn strongest_step_near(row: &[u8], predicted: f64, p: &EdgeParams) -> Option<usize> {
     let margin = p.half_window + p.flank + 1;
-    if img.width() <= 2 * margin + 2 {
-        return;
+    if !predicted.is_finite() || row.len() <= 2 * margin + 2 {
+        return None;
     }
-    for v in (0..img.height()).step_by(p.row_step.max(1)) {
+    let c = predicted.round() as i64;
+    let lo = (c - p.search_px as i64).max(margin as i64) as usize;
+    let hi = (c + p.search_px as i64).min((row.len() - margin - 1) as i64);
+    if hi < lo as i64 {
+        return None;
+    }
+    let (mut best, mut at) = (0i16, None);
+    for i in lo..=hi as usize {
+        let d = (i16::from(row[i + 1]) - i16::from(row[i - 1])).abs();
+        if d > best {
+            best = d;
+            at = Some(i);
+        }
+    }
+    at.filter(|_| f32::from(best) >= p.min_contrast * 0.5)
+}
+
+/// Edge points along a predicted curve `u = predict(v)`, in every `row_step`-th row of
+/// `rows`: the strongest step near the prediction, located by the area method.
+pub fn edge_points_near(
+    img: &GrayView,
+    rows: std::ops::Range<usize>,
+    predict: impl Fn(f64) -> f64,
+    p: &EdgeParams,
+    out: &mut Vec<EdgePoint>,
+) {
+    out.clear();
+    for v in rows.step_by(p.row_step.max(1)) {
+        if v >= img.height() {
+            break;
+        }
         let row = img.row(v);
-        // Strongest rise and fall over two-pixel steps (an area-sampled edge spreads over two).
-        let (mut best_up, mut i_up) = (0i16, 0usize);
-        let (mut best_down, mut i_down) = (0i16, 0usize);
-        for i in margin..row.len() - margin - 1 {
-            let d = i16::from(row[i + 1]) - i16::from(row[i.saturating_sub(1)]);
-            if d > best_up {
-                best_up = d;
-                i_up = i;
-            }
-            if d < best_down {
-                best_down = d;
-                i_down = i;
-            }
-        }
-        if f32::from(best_up) < p.min_contrast || f32::from(-best_down) < p.min_contrast {
-            continue;
-        }
-        let (i_l, i_r) = if i_up < i_down { (i_up, i_down) } else { (i_down, i_up) };
-        if i_r - i_l < 2 * margin {
-            continue;
-        }
-        // The two-pixel difference at i peaks when the edge is in pixel i: centre the window on
-        // the better of the gradient indices i−1 and i.
-        let pick = |i: usize| {
-            let g0 = (i16::from(row[i]) - i16::from(row[i - 1])).abs();
-            let g1 = (i16::from(row[i + 1]) - i16::from(row[i])).abs();
-            if g0 > g1 {
-                i - 1
-            } else {
-                i
-            }
-        };
-        let (Some((ul, sl)), Some((ur, sr))) = (subpixel_edge(row, pick(i_l), p), subpixel_edge(row, pick(i_r), p))
-        else {
-            continue;
-        };
         let vf = v as f64;
-        left.push(EdgePoint { u: ul, v: vf, step: sl });
-        right.push(EdgePoint { u: ur, v: vf, step: sr });
+        let Some(i) = strongest_step_near(row, predict(vf), p) else { continue };
+        if let Some((u, step)) = subpixel_edge(row, i, p) {
+            out.push(EdgePoint { u, v: vf, step });
+        }
     }
 }
 
@@ -146,13 +164,14 @@ pub fn find_edge_points(img: &GrayView, p: &EdgeParams, left: &mut Vec<EdgePoint
 mod tests {
     use super::*;
 
-    /// An area-sampled step from level a to b at position e.
-    fn row_with_edge(n: usize, e: f64, a: f32, b: f32) -> Vec<u8> {
+    /// An area-sampled step from level a to b at position e, with a shading slope on the right.
+    fn row_with_edge(n: usize, e: f64, a: f32, b: f32, slope_b: f32) -> Vec<u8> {
         (0..n)
             .map(|i| {
                 let x = i as f64;
                 let t = ((x + 0.5) - e.max(x - 0.5)).clamp(0.0, 1.0) as f32;
-                (a + (b - a) * t).round() as u8
+                let bb = b + slope_b * (x as f32 - e as f32);
+                (a + (bb - a) * t).round() as u8
             })
             .collect()
     }
@@ -162,11 +181,19 @@ mod tests {
         let p = EdgeParams::default();
         for k in 0..20 {
             let e = 40.0 + k as f64 * 0.05;
-            let row = row_with_edge(100, e, 50.0, 200.0);
-            let i = e.floor() as usize;
-            let (u, _) = subpixel_edge(&row, i, &p).unwrap();
-            // One grey level of rounding in one pixel is 1/150 px.
-            assert!((u - e).abs() < 0.01, "edge {e}: got {u}");
+            for (a, b, slope) in [(50.0, 200.0, 0.0), (200.0, 50.0, 0.0), (60.0, 180.0, 3.0)] {
+                let row = row_with_edge(100, e, a, b, slope);
+                let i = strongest_step_near(&row, 42.0, &p).unwrap();
+                let (u, _) = subpixel_edge(&row, i, &p).unwrap();
+                // A grey level of rounding in one pixel is under 1/100 px at these steps.
+                assert!((u - e).abs() < 0.03, "edge {e} ({a}→{b}, slope {slope}): got {u}");
+            }
         }
+    }
+
+    #[test]
+    fn no_edge_in_a_flat_row() {
+        let row = vec![100u8; 100];
+        assert!(strongest_step_near(&row, 50.0, &EdgeParams::default()).is_none());
     }
 }

@@ -6,7 +6,7 @@
 use opencv::core::{Mat, Point2f, Vector};
 use plumb_model::camera::Intrinsics;
 use plumb_sim::{render_gray, Scene};
-use plumb_vision::{extract_axis, ExtractError, ExtractParams, GrayView, Scratch};
+use plumb_vision::{extract_axis, ExtractError, ExtractParams, GrayView};
 
 fn scene(dist: [f64; 5]) -> Scene {
     let mut t: plumb_sim::scene::SceneToml = toml::from_str(
@@ -42,14 +42,13 @@ fn true_axis_normal(scene: &Scene, i: usize) -> plumb_model::Vec3 {
 
 fn check(dist: [f64; 5], tol_rad: f64) {
     let scene = scene(dist);
-    let mut s = Scratch::default();
     for i in 0..2 {
         let cam = &scene.cameras[i].model;
         let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
         let mut img = vec![0u8; w * h];
         assert!(render_gray(&scene, cam, &scene.global_from_hull(), &mut img, w));
         let view = GrayView::new(&img, w, h, w).unwrap();
-        let fit = extract_axis(&view, cam, &ExtractParams::default(), &mut s).unwrap();
+        let fit = extract_axis(&view, cam, &ExtractParams::default()).unwrap();
         let truth = true_axis_normal(&scene, i);
         let err = fit.normal_hull.cross(&truth).norm();
         assert!(err < tol_rad, "camera {i}: plane normal off by {err:.2e} rad");
@@ -76,8 +75,8 @@ fn a_blank_frame_is_an_error_not_a_measurement() {
     let cam = &scene.cameras[0].model;
     let img = vec![90u8; 2048 * 4096];
     let view = GrayView::new(&img, 2048, 4096, 2048).unwrap();
-    let r = extract_axis(&view, cam, &ExtractParams::default(), &mut Scratch::default());
-    assert!(matches!(r, Err(ExtractError::EdgesNotFound { .. })), "{r:?}");
+    let r = extract_axis(&view, cam, &ExtractParams::default());
+    assert!(matches!(r, Err(ExtractError::NotFound)), "{r:?}");
     assert!(GrayView::new(&img[..100], 2048, 4096, 2048).is_none());
 }
 

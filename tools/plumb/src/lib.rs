@@ -2,8 +2,10 @@
 //! by the launcher), and the tools. Every failure prints one line naming the input at fault and
 //! exits non-zero.
 
+pub mod eval;
 pub mod launcher;
 pub mod node;
+pub mod sim;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -33,6 +35,23 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Accuracy of plumb and of the naive baseline on simulated scenes.
+    Eval {
+        /// Scene files (e.g. scenes/*.toml).
+        #[arg(required = true)]
+        scenes: Vec<PathBuf>,
+        /// Frames per scene (fresh sensor noise in each).
+        #[arg(long, default_value_t = 10)]
+        frames: usize,
+        /// Machine-readable output on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The built-in simulator: preview a scene, record a dataset.
+    Sim {
+        #[command(subcommand)]
+        command: sim::SimCommand,
+    },
     /// Run one node of a pipeline in this process (the launcher starts these).
     #[command(hide = true)]
     Node {
@@ -58,6 +77,8 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run { pipeline, seconds, out } => launcher::run(pipeline, seconds, out),
         Command::Node { kind, pipeline, name, out } => node::run(&kind, &pipeline, &name, &out),
+        Command::Sim { command } => sim::run(command),
+        Command::Eval { scenes, frames, json } => eval::run(scenes, frames, json),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,47 @@
+//! `plumb sim`: look at a scene of the simulator (`preview`).
+
+use anyhow::{Context, Result};
+use clap::Subcommand;
+use plumb_sim::{Renderer, Scene};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Render one frame of a scene to a PNG, to look at it.
+    Preview {
+        /// The scene file (e.g. scenes/full_gripper.toml).
+        scene: PathBuf,
+        /// left or right.
+        #[arg(long, default_value = "left")]
+        camera: String,
+        /// Shrink the image by this factor (1 = full size).
+        #[arg(long, default_value_t = 1)]
+        shrink: u32,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+pub fn run(cmd: SimCommand) -> Result<ExitCode> {
+    match cmd {
+        SimCommand::Preview { scene, camera, shrink, out } => {
+            let s = Scene::from_file(&scene)?;
+            let cam = s.camera(&camera).with_context(|| format!("{}: no camera {camera:?}", scene.display()))?;
+            let index = s.cameras.iter().position(|c| c.name == camera).unwrap_or(0);
+            let (w, h) = (cam.model.intrinsics.width, cam.model.intrinsics.height);
+            let mut img = vec![0u8; (w * h) as usize];
+            let visible = Renderer::new().render(&s, &cam.model, index, &s.global_from_hull(), 0, &mut img, w as usize);
+            let gray = image::GrayImage::from_raw(w, h, img).context("image buffer")?;
+            let shrink = shrink.max(1);
+            let gray = if shrink > 1 {
+                image::imageops::resize(&gray, w / shrink, h / shrink, image::imageops::FilterType::Triangle)
+            } else {
+                gray
+            };
+            gray.save(&out).with_context(|| format!("writing {}", out.display()))?;
+            println!("{} ({camera}): {}×{} → {}{}", scene.display(), w, h, out.display(), if visible { "" } else { " (pile not in view)" });
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
