@@ -73,7 +73,11 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         None => None,
     };
     let mut extractor = Extractor::new(ExtractParams {
-        edges: EdgeParams { row_step: params.row_step.max(1), min_contrast: params.min_contrast, ..EdgeParams::default() },
+        edges: EdgeParams {
+            row_step: params.row_step.max(1),
+            min_contrast: params.min_contrast,
+            ..EdgeParams::default()
+        },
         min_points: params.min_points,
         track: params.track,
         roi,

@@ -293,7 +293,9 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
             }
         }
         for (ring, shade) in &rings {
-            if let Some((first, last, lo, hi)) = ring.at(cam, vf, w).and_then(|(lo, hi)| columns(lo, hi, w).map(|c| (c.0, c.1, lo, hi))) {
+            if let Some((first, last, lo, hi)) =
+                ring.at(cam, vf, w).and_then(|(lo, hi)| columns(lo, hi, w).map(|c| (c.0, c.1, lo, hi)))
+            {
                 let uc = 0.5 * (lo + hi);
                 for (i, px) in row.iter_mut().enumerate().take(last + 1).skip(first) {
                     let s = (i as f64 - uc) / (0.5 * (hi - lo));

@@ -105,9 +105,9 @@ impl Look {
             "orange" => 147.0,
             "yellow" => 199.0,
             "grey" | "gray" => 128.0,
-            other => other
-                .parse::<f32>()
-                .map_err(|_| SceneError::Invalid(format!("look.paint {other:?}: use orange, yellow, grey or a grey level")))?,
+            other => other.parse::<f32>().map_err(|_| {
+                SceneError::Invalid(format!("look.paint {other:?}: use orange, yellow, grey or a grey level"))
+            })?,
         };
         if !(0.0..=255.0).contains(&v) {
             return Err(SceneError::Invalid(format!("look.paint grey level {v} is outside 0–255")));
@@ -254,14 +254,19 @@ impl Scene {
         for o in &t.occluders {
             let ok = match *o {
                 Occluder::Ring { height_mm, thickness_mm, radius_mm, shade } => {
-                    height_mm.is_finite() && thickness_mm > 0.0 && radius_mm > t.pile_diameter_mm / 2.0 && (0.0..=255.0).contains(&shade)
+                    height_mm.is_finite()
+                        && thickness_mm > 0.0
+                        && radius_mm > t.pile_diameter_mm / 2.0
+                        && (0.0..=255.0).contains(&shade)
                 }
                 Occluder::Platform { height_mm, half_width_mm, shade } => {
                     height_mm > 0.0 && half_width_mm > 0.0 && (0.0..=255.0).contains(&shade)
                 }
             };
             if !ok {
-                return Err(SceneError::Invalid(format!("occluder {o:?}: sizes must be positive (a ring wider than the pile), shade in 0–255")));
+                return Err(SceneError::Invalid(format!(
+                    "occluder {o:?}: sizes must be positive (a ring wider than the pile), shade in 0–255"
+                )));
             }
         }
         let vessel = match t.vessel_deg {
@@ -314,14 +319,17 @@ impl Scene {
 
     /// Reads a scene file: a `[scene]` table, or the scene's keys at the top level.
     pub fn from_file(path: &std::path::Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
-        let table: toml::Table = toml::from_str(&text).map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
+        let table: toml::Table =
+            toml::from_str(&text).map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
         let inner = match table.get("scene") {
             Some(toml::Value::Table(t)) => t.clone(),
             _ => table,
         };
-        let raw: SceneToml =
-            toml::Value::Table(inner).try_into().map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
+        let raw: SceneToml = toml::Value::Table(inner)
+            .try_into()
+            .map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
         Self::from_toml(&raw)
     }
 

@@ -19,7 +19,7 @@ pub enum BaselineError {
 }
 
 /// The axis-plane normal (hull frame) of the midline of the two strongest near-vertical
-/// segments (Canny 50/150, HoughLinesP 1 px, 0.5°, votes 80, length ≥ h/8, gap ≤ 20 px).
+/// segments (Canny 50/150, HoughLinesP 1 px, 0.05°, votes 80, length ≥ h/8, gap ≤ 20 px).
 pub fn baseline_plane(img: &GrayView, cam: &CameraModel, data: &[u8]) -> Result<Vec3, BaselineError> {
     let (w, h) = (img.width(), img.height());
     if data.len() < w * h {
@@ -29,7 +29,8 @@ pub fn baseline_plane(img: &GrayView, cam: &CameraModel, data: &[u8]) -> Result<
     let mut edges = Mat::default();
     opencv::imgproc::canny(&src, &mut edges, 50.0, 150.0, 3, false)?;
     let mut segments = Vector::<Vec4i>::new();
-    opencv::imgproc::hough_lines_p(&edges, &mut segments, 1.0, 0.5f64.to_radians(), 80, h as f64 / 8.0, 20.0)?;
+    // Fine angle bins (0.05°): a slanted pile edge must not smear over rho bins.
+    opencv::imgproc::hough_lines_p(&edges, &mut segments, 1.0, 0.05f64.to_radians(), 80, h as f64 / 8.0, 20.0)?;
     // Near-vertical segments, longest first; the two strongest that are apart are the pile.
     let mut s: Vec<(f64, [f64; 4])> = segments
         .iter()

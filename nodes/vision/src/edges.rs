@@ -14,8 +14,12 @@ impl<'a> GrayView<'a> {
     /// Wraps a buffer; `None` when it is too short for the stated size.
     pub fn new(data: &'a [u8], width: usize, height: usize, stride: usize) -> Option<Self> {
         let needed = if height == 0 { 0 } else { stride.checked_mul(height - 1)?.checked_add(width)? };
-        (width > 0 && height > 0 && stride >= width && data.len() >= needed)
-            .then_some(Self { data, width, height, stride })
+        (width > 0 && height > 0 && stride >= width && data.len() >= needed).then_some(Self {
+            data,
+            width,
+            height,
+            stride,
+        })
     }
 
     pub fn width(&self) -> usize {
@@ -47,11 +51,13 @@ pub struct EdgeParams {
     pub flank: usize,
     /// How far from the predicted position the step is searched, px.
     pub search_px: usize,
+    /// Rows averaged around each row before the edge is located.
+    pub row_average: usize,
 }
 
 impl Default for EdgeParams {
     fn default() -> Self {
-        Self { row_step: 2, min_contrast: 8.0, half_window: 3, flank: 4, search_px: 8 }
+        Self { row_step: 2, min_contrast: 8.0, half_window: 3, flank: 6, search_px: 8, row_average: 5 }
     }
 }
 
@@ -63,28 +69,28 @@ pub struct EdgePoint {
     pub step: f32,
 }
 
-/// The least-squares line through (x, y) samples, evaluated at x.
-fn flank_line(values: &[u8], first_x: f32) -> (f32, f32) {
+/// The least-squares line through samples at x = first_x, first_x + 1, …: (intercept, slope).
+fn flank_line(values: &[f32], first_x: f32) -> (f32, f32) {
     let n = values.len() as f32;
     let mean_x = first_x + (n - 1.0) / 2.0;
-    let mean_y = values.iter().map(|&v| f32::from(v)).sum::<f32>() / n;
+    let mean_y = values.iter().sum::<f32>() / n;
     let (mut sxy, mut sxx) = (0.0, 0.0);
     for (i, &v) in values.iter().enumerate() {
         let dx = first_x + i as f32 - mean_x;
-        sxy += dx * (f32::from(v) - mean_y);
+        sxy += dx * (v - mean_y);
         sxx += dx * dx;
     }
     let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
     (mean_y - slope * mean_x, slope)
 }
 
-/// Subpixel position of a step edge centred near pixel `i`.
+/// Subpixel position of a step edge centred near index `i` of `row`.
 ///
 /// The area method: with levels `a(x)` left and `b(x)` right of the window (each a line fitted to
 /// its flank), each window pixel's value is a mix `a + (b − a)·t`, and the `t`s add up to the
 /// length of the window lying right of the edge. That is exact for an area-sampled edge, and a
 /// symmetric blur moves no area across it.
-pub fn subpixel_edge(row: &[u8], i: usize, p: &EdgeParams) -> Option<(f64, f32)> {
+pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32)> {
     let hw = p.half_window;
     let lo = i.checked_sub(hw + p.flank)?;
     let hi = i + hw + p.flank;
@@ -100,62 +106,86 @@ pub fn subpixel_edge(row: &[u8], i: usize, p: &EdgeParams) -> Option<(f64, f32)>
         return None;
     }
     let mut covered = 0.0f32;
-    for x in i - hw..=i + hw {
+    for (x, &value) in row.iter().enumerate().take(i + hw + 1).skip(i - hw) {
         let (a, b) = (ca + sa * x as f32, cb + sb * x as f32);
         let d = b - a;
         if d.abs() < 1e-3 {
             return None;
         }
-        covered += ((f32::from(row[x]) - a) / d).clamp(0.0, 1.0);
+        covered += ((value - a) / d).clamp(0.0, 1.0);
     }
     let u = (i + hw) as f64 + 0.5 - f64::from(covered);
     // An edge found outside its window is a poor fit of the model (e.g. two steps).
     ((u - i as f64).abs() <= hw as f64).then_some((u, step))
 }
 
-/// The strongest step within ±`search_px` of `predicted` in a row: the pixel where the
-/// two-pixel difference peaks. `None` when it is weaker than the contrast floor or at the border.
-pub fn strongest_step_near(row: &[u8], predicted: f64, p: &EdgeParams) -> Option<usize> {
-    let margin = p.half_window + p.flank + 1;
-    if !predicted.is_finite() || row.len() <= 2 * margin + 2 {
-        return None;
-    }
-    let c = predicted.round() as i64;
-    let lo = (c - p.search_px as i64).max(margin as i64) as usize;
-    let hi = (c + p.search_px as i64).min((row.len() - margin - 1) as i64);
-    if hi < lo as i64 {
-        return None;
-    }
-    let (mut best, mut at) = (0i16, None);
-    for i in lo..=hi as usize {
-        let d = (i16::from(row[i + 1]) - i16::from(row[i - 1])).abs();
+/// The strongest step in `row[lo..=hi]`: where the two-pixel difference peaks. `None` when it is
+/// weaker than half the contrast floor.
+pub fn strongest_step(row: &[f32], lo: usize, hi: usize, p: &EdgeParams) -> Option<usize> {
+    let (mut best, mut at) = (0.0f32, None);
+    for i in lo.max(1)..=hi.min(row.len().saturating_sub(2)) {
+        let d = (row[i + 1] - row[i - 1]).abs();
         if d > best {
             best = d;
             at = Some(i);
         }
     }
-    at.filter(|_| f32::from(best) >= p.min_contrast * 0.5)
+    at.filter(|_| best >= p.min_contrast * 0.5)
 }
 
-/// Edge points along a predicted curve `u = predict(v)`, in every `row_step`-th row of
-/// `rows`: the strongest step near the prediction, located by the area method.
+/// Edge points along a predicted curve `u = predict(v)`, in every `row_step`-th row of `rows`:
+/// the strongest step near the prediction, located by the area method on the mean of
+/// `row_average` neighbouring rows (a near-vertical edge barely moves over a few rows, and the
+/// noise drops by √n).
 pub fn edge_points_near(
     img: &GrayView,
     rows: std::ops::Range<usize>,
     predict: impl Fn(f64) -> f64,
     p: &EdgeParams,
+    segment: &mut Vec<f32>,
     out: &mut Vec<EdgePoint>,
 ) {
     out.clear();
+    let reach = p.search_px + p.half_window + p.flank + 1;
+    let half = p.row_average / 2;
+    let w = img.width();
     for v in rows.step_by(p.row_step.max(1)) {
         if v >= img.height() {
             break;
         }
-        let row = img.row(v);
-        let vf = v as f64;
-        let Some(i) = strongest_step_near(row, predict(vf), p) else { continue };
-        if let Some((u, step)) = subpixel_edge(row, i, p) {
-            out.push(EdgePoint { u, v: vf, step });
+        let c = predict(v as f64);
+        if !c.is_finite() {
+            continue;
+        }
+        let c = c.round() as i64;
+        let (lo, hi) = (c - reach as i64, c + reach as i64);
+        if lo < 0 || hi >= w as i64 {
+            continue;
+        }
+        let (lo, hi) = (lo as usize, hi as usize);
+        let (r0, r1) = (v.saturating_sub(half), (v + half).min(img.height() - 1));
+        segment.clear();
+        segment.resize(hi - lo + 1, 0.0);
+        for r in r0..=r1 {
+            for (s, &x) in segment.iter_mut().zip(&img.row(r)[lo..=hi]) {
+                *s += f32::from(x);
+            }
+        }
+        let n = (r1 - r0 + 1) as f32;
+        segment.iter_mut().for_each(|s| *s /= n);
+        let centre = c as usize - lo;
+        let margin = p.half_window + p.flank;
+        let Some(i) = strongest_step(
+            segment,
+            centre.saturating_sub(p.search_px).max(margin),
+            (centre + p.search_px).min(segment.len() - margin - 1),
+            p,
+        ) else {
+            continue;
+        };
+        if let Some((u, step)) = subpixel_edge(segment, i, p) {
+            // The mean row of the average is the row the point belongs to.
+            out.push(EdgePoint { u: u + lo as f64, v: (r0 + r1) as f64 / 2.0, step });
         }
     }
 }
@@ -165,13 +195,13 @@ mod tests {
     use super::*;
 
     /// An area-sampled step from level a to b at position e, with a shading slope on the right.
-    fn row_with_edge(n: usize, e: f64, a: f32, b: f32, slope_b: f32) -> Vec<u8> {
+    fn row_with_edge(n: usize, e: f64, a: f32, b: f32, slope_b: f32) -> Vec<f32> {
         (0..n)
             .map(|i| {
                 let x = i as f64;
                 let t = ((x + 0.5) - e.max(x - 0.5)).clamp(0.0, 1.0) as f32;
                 let bb = b + slope_b * (x as f32 - e as f32);
-                (a + (bb - a) * t).round() as u8
+                (a + (bb - a) * t).round()
             })
             .collect()
     }
@@ -183,7 +213,7 @@ mod tests {
             let e = 40.0 + k as f64 * 0.05;
             for (a, b, slope) in [(50.0, 200.0, 0.0), (200.0, 50.0, 0.0), (60.0, 180.0, 3.0)] {
                 let row = row_with_edge(100, e, a, b, slope);
-                let i = strongest_step_near(&row, 42.0, &p).unwrap();
+                let i = strongest_step(&row, 34, 50, &p).unwrap();
                 let (u, _) = subpixel_edge(&row, i, &p).unwrap();
                 // A grey level of rounding in one pixel is under 1/100 px at these steps.
                 assert!((u - e).abs() < 0.03, "edge {e} ({a}→{b}, slope {slope}): got {u}");
@@ -193,7 +223,7 @@ mod tests {
 
     #[test]
     fn no_edge_in_a_flat_row() {
-        let row = vec![100u8; 100];
-        assert!(strongest_step_near(&row, 50.0, &EdgeParams::default()).is_none());
+        let row = vec![100.0f32; 100];
+        assert!(strongest_step(&row, 10, 90, &EdgeParams::default()).is_none());
     }
 }

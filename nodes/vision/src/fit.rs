@@ -92,10 +92,20 @@ impl Path {
             }
             let c = a.try_inverse()? * b;
             let p = Self { c: [c[0], c[1] / 1000.0, c[2] / 1e6], v0 };
-            let rms = (points.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| (q.u - p.u_at(q.v)).powi(2)).sum::<f64>()
+            let rms = (points
+                .iter()
+                .zip(keep.iter())
+                .filter(|(_, k)| **k)
+                .map(|(q, _)| (q.u - p.u_at(q.v)).powi(2))
+                .sum::<f64>()
                 / n as f64)
                 .sqrt();
-            let limit = (3.0 * rms).max(floor_px);
+            let limit = (3.0
+                * robust_sigma(
+                    points.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| q.u - p.u_at(q.v)),
+                    rms,
+                ))
+            .max(floor_px);
             let mut changed = false;
             for (q, k) in points.iter().zip(keep.iter_mut()) {
                 let inside = (q.u - p.u_at(q.v)).abs() <= limit;
@@ -109,6 +119,18 @@ impl Path {
         }
         path
     }
+}
+
+/// The spread of residuals that outliers do not inflate: 1.4826 × the median absolute
+/// residual (σ for Gaussian residuals), never above the plain RMS.
+fn robust_sigma(residuals: impl Iterator<Item = f64>, rms: f64) -> f64 {
+    let mut r: Vec<f64> = residuals.map(f64::abs).collect();
+    if r.is_empty() {
+        return rms;
+    }
+    let mid = r.len() / 2;
+    r.select_nth_unstable_by(mid, f64::total_cmp);
+    (1.4826 * r[mid]).min(rms)
 }
 
 /// A line `u = k·(v − v0) + b0` fitted in undistorted pixels, with its parameter variances
@@ -159,7 +181,8 @@ fn robust_line(pts: &[(f64, f64)], keep: &mut Vec<bool>, p: &ExtractParams) -> O
         let rms = (ss / n as f64).sqrt();
         let sigma2 = ss / n.saturating_sub(2).max(1) as f64;
         fit = Some(LineFit { k, b0: u0, v0, var_k: sigma2 / svv, var_b0: sigma2 / n as f64, inliers: n, rms });
-        let limit = (p.reject_sigma * rms).max(p.reject_floor_px);
+        let sigma = robust_sigma(kept().map(|(u, v)| u - (k * (v - v0) + u0)), rms);
+        let limit = (p.reject_sigma * sigma).max(p.reject_floor_px);
         let mut changed = false;
         for (&(u, v), kp) in pts.iter().zip(keep.iter_mut()) {
             let inside = (u - (k * (v - v0) + u0)).abs() <= limit;
@@ -198,6 +221,7 @@ fn axis_normal(cam: &CameraModel, l1: &ImageLine, l2: &ImageLine, interior: &Vec
 /// Buffers reused from frame to frame.
 #[derive(Debug, Default)]
 struct Scratch {
+    segment: Vec<f32>,
     left: Vec<EdgePoint>,
     right: Vec<EdgePoint>,
     pts: Vec<(f64, f64)>,
@@ -240,8 +264,8 @@ impl Extractor {
         // The vote's lines are good to a few px: look wide once, then fit the paths.
         let wide = EdgeParams { search_px: 12, row_step: 8, ..self.params.edges };
         let rows = roi.v0..roi.v1;
-        edge_points_near(img, rows.clone(), |v| l.u_at(v), &wide, &mut self.s.left);
-        edge_points_near(img, rows, |v| r.u_at(v), &wide, &mut self.s.right);
+        edge_points_near(img, rows.clone(), |v| l.u_at(v), &wide, &mut self.s.segment, &mut self.s.left);
+        edge_points_near(img, rows, |v| r.u_at(v), &wide, &mut self.s.segment, &mut self.s.right);
         let floor = self.params.reject_floor_px.max(1.0);
         let pl = Path::fit(&self.s.left, &mut self.s.keep, floor).ok_or(ExtractError::EdgesNotFound {
             left: self.s.left.len(),
@@ -257,15 +281,21 @@ impl Extractor {
     }
 
     /// Edge points near the predicted paths, their fits, and the axis plane.
-    fn refine(&mut self, img: &GrayView, cam: &CameraModel, paths: (Path, Path), tracked: bool) -> Result<AxisFit, ExtractError> {
+    fn refine(
+        &mut self,
+        img: &GrayView,
+        cam: &CameraModel,
+        paths: (Path, Path),
+        tracked: bool,
+    ) -> Result<AxisFit, ExtractError> {
         let p = self.params;
         let rows = match p.roi.and_then(|r| r.clamp(img)) {
             Some(r) => r.v0..r.v1,
             None => 0..img.height(),
         };
         let s = &mut self.s;
-        edge_points_near(img, rows.clone(), |v| paths.0.u_at(v), &p.edges, &mut s.left);
-        edge_points_near(img, rows, |v| paths.1.u_at(v), &p.edges, &mut s.right);
+        edge_points_near(img, rows.clone(), |v| paths.0.u_at(v), &p.edges, &mut s.segment, &mut s.left);
+        edge_points_near(img, rows, |v| paths.1.u_at(v), &p.edges, &mut s.segment, &mut s.right);
         let need = p.min_points;
         if s.left.len() < need || s.right.len() < need {
             return Err(ExtractError::EdgesNotFound { left: s.left.len(), right: s.right.len(), need });
@@ -277,7 +307,8 @@ impl Extractor {
         let contrast = f64::from(steps[mid]);
 
         // Paths for the next frame, from this frame's points.
-        let next = (Path::fit(&s.left, &mut s.keep, p.reject_floor_px), Path::fit(&s.right, &mut s.keep, p.reject_floor_px));
+        let next =
+            (Path::fit(&s.left, &mut s.keep, p.reject_floor_px), Path::fit(&s.right, &mut s.keep, p.reject_floor_px));
 
         let mut fits = [None, None];
         for (side, edges) in [&s.left, &s.right].into_iter().enumerate() {

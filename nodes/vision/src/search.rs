@@ -140,7 +140,8 @@ pub fn find_pile(img: &GrayView, roi: Roi, p: &SearchParams) -> Option<(RoughLin
     for (i, a) in lines.iter().enumerate() {
         for b in lines.iter().skip(i + 1) {
             let (l, r) = if a.u_mid < b.u_mid { (a, b) } else { (b, a) };
-            if r.u_mid - l.u_mid < p.min_width_px || (l.k - r.k).abs() > 0.1 || (r.u_mid - l.u_mid).abs() < 4.0 * bin_px {
+            if r.u_mid - l.u_mid < p.min_width_px || (l.k - r.k).abs() > 0.1 || (r.u_mid - l.u_mid).abs() < 4.0 * bin_px
+            {
                 continue;
             }
             let score = a.votes.min(b.votes);

@@ -55,7 +55,7 @@ impl Stats {
     }
 }
 
-pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool) -> Result<ExitCode> {
+pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool, verbose: bool) -> Result<ExitCode> {
     let mut rows = Vec::new();
     for path in &scenes {
         let scene = Scene::from_file(path)?;
@@ -79,7 +79,8 @@ pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool) -> Result<ExitCo
                 let t0 = Instant::now();
                 let fit = extractors[c].extract(&view, cam);
                 ours.seconds += t0.elapsed().as_secs_f64();
-                let mut obs = AxisObservation { camera: c as u32, exposure_ns: f as i64, seq: f as u64, ..Default::default() };
+                let mut obs =
+                    AxisObservation { camera: c as u32, exposure_ns: f as i64, seq: f as u64, ..Default::default() };
                 match fit {
                     Ok(fit) => {
                         obs.plane_normal_hull = fit.normal_hull.into();
@@ -87,11 +88,24 @@ pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool) -> Result<ExitCo
                         obs.inliers = fit.inliers as u32;
                         obs.residual_rms_px = fit.residual_rms_px;
                     }
-                    Err(_) => obs.status = axis_status::EDGES_NOT_FOUND,
+                    Err(e) => {
+                        if verbose {
+                            eprintln!("{name} frame {f} camera {c}: plumb: {e}");
+                        }
+                        obs.status = axis_status::EDGES_NOT_FOUND;
+                    }
                 }
                 pair.obs[c] = Some(obs);
                 let t0 = Instant::now();
-                base_normals[c] = baseline_plane(&view, cam, &bufs[c]).ok();
+                base_normals[c] = match baseline_plane(&view, cam, &bufs[c]) {
+                    Ok(n) => Some(n),
+                    Err(e) => {
+                        if verbose {
+                            eprintln!("{name} frame {f} camera {c}: baseline: {e}");
+                        }
+                        None
+                    }
+                };
                 base.seconds += t0.elapsed().as_secs_f64();
             }
             let att = Interpolated { global_from_hull: Some(r_sg), status: measurement_status::OK, trace: None };

@@ -46,6 +46,9 @@ enum Command {
         /// Machine-readable output on stdout.
         #[arg(long)]
         json: bool,
+        /// Say on stderr why a frame gave no measurement.
+        #[arg(long)]
+        verbose: bool,
     },
     /// The built-in simulator: preview a scene, record a dataset.
     Sim {
@@ -78,7 +81,7 @@ pub fn main() -> ExitCode {
         Command::Run { pipeline, seconds, out } => launcher::run(pipeline, seconds, out),
         Command::Node { kind, pipeline, name, out } => node::run(&kind, &pipeline, &name, &out),
         Command::Sim { command } => sim::run(command),
-        Command::Eval { scenes, frames, json } => eval::run(scenes, frames, json),
+        Command::Eval { scenes, frames, json, verbose } => eval::run(scenes, frames, json, verbose),
     };
     match result {
         Ok(code) => code,

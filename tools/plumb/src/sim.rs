@@ -40,7 +40,14 @@ pub fn run(cmd: SimCommand) -> Result<ExitCode> {
                 gray
             };
             gray.save(&out).with_context(|| format!("writing {}", out.display()))?;
-            println!("{} ({camera}): {}×{} → {}{}", scene.display(), w, h, out.display(), if visible { "" } else { " (pile not in view)" });
+            println!(
+                "{} ({camera}): {}×{} → {}{}",
+                scene.display(),
+                w,
+                h,
+                out.display(),
+                if visible { "" } else { " (pile not in view)" }
+            );
             Ok(ExitCode::SUCCESS)
         }
     }
