@@ -58,12 +58,14 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let mut last_slot = run_clock_ns() / period_ns;
     let mut seq = 0u64;
     loop {
+        // As in the camera: wait every turn, so a stop request is never missed.
         let now = run_clock_ns();
         let next = (last_slot + 1) * period_ns;
-        if next > now {
-            if node.wait(Duration::from_nanos((next - now) as u64)).is_err() {
-                break;
-            }
+        if node.wait(Duration::from_nanos((next - now).max(0) as u64)).is_err() {
+            break;
+        }
+        let now = run_clock_ns();
+        if now < next {
             continue;
         }
         let start = mono_ns();

@@ -50,14 +50,17 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
 
     let mut last_slot = run_clock_ns() / period_ns;
     let mut sent = 0u64;
+    let mut renderer = plumb_sim::Renderer::new();
     loop {
-        // Sleep to the next slot of the frame grid; iceoryx2's wait returns on SIGINT/SIGTERM.
+        // Sleep to the next slot of the frame grid; iceoryx2's wait returns an error on
+        // SIGINT/SIGTERM. It is called every turn, even when behind, so a stop is never missed.
         let now = run_clock_ns();
         let next = (last_slot + 1) * period_ns;
-        if next > now {
-            if node.wait(Duration::from_nanos((next - now) as u64)).is_err() {
-                break;
-            }
+        if node.wait(Duration::from_nanos((next - now).max(0) as u64)).is_err() {
+            break;
+        }
+        let now = run_clock_ns();
+        if now < next {
             continue;
         }
         let slot = now / period_ns;
@@ -65,7 +68,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         last_slot = slot;
         let start = mono_ns();
         let mut sample = outlet.publisher.loan_slice(w * h).map_err(|e| anyhow!("{}: loan: {e:?}", outlet.name()))?;
-        let visible = plumb_sim::render_gray(scene, &true_cam, &global_from_hull, sample.payload_mut(), w);
+        let visible = renderer.render(scene, &true_cam, index, &global_from_hull, slot as u64, sample.payload_mut(), w);
         if !visible {
             tracing::warn!(node = %spec.name, "the pile is not in view of camera {camera}");
         }

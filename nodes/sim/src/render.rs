@@ -389,6 +389,8 @@ impl NoiseTable {
 /// adds fresh sensor noise to every frame.
 pub struct Renderer {
     clean: Vec<f32>,
+    /// `clean` quantised, for scenes without noise (a frame is then one copy).
+    clean_u8: Vec<u8>,
     key: Option<(usize, [u64; 9])>,
     visible: bool,
     noise: NoiseTable,
@@ -408,7 +410,7 @@ impl std::fmt::Debug for Renderer {
 
 impl Renderer {
     pub fn new() -> Self {
-        Self { clean: Vec::new(), key: None, visible: false, noise: NoiseTable::new() }
+        Self { clean: Vec::new(), clean_u8: Vec::new(), key: None, visible: false, noise: NoiseTable::new() }
     }
 
     /// Renders frame `frame_seq` of camera `camera` (its index, for the noise stream) into `out`
@@ -436,19 +438,20 @@ impl Renderer {
             self.clean.resize(w * h, 0.0);
             self.visible = render_clean(scene, cam, global_from_hull, &mut self.clean);
             self.key = Some((camera, bits));
+            // `as u8` saturates: with + 0.5 it rounds and clamps, and vectorises.
+            self.clean_u8 = self.clean.iter().map(|&x| (x + 0.5) as u8).collect();
         }
         let sigma = scene.look.noise_sigma;
         let mut rng = Rng::new(scene.look.seed ^ (frame_seq.wrapping_mul(0x1000_0001)) ^ ((camera as u64) << 56));
-        for (dst, src) in out.chunks_mut(stride).zip(self.clean.chunks(w)).take(h) {
+        for (v, dst) in out.chunks_mut(stride).take(h).enumerate() {
+            let row = v * w..(v + 1) * w;
             if sigma > 0.0 {
-                for (d, s) in dst.iter_mut().zip(src) {
+                for (d, s) in dst.iter_mut().zip(&self.clean[row]) {
                     let n = self.noise.0[(rng.next() >> 48) as usize];
-                    *d = (s + sigma * n).round().clamp(0.0, 255.0) as u8;
+                    *d = (s + sigma * n + 0.5) as u8;
                 }
             } else {
-                for (d, s) in dst.iter_mut().zip(src) {
-                    *d = s.round().clamp(0.0, 255.0) as u8;
-                }
+                dst[..w].copy_from_slice(&self.clean_u8[row]);
             }
         }
         self.visible
