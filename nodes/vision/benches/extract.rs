@@ -1,0 +1,48 @@
+//! Axis extraction of one 2048×4096 8-bit frame: tracked (the steady state), full search (start-up
+//! and loss), and the Canny + HoughLinesP baseline, on scenes of the catalogue.
+//!
+//! Run single-core: `taskset -c 0 cargo bench -p plumb-vision --bench extract`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // bench code: a failed unwrap is a failed bench
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use plumb_sim::{Renderer, Scene};
+use plumb_vision::baseline::baseline_plane;
+use plumb_vision::{ExtractParams, Extractor, GrayView};
+use std::hint::black_box;
+use std::path::PathBuf;
+
+fn frame(scene: &str) -> (Scene, Vec<u8>) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(format!("{scene}.toml"));
+    let s = Scene::from_file(&path).unwrap();
+    let cam = s.cameras[0].model;
+    let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+    let mut img = vec![0u8; w * h];
+    Renderer::new().render(&s, &cam, 0, &s.global_from_hull(), 0, &mut img, w);
+    (s, img)
+}
+
+fn bench(c: &mut Criterion) {
+    for name in ["full_clean", "full_sea_glare", "full_gripper"] {
+        let (scene, img) = frame(name);
+        let cam = scene.cameras[0].model;
+        let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+        let view = GrayView::new(&img, w, h, w).unwrap();
+        let mut tracked = Extractor::new(ExtractParams::default());
+        tracked.extract(&view, &cam).unwrap();
+        c.bench_function(&format!("extract/tracked/{name}"), |b| {
+            b.iter(|| black_box(tracked.extract(&view, &cam).unwrap()))
+        });
+        let mut full = Extractor::new(ExtractParams { track: false, ..ExtractParams::default() });
+        c.bench_function(&format!("extract/full_search/{name}"), |b| {
+            b.iter(|| black_box(full.extract(&view, &cam).unwrap()))
+        });
+        let mut g = c.benchmark_group("baseline");
+        g.sample_size(10);
+        g.bench_function(name, |b| b.iter(|| black_box(baseline_plane(&view, &cam, &img).ok())));
+        g.finish();
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
