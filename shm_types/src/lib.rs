@@ -189,6 +189,8 @@ pub mod axis_status {
     pub const POOR_FIT: u32 = 2;
     /// The frame could not be read (bad header, truncated payload, source error).
     pub const BAD_FRAME: u32 = 3;
+    /// Not an observation: the camera's source has ended (replay); nothing follows.
+    pub const END_OF_STREAM: u32 = 100;
 }
 
 /// The axis plane seen by one camera: the plane through its optical centre that contains the
@@ -229,6 +231,9 @@ pub mod measurement_status {
     /// A camera's observation is missing or not ok; `status_camera` names which.
     pub const CAMERA_LOST: u32 = 4;
     pub const NO_ATTITUDE: u32 = 5;
+    /// Not a measurement: every camera's source has ended and fusion has flushed; nothing
+    /// follows. The sink finishes the run on it.
+    pub const END_OF_STREAM: u32 = 100;
 
     /// The status as written in `measurements.jsonl` (INTERFACES.md §5); `camera` names the
     /// camera at fault for [`CAMERA_LOST`].
@@ -239,6 +244,7 @@ pub mod measurement_status {
             ATTITUDE_EXTRAPOLATED => "attitude_extrapolated".into(),
             DEGENERATE_GEOMETRY => "degenerate_geometry".into(),
             CAMERA_LOST => format!("camera_lost:{}", camera.unwrap_or("?")),
+            END_OF_STREAM => "end_of_stream".into(),
             other => format!("unknown_status_{other}"),
         }
     }

@@ -16,8 +16,63 @@ use std::time::Duration;
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Params {
+    /// "sim" or "dataset".
     source: String,
+    /// For `sim`: samples per second.
+    #[serde(default = "default_rate")]
     rate_hz: f64,
+    /// For `dataset`: the folder with `attitude.csv`.
+    #[serde(default)]
+    dataset: Option<std::path::PathBuf>,
+    /// For `dataset`: playback speed (1 = real time, 0 = unpaced).
+    #[serde(default = "default_speed")]
+    speed: f64,
+}
+
+fn default_rate() -> f64 {
+    20.0
+}
+fn default_speed() -> f64 {
+    1.0
+}
+
+/// Replayed samples are sent this much ahead of their time, so fusion never waits for them.
+const REPLAY_LEAD_NS: i64 = 200_000_000;
+
+fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, dir: &std::path::Path, speed: f64) -> Result<()> {
+    if !(speed.is_finite() && speed >= 0.0) {
+        bail!("node {}: speed must be ≥ 0, got {speed}", spec.name);
+    }
+    let (rows, bad) = plumb_runtime::dataset::read_attitude(dir)?;
+    for e in bad.iter().take(5) {
+        tracing::warn!(node = %spec.name, "skipping: {e}");
+    }
+    if rows.is_empty() {
+        bail!("{}: no usable attitude samples", dir.join("attitude.csv").display());
+    }
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
+    tracing::info!(node = %spec.name, "{} samples from {} ({} lines skipped)", rows.len(), dir.display(), bad.len());
+    let (t0, start) = (plumb_runtime::dataset::earliest_t_ns(dir).unwrap_or(rows[0].t_ns), mono_ns());
+    for (seq, r) in rows.iter().enumerate() {
+        let pause = if speed > 0.0 {
+            let due = start + ((r.t_ns - t0) as f64 / speed) as i64 - REPLAY_LEAD_NS;
+            (due - mono_ns()).max(0)
+        } else {
+            0
+        };
+        if node.wait(Duration::from_nanos(pause as u64)).is_err() {
+            return Ok(());
+        }
+        let begin = mono_ns();
+        let mut sample = sample_for(cfg, seq as u64, r.t_ns, &r.euler, f64::NAN);
+        sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
+        outlet.send(sample)?;
+    }
+    tracing::info!(node = %spec.name, "end of {}", dir.join("attitude.csv").display());
+    // Stay: the samples already sent stay valid while this node lives.
+    while node.wait(Duration::from_millis(200)).is_ok() {}
+    Ok(())
 }
 
 /// An attitude sample for a sensor reading (signs and reference applied).
@@ -44,8 +99,13 @@ pub fn sample_for(cfg: &PipelineConfig, seq: u64, t_ns: i64, reading: &EulerDeg,
 
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
-    if params.source != "sim" {
-        bail!("node {}: source {:?} is not supported here (use \"sim\")", spec.name, params.source);
+    match params.source.as_str() {
+        "sim" => {}
+        "dataset" => {
+            let dir = params.dataset.as_deref().context("source = \"dataset\" needs dataset = \"DIR\"")?;
+            return run_dataset(cfg, spec, dir, params.speed);
+        }
+        other => bail!("node {}: source {other:?} is not one of \"sim\", \"dataset\"", spec.name),
     }
     if !(params.rate_hz.is_finite() && params.rate_hz > 0.0 && params.rate_hz <= 1000.0) {
         bail!("node {}: rate_hz must be in (0, 1000], got {}", spec.name, params.rate_hz);

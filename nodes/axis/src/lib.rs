@@ -92,86 +92,98 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
 
     let (mut processed, mut skipped, mut failed) = (0u64, 0u64, 0u64);
     let mut error: Option<anyhow::Error> = None;
+    let lossless = cfg.qos.lossless;
     let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
         if !id.has_event_from(&guard) {
             return CallbackProgression::Continue;
         }
         inlet.drain_events();
-        // Take the newest waiting frame; count the older ones as skipped.
-        let mut newest = None;
         loop {
-            match inlet.subscriber.receive() {
-                Ok(Some(s)) => {
-                    if newest.replace(s).is_some() {
-                        skipped += 1;
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    error = Some(anyhow!("{}: receive: {e:?}", inlet.name()));
-                    return CallbackProgression::Stop;
-                }
-            }
-        }
-        let Some(frame) = newest else { return CallbackProgression::Continue };
-        let start = mono_ns();
-        let header = *frame.user_header();
-        let mut obs = AxisObservation {
-            seq: header.seq,
-            exposure_ns: header.exposure_ns,
-            camera: index as u32,
-            trace: header.trace,
-            ..AxisObservation::default()
-        };
-        match check_header(&header, frame.payload().len(), cam.intrinsics.width, cam.intrinsics.height) {
-            Err(why) => {
-                tracing::warn!(node = %spec.name, seq = header.seq, "bad frame: {why}");
-                obs.status = axis_status::BAD_FRAME;
-            }
-            Ok(()) => {
-                let view = GrayView::new(
-                    frame.payload(),
-                    header.width as usize,
-                    header.height as usize,
-                    header.stride as usize,
-                );
-                match view.map(|v| extractor.extract(&v, &cam)) {
-                    Some(Ok(fit)) => {
-                        obs.status = axis_status::OK;
-                        obs.plane_normal_hull = fit.normal_hull.into();
-                        obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
-                        for (dst, l) in obs.edge_lines.iter_mut().zip(fit.edge_lines.iter()) {
-                            *dst = [l.a, l.b, l.c];
+            // Live: the newest waiting frame, the older ones counted as skipped.
+            // Lossless (replay): every frame, in order.
+            let mut next = None;
+            loop {
+                match inlet.subscriber.receive() {
+                    Ok(Some(s)) => {
+                        if next.replace(s).is_some() {
+                            skipped += 1;
                         }
-                        obs.inliers = fit.inliers as u32;
-                        obs.candidates = fit.candidates as u32;
-                        obs.residual_rms_px = fit.residual_rms_px;
-                        obs.edge_contrast = fit.contrast;
-                    }
-                    Some(Err(e)) => {
-                        failed += 1;
-                        obs.status = match e {
-                            ExtractError::PoorFit { .. } | ExtractError::Geometry => axis_status::POOR_FIT,
-                            ExtractError::Undistort => axis_status::POOR_FIT,
-                            _ => axis_status::EDGES_NOT_FOUND,
-                        };
-                        if failed.is_power_of_two() {
-                            tracing::warn!(node = %spec.name, seq = header.seq, "no axis ({failed} frames so far): {e}");
+                        if lossless {
+                            break;
                         }
                     }
-                    None => obs.status = axis_status::BAD_FRAME,
+                    Ok(None) => break,
+                    Err(e) => {
+                        error = Some(anyhow!("{}: receive: {e:?}", inlet.name()));
+                        return CallbackProgression::Stop;
+                    }
                 }
             }
+            let Some(frame) = next else { return CallbackProgression::Continue };
+            let start = mono_ns();
+            let header = *frame.user_header();
+            let mut obs = AxisObservation {
+                seq: header.seq,
+                exposure_ns: header.exposure_ns,
+                camera: index as u32,
+                trace: header.trace,
+                ..AxisObservation::default()
+            };
+            if header.flags & frame_flags::END_OF_STREAM != 0 {
+                obs.status = axis_status::END_OF_STREAM;
+                tracing::info!(node = %spec.name, "end of stream after {processed} frames");
+            } else {
+                match check_header(&header, frame.payload().len(), cam.intrinsics.width, cam.intrinsics.height) {
+                    Err(why) => {
+                        tracing::warn!(node = %spec.name, seq = header.seq, "bad frame: {why}");
+                        obs.status = axis_status::BAD_FRAME;
+                    }
+                    Ok(()) => {
+                        let view = GrayView::new(
+                            frame.payload(),
+                            header.width as usize,
+                            header.height as usize,
+                            header.stride as usize,
+                        );
+                        match view.map(|v| extractor.extract(&v, &cam)) {
+                            Some(Ok(fit)) => {
+                                obs.status = axis_status::OK;
+                                obs.plane_normal_hull = fit.normal_hull.into();
+                                obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
+                                for (dst, l) in obs.edge_lines.iter_mut().zip(fit.edge_lines.iter()) {
+                                    *dst = [l.a, l.b, l.c];
+                                }
+                                obs.inliers = fit.inliers as u32;
+                                obs.candidates = fit.candidates as u32;
+                                obs.residual_rms_px = fit.residual_rms_px;
+                                obs.edge_contrast = fit.contrast;
+                            }
+                            Some(Err(e)) => {
+                                failed += 1;
+                                obs.status = match e {
+                                    ExtractError::PoorFit { .. } | ExtractError::Geometry | ExtractError::Undistort => {
+                                        axis_status::POOR_FIT
+                                    }
+                                    _ => axis_status::EDGES_NOT_FOUND,
+                                };
+                                if failed.is_power_of_two() {
+                                    tracing::warn!(node = %spec.name, seq = header.seq, "no axis ({failed} frames so far): {e}");
+                                }
+                            }
+                            None => obs.status = axis_status::BAD_FRAME,
+                        }
+                    }
+                }
+                processed += 1;
+            }
+            // Release the frame before publishing: the camera can reuse its memory sooner.
+            drop(frame);
+            obs.trace.push(Stage::Axis, index as u8, start, mono_ns());
+            if let Err(e) = outlet.send(obs) {
+                error = Some(e);
+                return CallbackProgression::Stop;
+            }
         }
-        // Release the frame before publishing: the camera can reuse its memory sooner.
-        drop(frame);
-        obs.trace.push(Stage::Axis, index as u8, start, mono_ns());
-        if let Err(e) = outlet.send(obs) {
-            error = Some(e);
-            return CallbackProgression::Stop;
-        }
-        processed += 1;
-        CallbackProgression::Continue
     };
     let result = waitset.wait_and_process(on_event).map_err(|e| anyhow!("waitset: {e:?}"));
     tracing::info!(node = %spec.name, "stopped: {processed} frames processed, {skipped} skipped, {failed} without axis");

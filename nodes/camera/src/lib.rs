@@ -1,62 +1,187 @@
 //! Camera capture node: produces one camera's frames on `plumb/<camera>/frames`, written in
 //! place into loaned shared memory (no copy on the way to the extractor).
 //!
-//! Sources: `sim`, the built-in simulator (renders the scene on the frame grid). Frames are
-//! triggered on the run clock's grid `k · period`, so the two cameras' exposures coincide.
+//! Sources:
+//! - `sim`: the built-in simulator renders the scene. Frames are triggered on the run clock's
+//!   grid `k · period`, so the two cameras' exposures coincide.
+//! - `dataset`: the frames of a dataset folder (INTERFACES.md §3), PNG decoded straight into
+//!   the loaned sample, paced at `speed` × real time (0 = as fast as the graph takes them; with
+//!   `[services] lossless` the graph applies backpressure and no frame is dropped). After the
+//!   last frame an end-of-stream frame follows, and the node idles until it is stopped, so
+//!   frames still queued stay valid.
 
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::{mono_ns, run_clock_ns};
+use plumb_runtime::dataset::{read_frames, FrameRow};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
-use plumb_shm_types::{names, pixel_format, FrameHeader, Stage, Trace};
+use plumb_shm_types::{frame_flags, names, pixel_format, FrameHeader, Stage, Trace};
 use serde::Deserialize;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Params {
-    /// Where frames come from: "sim".
+    /// Where frames come from: "sim" or "dataset".
     source: String,
-    /// Stop after this many frames (0 = until stopped).
+    /// For `dataset`: the folder.
+    #[serde(default)]
+    dataset: Option<PathBuf>,
+    /// For `dataset`: playback speed (1 = real time, 0 = unpaced).
+    #[serde(default = "default_speed")]
+    speed: f64,
+    /// Stop after this many frames (0 = until stopped or the end of the source).
     #[serde(default)]
     max_frames: u64,
 }
 
-/// Runs the node until SIGINT/SIGTERM or `max_frames`.
+fn default_speed() -> f64 {
+    1.0
+}
+
+type FrameOutlet = plumb_runtime::Outlet<ipc::Service, [u8], FrameHeader>;
+
+/// Sends one frame: `fill` writes the pixels in place and returns the header's flags.
+fn send_frame(
+    outlet: &FrameOutlet,
+    header: FrameHeader,
+    len: usize,
+    fill: impl FnOnce(&mut [u8]) -> u32,
+) -> Result<()> {
+    let start = mono_ns();
+    let mut sample = outlet.publisher.loan_slice(len).map_err(|e| anyhow!("{}: loan: {e:?}", outlet.name()))?;
+    let flags = fill(sample.payload_mut());
+    let mut trace = Trace::default();
+    trace.push(Stage::Camera, header.camera as u8, start, mono_ns());
+    *sample.user_header_mut() = FrameHeader { flags, trace, ..header };
+    sample.send().map_err(|e| anyhow!("{}: send: {e:?}", outlet.name()))?;
+    outlet.notify()
+}
+
+/// Decodes a PNG into `out` (8-bit grey, `w × h`): straight into it when the file is grey of
+/// that size, else through a conversion. The error names the file.
+fn decode_png(path: &Path, w: u32, h: u32, out: &mut [u8]) -> Result<()> {
+    use image::ImageDecoder;
+    let file = std::fs::File::open(path).with_context(|| format!("{}", path.display()))?;
+    let decoder = image::codecs::png::PngDecoder::new(std::io::BufReader::new(file))
+        .with_context(|| format!("{}", path.display()))?;
+    if decoder.dimensions() != (w, h) {
+        bail!("{}: image is {:?}, the rig says {w}×{h}", path.display(), decoder.dimensions());
+    }
+    if decoder.color_type() == image::ColorType::L8 && out.len() == (w * h) as usize {
+        decoder.read_image(out).with_context(|| format!("{}", path.display()))?;
+        return Ok(());
+    }
+    let img = image::DynamicImage::from_decoder(decoder).with_context(|| format!("{}", path.display()))?;
+    out.copy_from_slice(img.to_luma8().as_raw());
+    Ok(())
+}
+
+/// Idles until SIGINT/SIGTERM: the frames already sent stay valid while this node lives.
+fn idle(node: &Node<ipc::Service>) {
+    while node.wait(Duration::from_millis(200)).is_ok() {}
+}
+
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
     let camera = spec.camera.as_deref().context("camera node without camera")?;
     let (index, rig_cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
-    if params.source != "sim" {
-        bail!("node {}: source {:?} is not supported here (use \"sim\")", spec.name, params.source);
+    let (w, h) = (rig_cam.intrinsics.width, rig_cam.intrinsics.height);
+    let len = (w * h) as usize;
+    let header = FrameHeader {
+        width: w,
+        height: h,
+        stride: w,
+        pixel_format: pixel_format::GRAY8,
+        camera: index as u32,
+        ..FrameHeader::default()
+    };
+    match params.source.as_str() {
+        "sim" => run_sim(cfg, spec, &params, camera, index, header),
+        "dataset" => {
+            let dir = params.dataset.as_deref().context("source = \"dataset\" needs dataset = \"DIR\"")?;
+            if !(params.speed.is_finite() && params.speed >= 0.0) {
+                bail!("node {}: speed must be ≥ 0, got {}", spec.name, params.speed);
+            }
+            let frames: Vec<FrameRow> = read_frames(dir)?.into_iter().filter(|f| f.camera == camera).collect();
+            if frames.is_empty() {
+                bail!("{}: no frames of camera {camera}", dir.join("frames.csv").display());
+            }
+            let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+            let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
+            tracing::info!(node = %spec.name, "{} frames of {camera} from {} at {}× real time", frames.len(), dir.display(), params.speed);
+            let (t0, start) = (plumb_runtime::dataset::earliest_t_ns(dir).unwrap_or(frames[0].t_ns), mono_ns());
+            let (mut sent, mut bad) = (0u64, 0u64);
+            for (seq, f) in frames.iter().enumerate() {
+                if params.speed > 0.0 {
+                    let due = start + ((f.t_ns - t0) as f64 / params.speed) as i64;
+                    let now = mono_ns();
+                    if node.wait(Duration::from_nanos((due - now).max(0) as u64)).is_err() {
+                        return Ok(());
+                    }
+                } else if node.wait(Duration::ZERO).is_err() {
+                    return Ok(());
+                }
+                let hdr = FrameHeader { seq: seq as u64, exposure_ns: f.t_ns, ..header };
+                send_frame(&outlet, hdr, len, |buf| match decode_png(&f.file, w, h, buf) {
+                    Ok(()) => 0,
+                    Err(e) => {
+                        bad += 1;
+                        tracing::warn!(node = %spec.name, "skipping an unreadable frame: {e:#}");
+                        frame_flags::SOURCE_ERROR
+                    }
+                })?;
+                sent += 1;
+                if params.max_frames > 0 && sent >= params.max_frames {
+                    break;
+                }
+            }
+            let eos =
+                FrameHeader { seq: frames.len() as u64, exposure_ns: frames.last().map_or(0, |f| f.t_ns), ..header };
+            send_frame(&outlet, eos, 0, |_| frame_flags::END_OF_STREAM)?;
+            tracing::info!(node = %spec.name, "end of {}: {sent} frames sent, {bad} unreadable", dir.display());
+            idle(&node);
+            Ok(())
+        }
+        other => bail!("node {}: source {other:?} is not one of \"sim\", \"dataset\"", spec.name),
     }
+}
+
+fn run_sim(
+    cfg: &PipelineConfig,
+    spec: &NodeSpec,
+    params: &Params,
+    camera: &str,
+    index: usize,
+    header: FrameHeader,
+) -> Result<()> {
     let scene = cfg.scene.as_ref().context("source = \"sim\" needs a [scene] in the pipeline")?;
     // The simulator renders with the scene's true camera; the rig may hold a calibration of it.
     let true_cam = scene.camera(camera).with_context(|| format!("the scene has no camera {camera}"))?.model;
-    let (w, h) = (true_cam.intrinsics.width as usize, true_cam.intrinsics.height as usize);
-    if (rig_cam.intrinsics.width, rig_cam.intrinsics.height) != (true_cam.intrinsics.width, true_cam.intrinsics.height)
-    {
+    if (header.width, header.height) != (true_cam.intrinsics.width, true_cam.intrinsics.height) {
         bail!(
-            "camera {camera}: the rig says {}×{} but the scene renders {w}×{h}",
-            rig_cam.intrinsics.width,
-            rig_cam.intrinsics.height
+            "camera {camera}: the rig says {}×{} but the scene renders {}×{}",
+            header.width,
+            header.height,
+            true_cam.intrinsics.width,
+            true_cam.intrinsics.height
         );
     }
+    let len = (header.width * header.height) as usize;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
-    let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, w * h)?;
+    let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
     let period_ns = cfg.frame_period_ns();
     let global_from_hull = scene.global_from_hull();
-    tracing::info!(node = %spec.name, service = %outlet.name(), "{w}×{h} frames at {} Hz from the simulator", cfg.frame_rate_hz);
-
+    tracing::info!(node = %spec.name, service = %outlet.name(), "{}×{} frames at {} Hz from the simulator", header.width, header.height, cfg.frame_rate_hz);
+    let mut renderer = plumb_sim::Renderer::new();
     let mut last_slot = run_clock_ns() / period_ns;
     let mut sent = 0u64;
-    let mut renderer = plumb_sim::Renderer::new();
     loop {
         // Sleep to the next slot of the frame grid; iceoryx2's wait returns an error on
         // SIGINT/SIGTERM. It is called every turn, even when behind, so a stop is never missed.
-        let now = run_clock_ns();
         let next = (last_slot + 1) * period_ns;
-        if node.wait(Duration::from_nanos((next - now).max(0) as u64)).is_err() {
+        if node.wait(Duration::from_nanos((next - run_clock_ns()).max(0) as u64)).is_err() {
             break;
         }
         let now = run_clock_ns();
@@ -64,31 +189,22 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             continue;
         }
         let slot = now / period_ns;
-        let exposure_ns = slot * period_ns;
         last_slot = slot;
-        let start = mono_ns();
-        let mut sample = outlet.publisher.loan_slice(w * h).map_err(|e| anyhow!("{}: loan: {e:?}", outlet.name()))?;
-        let visible = renderer.render(scene, &true_cam, index, &global_from_hull, slot as u64, sample.payload_mut(), w);
+        let hdr = FrameHeader { seq: slot as u64, exposure_ns: slot * period_ns, ..header };
+        let w = header.width as usize;
+        let mut visible = true;
+        send_frame(&outlet, hdr, len, |buf| {
+            visible = renderer.render(scene, &true_cam, index, &global_from_hull, slot as u64, buf, w);
+            0
+        })?;
         if !visible {
             tracing::warn!(node = %spec.name, "the pile is not in view of camera {camera}");
         }
-        let mut trace = Trace::default();
-        trace.push(Stage::Camera, index as u8, start, mono_ns());
-        *sample.user_header_mut() = FrameHeader {
-            seq: slot as u64,
-            exposure_ns,
-            width: w as u32,
-            height: h as u32,
-            stride: w as u32,
-            pixel_format: pixel_format::GRAY8,
-            camera: index as u32,
-            flags: 0,
-            trace,
-        };
-        sample.send().map_err(|e| anyhow!("{}: send: {e:?}", outlet.name()))?;
-        outlet.notify()?;
         sent += 1;
         if params.max_frames > 0 && sent >= params.max_frames {
+            let eos = FrameHeader { seq: slot as u64 + 1, exposure_ns: slot * period_ns, ..header };
+            send_frame(&outlet, eos, 0, |_| frame_flags::END_OF_STREAM)?;
+            idle(&node);
             break;
         }
     }

@@ -12,7 +12,9 @@ use anyhow::{anyhow, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
-use plumb_shm_types::{measurement_status, names, AttitudeSample, AxisObservation, PileMeasurement, Stage, NO_CAMERA};
+use plumb_shm_types::{
+    axis_status, measurement_status, names, AttitudeSample, AxisObservation, PileMeasurement, Stage, NO_CAMERA,
+};
 use serde::Deserialize;
 use solve::{AttitudeBuffer, Pairing};
 use std::time::Duration;
@@ -85,12 +87,24 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let mut error: Option<anyhow::Error> = None;
     let mut counts = [0u64; 6];
     let mut rejected_attitude = 0u64;
+    let mut ended = vec![false; cameras.len()];
+    let mut flushed = false;
+    let mut last_exposure = i64::MIN;
     tracing::info!(node = %spec.name, "fusing {} cameras with attitude into {}", cameras.len(), names::MEASUREMENT);
 
     let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
         let received = (|| -> Result<()> {
             for inlet in &axis_in {
-                inlet.for_each(|obs| pairing.add(obs, mono_ns()))?;
+                inlet.for_each(|obs| {
+                    if obs.status == axis_status::END_OF_STREAM {
+                        if let Some(e) = ended.get_mut(obs.camera as usize) {
+                            *e = true;
+                        }
+                        last_exposure = last_exposure.max(obs.exposure_ns);
+                    } else {
+                        pairing.add(obs, mono_ns());
+                    }
+                })?;
             }
             attitude_in.for_each(|s| {
                 if !attitude.add(s) {
@@ -106,10 +120,15 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         // Every wake-up (data or tick) releases what is ready.
         let _ = id.has_event_from(&tick);
         let now = mono_ns();
+        // At the end of every camera's stream, everything pending is measured with the
+        // attitude there is, then the end is passed on.
+        let at_end = !flushed && ended.iter().all(|e| *e);
+        let pairs = if at_end { pairing.drain_all() } else { pairing.ready(now) };
         let mut waiting = false;
-        for pair in pairing.ready(now) {
+        for pair in pairs {
             // Measurements leave in exposure order: once one pair waits, the later ones wait too.
-            let interp = if waiting { None } else { attitude.at(pair.exposure_ns, now - pair.arrived_mono_ns) };
+            let waited = if at_end { i64::MAX } else { now - pair.arrived_mono_ns };
+            let interp = if waiting { None } else { attitude.at(pair.exposure_ns, waited) };
             let Some(interp) = interp else {
                 // Not yet: the sample after the exposure may still come.
                 waiting = true;
@@ -136,6 +155,20 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
                 error = Some(e);
                 return CallbackProgression::Stop;
             }
+        }
+        if at_end {
+            flushed = true;
+            let end = PileMeasurement {
+                seq,
+                t_ns: last_exposure,
+                status: measurement_status::END_OF_STREAM,
+                ..PileMeasurement::default()
+            };
+            if let Err(e) = outlet.send(end) {
+                error = Some(e);
+                return CallbackProgression::Stop;
+            }
+            tracing::info!(node = %spec.name, "end of stream after {seq} measurements");
         }
         CallbackProgression::Continue
     };

@@ -108,6 +108,11 @@ impl Pairing {
         out
     }
 
+    /// Takes every pending pair, complete or not, in exposure order (the end of the stream).
+    pub fn drain_all(&mut self) -> Vec<Pair> {
+        std::mem::take(&mut self.pending)
+    }
+
     /// Records that the pair at this exposure became a measurement.
     pub fn done(&mut self, exposure_ns: i64) {
         self.done_up_to_ns = self.done_up_to_ns.max(exposure_ns);

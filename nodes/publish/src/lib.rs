@@ -20,6 +20,9 @@ use summary::Summary;
 struct Params {
     #[serde(default = "default_print")]
     print_every_s: f64,
+    /// A dataset folder whose `truth.json` holds the truth (replay).
+    #[serde(default)]
+    truth_from: Option<std::path::PathBuf>,
 }
 
 fn default_print() -> f64 {
@@ -43,7 +46,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path) -> Result<()> 
     let file = std::fs::File::create(&jsonl_path).with_context(|| format!("creating {}", jsonl_path.display()))?;
     let mut jsonl = std::io::BufWriter::new(file);
     let camera_names: Vec<String> = cfg.rig.cameras.iter().map(|(n, _)| n.clone()).collect();
-    let mut summary = Summary::new(camera_names.clone(), simulated_truth(cfg));
+    let truth = match &params.truth_from {
+        Some(dir) => plumb_runtime::dataset::read_truth(dir)?,
+        None => simulated_truth(cfg),
+    };
+    let mut summary = Summary::new(camera_names.clone(), truth);
+    let mut finished = false;
 
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let inlet = ports::message_inlet::<ipc::Service, PileMeasurement>(&node, names::MEASUREMENT, &cfg.qos)?;
@@ -61,6 +69,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path) -> Result<()> 
         }
         let mut latest = None;
         let r = inlet.for_each(|mut m| {
+            if m.status == measurement_status::END_OF_STREAM || finished {
+                finished = true;
+                return;
+            }
             let start = mono_ns();
             // The publish stage is stamped before the line is formatted, so the line carries it.
             m.trace.push(Stage::Publish, NO_CAMERA, start, start);
@@ -78,7 +90,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path) -> Result<()> 
         if let Err(e) = r {
             error = Some(e);
         }
-        if error.is_some() {
+        if error.is_some() || finished {
             return CallbackProgression::Stop;
         }
         let now = mono_ns();

@@ -35,6 +35,10 @@ pub struct Qos {
     pub messages_max_subscribers: usize,
     pub max_publishers: usize,
     pub max_nodes: usize,
+    /// Lossless delivery (replay): no sample is overwritten; a publisher waits until its
+    /// readers have room (backpressure), and extractors process every frame in order.
+    /// Live runs keep it off: a slow reader then sees the newest data, never a backlog.
+    pub lossless: bool,
 }
 
 impl Default for Qos {
@@ -46,6 +50,7 @@ impl Default for Qos {
             messages_max_subscribers: 8,
             max_publishers: 2,
             max_nodes: 16,
+            lossless: false,
         }
     }
 }

@@ -5,6 +5,7 @@
 
 pub mod clock;
 pub mod config;
+pub mod dataset;
 pub mod ports;
 pub mod rig;
 

@@ -70,6 +70,14 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inlet<S, T, ()> {
     }
 }
 
+fn backpressure(qos: &Qos) -> BackpressureStrategy {
+    if qos.lossless {
+        BackpressureStrategy::RetryUntilDelivered
+    } else {
+        BackpressureStrategy::DiscardData
+    }
+}
+
 fn service_name(name: &str) -> Result<ServiceName> {
     name.try_into().map_err(|e| anyhow!("service name {name:?}: {e:?}"))
 }
@@ -101,7 +109,7 @@ fn message_service<S: Service, T: Debug + ZeroCopySend + 'static>(
         .max_publishers(qos.max_publishers)
         .max_nodes(qos.max_nodes)
         .history_size(0)
-        .enable_safe_overflow(true)
+        .enable_safe_overflow(!qos.lossless)
         .open_or_create()
         .map_err(|e| anyhow!("service {name}: {e:?}"))
 }
@@ -115,12 +123,13 @@ fn frames_service<S: Service>(
         .publish_subscribe::<[u8]>()
         .user_header::<FrameHeader>()
         .subscriber_max_buffer_size(qos.frames_buffer)
-        .subscriber_max_borrowed_samples(1)
+        // Two: a reader skipping to the newest frame holds one while it takes the next.
+        .subscriber_max_borrowed_samples(2)
         .max_subscribers(qos.frames_max_subscribers)
         .max_publishers(1)
         .max_nodes(qos.max_nodes)
         .history_size(0)
-        .enable_safe_overflow(true)
+        .enable_safe_overflow(!qos.lossless)
         .open_or_create()
         .map_err(|e| anyhow!("frame service {name}: {e:?}"))
 }
@@ -135,6 +144,7 @@ pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(
     let publisher = service
         .publisher_builder()
         .max_loaned_samples(2)
+        .backpressure_strategy(backpressure(qos))
         .create()
         .map_err(|e| anyhow!("publisher on {name}: {e:?}"))?;
     let notifier = event_service(node, name, qos)?
@@ -173,6 +183,7 @@ pub fn frames_outlet<S: Service>(
         .initial_max_slice_len(max_bytes)
         .allocation_strategy(AllocationStrategy::Static)
         .max_loaned_samples(1)
+        .backpressure_strategy(backpressure(qos))
         .create()
         .map_err(|e| anyhow!("frame publisher on {name}: {e:?}"))?;
     let notifier = event_service(node, name, qos)?

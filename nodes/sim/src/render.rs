@@ -416,6 +416,7 @@ impl Renderer {
     /// Renders frame `frame_seq` of camera `camera` (its index, for the noise stream) into `out`
     /// (8-bit grey, `stride` bytes per row). Returns `false` when the pile is not in view or
     /// `out` is too small.
+    #[allow(clippy::too_many_arguments)] // each is a distinct input of one frame; a struct would only rename them
     pub fn render(
         &mut self,
         scene: &Scene,

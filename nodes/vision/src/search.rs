@@ -96,7 +96,7 @@ pub fn find_pile(img: &GrayView, roi: Roi, p: &SearchParams) -> Option<(RoughLin
             prev = cur;
             cur = next;
         }
-        peaks.sort_unstable_by(|a, b| b.0.cmp(&a.0));
+        peaks.sort_unstable_by_key(|p| std::cmp::Reverse(p.0));
         peaks.truncate(p.per_row);
         rows_used += 1;
         let dv = v as f64 - v_mid;

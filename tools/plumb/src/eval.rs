@@ -110,7 +110,7 @@ pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool, verbose: bool) -
             }
             let att = Interpolated { global_from_hull: Some(r_sg), status: measurement_status::OK, trace: None };
             let m = measure(&pair, &cams, &att, 5f64.to_radians().sin());
-            let got = (m.status == measurement_status::OK).then(|| PileAngles {
+            let got = (m.status == measurement_status::OK).then_some(PileAngles {
                 verticality_deg: m.verticality_deg,
                 roll_deg: m.roll_deg,
                 pitch_deg: m.pitch_deg,

@@ -337,12 +337,14 @@ fn start_and_watch(
         }
         if let Some(i) = reap(children) {
             let c = &children[i];
-            // A source that ends by itself with success has run out of data: the run is over.
-            if c.kind.is_source() && c.status.is_some_and(|s| s.success()) {
-                println!("plumb: source {} finished", c.name);
+            // The sink finishes a finite run by itself, after the end of the stream.
+            if c.kind == NodeKind::Publish && c.status.is_some_and(|s| s.success()) {
+                println!("plumb: the stream ended; {} finished", c.name);
                 return None;
             }
-            return Some(fail_of(c));
+            if !c.status.is_some_and(|s| s.success()) {
+                return Some(fail_of(c));
+            }
         }
         if seconds.is_some_and(|s| started.elapsed().as_secs_f64() >= s) {
             return None;

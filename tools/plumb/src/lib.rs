@@ -2,6 +2,7 @@
 //! by the launcher), and the tools. Every failure prints one line naming the input at fault and
 //! exits non-zero.
 
+pub mod dataset;
 pub mod eval;
 pub mod launcher;
 pub mod node;
@@ -55,6 +56,15 @@ enum Command {
         #[command(subcommand)]
         command: sim::SimCommand,
     },
+    /// Run the node graph over a recorded dataset; exits 0 after the last frame pair.
+    Replay {
+        dataset: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Playback speed: 1 = real time, 0 = as fast as the graph goes (lossless either way).
+        #[arg(long, default_value_t = 0.0)]
+        speed: f64,
+    },
     /// Run one node of a pipeline in this process (the launcher starts these).
     #[command(hide = true)]
     Node {
@@ -81,6 +91,7 @@ pub fn main() -> ExitCode {
         Command::Run { pipeline, seconds, out } => launcher::run(pipeline, seconds, out),
         Command::Node { kind, pipeline, name, out } => node::run(&kind, &pipeline, &name, &out),
         Command::Sim { command } => sim::run(command),
+        Command::Replay { dataset: d, out, speed } => dataset::replay(&d, out, speed),
         Command::Eval { scenes, frames, json, verbose } => eval::run(scenes, frames, json, verbose),
     };
     match result {

@@ -1,4 +1,4 @@
-//! `plumb sim`: look at a scene of the simulator (`preview`).
+//! `plumb sim`: record a dataset from the simulator (`record`), look at a scene (`preview`).
 
 use anyhow::{Context, Result};
 use clap::Subcommand;
@@ -8,6 +8,21 @@ use std::process::ExitCode;
 
 #[derive(Debug, Subcommand)]
 pub enum SimCommand {
+    /// Write a dataset folder (INTERFACES.md §3) from the simulator.
+    Record {
+        dataset: PathBuf,
+        /// The scene file (default: the built-in pipeline's scene).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Frame pairs per second.
+        #[arg(long, default_value_t = 10.0)]
+        rate: f64,
+        /// Attitude samples per second.
+        #[arg(long, default_value_t = 20.0)]
+        attitude_rate: f64,
+    },
     /// Render one frame of a scene to a PNG, to look at it.
     Preview {
         /// The scene file (e.g. scenes/full_gripper.toml).
@@ -25,6 +40,9 @@ pub enum SimCommand {
 
 pub fn run(cmd: SimCommand) -> Result<ExitCode> {
     match cmd {
+        SimCommand::Record { dataset, scene, seconds, rate, attitude_rate } => {
+            crate::dataset::record(&dataset, scene.as_deref(), seconds, rate, attitude_rate)
+        }
         SimCommand::Preview { scene, camera, shrink, out } => {
             let s = Scene::from_file(&scene)?;
             let cam = s.camera(&camera).with_context(|| format!("{}: no camera {camera:?}", scene.display()))?;

@@ -1,0 +1,148 @@
+//! `plumb sim record DATASET` writes a dataset folder from the simulator (INTERFACES.md §3);
+//! `plumb replay DATASET` runs the same multi-process graph over it, the camera nodes reading
+//! the frames and the attitude node `attitude.csv`, losslessly (backpressure, no frame dropped).
+
+use anyhow::{bail, Context, Result};
+use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+use image::ImageEncoder;
+use plumb_runtime::dataset::{read_frames, write_truth};
+use plumb_runtime::Rig;
+use plumb_sim::{Renderer, Scene};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Dataset times start here (2027-01-15), so datasets are the same from run to run.
+const T0_NS: i64 = 1_800_000_000_000_000_000;
+
+/// The scene of a file, or of the built-in default pipeline.
+pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
+    match path {
+        Some(p) => Ok(Scene::from_file(p)?),
+        None => {
+            let cfg = plumb_runtime::PipelineConfig::from_toml_str(
+                crate::DEFAULT_PIPELINE,
+                Path::new("pipeline.toml (built in)"),
+            )?;
+            cfg.scene.context("the built-in pipeline has no [scene]")
+        }
+    }
+}
+
+pub fn record(
+    dataset: &Path,
+    scene_path: Option<&Path>,
+    seconds: f64,
+    rate_hz: f64,
+    attitude_hz: f64,
+) -> Result<ExitCode> {
+    for (name, v) in [("--seconds", seconds), ("--rate", rate_hz), ("--attitude-rate", attitude_hz)] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{name} must be a positive number, got {v}");
+        }
+    }
+    let scene = load_scene(scene_path)?;
+    std::fs::create_dir_all(dataset.join("frames")).with_context(|| format!("creating {}", dataset.display()))?;
+    let rig = Rig {
+        cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
+        attitude: Default::default(),
+    };
+    std::fs::write(dataset.join("rig.toml"), rig.to_toml())
+        .with_context(|| format!("writing {}/rig.toml", dataset.display()))?;
+    let period = (1e9 / rate_hz).round() as i64;
+    let frames = ((seconds * rate_hz).round() as usize).max(1);
+    let r_sg = scene.global_from_hull();
+    let mut csv = String::from("t_ns,camera,file\n");
+    let mut renderers: Vec<Renderer> = scene.cameras.iter().map(|_| Renderer::new()).collect();
+    for k in 0..frames {
+        let t = T0_NS + k as i64 * period;
+        for (c, cam) in scene.cameras.iter().enumerate() {
+            let (w, h) = (cam.model.intrinsics.width, cam.model.intrinsics.height);
+            let mut img = vec![0u8; (w * h) as usize];
+            renderers[c].render(&scene, &cam.model, c, &r_sg, k as u64, &mut img, w as usize);
+            let file = format!("frames/{}_{k:06}.png", cam.name);
+            let path = dataset.join(&file);
+            let out =
+                std::io::BufWriter::new(std::fs::File::create(&path).with_context(|| format!("{}", path.display()))?);
+            PngEncoder::new_with_quality(out, CompressionType::Fast, FilterType::Sub)
+                .write_image(&img, w, h, image::ExtendedColorType::L8)
+                .with_context(|| format!("writing {}", path.display()))?;
+            writeln!(csv, "{t},{},{file}", cam.name)?;
+        }
+    }
+    std::fs::write(dataset.join("frames.csv"), csv)?;
+    // Attitude brackets the frames by half a second on each side.
+    let e = scene.vessel;
+    let mut att = String::from("t_ns,roll_deg,pitch_deg,yaw_deg\n");
+    let step = (1e9 / attitude_hz).round() as i64;
+    let (first, last) = (T0_NS - 500_000_000, T0_NS + (frames as i64 - 1) * period + 500_000_000);
+    let mut t = first;
+    while t <= last {
+        writeln!(att, "{t},{},{},{}", e.roll_deg, e.pitch_deg, e.yaw_deg)?;
+        t += step;
+    }
+    std::fs::write(dataset.join("attitude.csv"), att)?;
+    write_truth(dataset, &scene.axis_global)?;
+    println!(
+        "recorded {frames} frame pairs at {rate_hz} Hz and attitude at {attitude_hz} Hz into {}",
+        dataset.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The pipeline that replays a dataset: the default graph with dataset sources.
+pub fn replay_pipeline(dataset: &Path, speed: f64) -> Result<String> {
+    let dataset = std::fs::canonicalize(dataset).with_context(|| format!("{}", dataset.display()))?;
+    let rig = Rig::from_file(&dataset.join("rig.toml"))?;
+    let frames = read_frames(&dataset)?;
+    if frames.is_empty() {
+        bail!("{}: no frames", dataset.join("frames.csv").display());
+    }
+    // The frame rate, from the median gap between one camera's frames.
+    let first = &rig.cameras[0].0;
+    let mut gaps: Vec<i64> = frames
+        .iter()
+        .filter(|f| &f.camera == first)
+        .map(|f| f.t_ns)
+        .collect::<Vec<_>>()
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|g| *g > 0)
+        .collect();
+    gaps.sort_unstable();
+    let rate_hz = gaps.get(gaps.len() / 2).map_or(10.0, |g| 1e9 / *g as f64).clamp(0.01, 1000.0);
+    let d = dataset.display().to_string().replace('\\', "\\\\").replace('"', "\\\"");
+    let mut p = String::new();
+    writeln!(p, "# Replay of {d}, written by plumb replay.\n")?;
+    writeln!(p, "[pipeline]\niceoryx_prefix = \"plumb_replay_\"\nframe_rate_hz = {rate_hz}\n")?;
+    writeln!(
+        p,
+        "[services]\nlossless = true   # backpressure: no frame is dropped\nframes_buffer = 2\nmessages_buffer = 64\n"
+    )?;
+    writeln!(p, "[rig]\nfile = \"{d}/rig.toml\"\n")?;
+    for (name, _) in &rig.cameras {
+        writeln!(p, "[[node]]\nname = \"camera-{name}\"\nkind = \"camera\"\ncamera = \"{name}\"\nsource = \"dataset\"\ndataset = \"{d}\"\nspeed = {speed}\n")?;
+    }
+    writeln!(p, "[[node]]\nname = \"attitude\"\nkind = \"attitude\"\nsource = \"dataset\"\ndataset = \"{d}\"\nspeed = {speed}\n")?;
+    for (name, _) in &rig.cameras {
+        writeln!(p, "[[node]]\nname = \"axis-{name}\"\nkind = \"axis\"\ncamera = \"{name}\"\n")?;
+    }
+    writeln!(p, "[[node]]\nname = \"fusion\"\nkind = \"fusion\"\n")?;
+    writeln!(p, "[[node]]\nname = \"publish\"\nkind = \"publish\"")?;
+    if dataset.join("truth.json").exists() {
+        writeln!(p, "truth_from = \"{d}\"")?;
+    }
+    Ok(p)
+}
+
+pub fn replay(dataset: &Path, out: Option<PathBuf>, speed: f64) -> Result<ExitCode> {
+    if !(speed.is_finite() && speed >= 0.0) {
+        bail!("--speed must be ≥ 0 (0 = as fast as the graph goes), got {speed}");
+    }
+    let text = replay_pipeline(dataset, speed)?;
+    let out = out.unwrap_or_else(|| PathBuf::from("out"));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let path = out.join("pipeline.toml");
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    crate::launcher::run(Some(path), None, Some(out))
+}
