@@ -80,7 +80,11 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         .attach_interval(Duration::from_nanos((ms(p.attitude_wait_ms) / 4).max(5_000_000) as u64))
         .map_err(|e| anyhow!("waitset interval: {e:?}"))?;
 
-    let mut pairing = Pairing::new(cameras.len(), ms(p.pair_tolerance_ms), 3 * cfg.frame_period_ns());
+    // Live, a pair missing a camera is given up after 3 frame periods; lossless (replay), only
+    // when that camera has moved past it or its stream has ended: nothing is given up for being
+    // slow.
+    let give_up_ns = if cfg.qos.lossless { i64::MAX } else { 3 * cfg.frame_period_ns() };
+    let mut pairing = Pairing::new(cameras.len(), ms(p.pair_tolerance_ms), give_up_ns);
     let mut attitude = AttitudeBuffer::new(ms(p.attitude_wait_ms), ms(p.attitude_stale_ms));
     let min_sine = p.min_plane_angle_deg.to_radians().sin();
     let mut seq = 0u64;

@@ -98,8 +98,8 @@ impl Pairing {
                 .iter()
                 .zip(&self.newest_per_camera)
                 .all(|(o, newest)| o.is_some() || *newest > p.exposure_ns + self.tolerance_ns);
-            let timed_out = self.newest_exposure_ns - p.exposure_ns > self.give_up_ns
-                || now_mono_ns - p.arrived_mono_ns > self.give_up_ns;
+            let timed_out = self.newest_exposure_ns.saturating_sub(p.exposure_ns) > self.give_up_ns
+                || now_mono_ns.saturating_sub(p.arrived_mono_ns) > self.give_up_ns;
             if !(p.complete() || missing_moved_on || timed_out) {
                 break;
             }

@@ -189,6 +189,34 @@ fn stop(children: &mut [Running], which: impl Fn(NodeKind) -> bool) {
     }
 }
 
+/// `plumb run --scene FILE`: the pipeline with its `[scene]` replaced by the scene file (and the
+/// rig taken from that scene), written to `OUT/pipeline.toml` and run.
+pub fn run_with_scene(
+    pipeline: Option<PathBuf>,
+    scene: &Path,
+    seconds: Option<f64>,
+    out: Option<PathBuf>,
+) -> Result<ExitCode> {
+    let base = resolve_pipeline(pipeline, out.as_deref())?;
+    let text = std::fs::read_to_string(&base).with_context(|| format!("{}", base.display()))?;
+    let mut table: toml::Table = toml::from_str(&text).with_context(|| format!("{}", base.display()))?;
+    let scene_text = std::fs::read_to_string(scene).with_context(|| format!("{}", scene.display()))?;
+    let mut scene_table: toml::Table = toml::from_str(&scene_text).with_context(|| format!("{}", scene.display()))?;
+    if let Some(toml::Value::Table(inner)) = scene_table.remove("scene") {
+        scene_table = inner;
+    }
+    plumb_sim::Scene::from_file(scene)?;
+    table.insert("scene".into(), toml::Value::Table(scene_table));
+    let mut rig = toml::Table::new();
+    rig.insert("from_scene".into(), toml::Value::Boolean(true));
+    table.insert("rig".into(), toml::Value::Table(rig));
+    let out_dir = out.clone().unwrap_or_else(|| PathBuf::from("out"));
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let path = out_dir.join("pipeline.toml");
+    std::fs::write(&path, toml::to_string(&table)?).with_context(|| format!("writing {}", path.display()))?;
+    run(Some(path), seconds, out)
+}
+
 pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>) -> Result<ExitCode> {
     if let Some(s) = seconds {
         if !(s.is_finite() && s > 0.0) {

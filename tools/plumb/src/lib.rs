@@ -35,6 +35,9 @@ enum Command {
         /// Where the outputs go (default: [pipeline] out, "out").
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Simulate this scene file instead of the pipeline's [scene] (the rig follows it).
+        #[arg(long)]
+        scene: Option<PathBuf>,
     },
     /// Accuracy of plumb and of the naive baseline on simulated scenes.
     Eval {
@@ -88,7 +91,10 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Command::Run { pipeline, seconds, out } => launcher::run(pipeline, seconds, out),
+        Command::Run { pipeline, seconds, out, scene } => match scene {
+            Some(scene) => launcher::run_with_scene(pipeline, &scene, seconds, out),
+            None => launcher::run(pipeline, seconds, out),
+        },
         Command::Node { kind, pipeline, name, out } => node::run(&kind, &pipeline, &name, &out),
         Command::Sim { command } => sim::run(command),
         Command::Replay { dataset: d, out, speed } => dataset::replay(&d, out, speed),
