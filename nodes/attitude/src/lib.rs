@@ -53,6 +53,9 @@ fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, dir: &std::path::Path, spe
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
     tracing::info!(node = %spec.name, "{} samples from {} ({} lines skipped)", rows.len(), dir.display(), bad.len());
+    if !outlet.wait_for_readers(&node, 1, Duration::from_secs(30))? {
+        return Ok(());
+    }
     let (t0, start) = (plumb_runtime::dataset::earliest_t_ns(dir).unwrap_or(rows[0].t_ns), mono_ns());
     for (seq, r) in rows.iter().enumerate() {
         let pause = if speed > 0.0 {

@@ -86,6 +86,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let inlet = ports::frames_inlet(&node, &names::frames(camera), &cfg.qos)?;
     let outlet = ports::message_outlet::<ipc::Service, AxisObservation>(&node, &names::axis(camera), &cfg.qos)?;
+    // Lossless runs lose nothing at start either: wait for the reader downstream.
+    if cfg.qos.lossless && !outlet.wait_for_readers(&node, 1, std::time::Duration::from_secs(30))? {
+        return Ok(());
+    }
     let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
     let guard = waitset.attach_notification(&inlet.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?;
     tracing::info!(node = %spec.name, "extracting the axis of camera {camera} from {}", inlet.name());

@@ -111,6 +111,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
             let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
             tracing::info!(node = %spec.name, "{} frames of {camera} from {} at {}× real time", frames.len(), dir.display(), params.speed);
+            if !outlet.wait_for_readers(&node, 1, Duration::from_secs(30))? {
+                return Ok(());
+            }
             let (t0, start) = (plumb_runtime::dataset::earliest_t_ns(dir).unwrap_or(frames[0].t_ns), mono_ns());
             let (mut sent, mut bad) = (0u64, 0u64);
             for (seq, f) in frames.iter().enumerate() {

@@ -69,6 +69,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let attitude_in = ports::message_inlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
     let outlet = ports::message_outlet::<ipc::Service, PileMeasurement>(&node, names::MEASUREMENT, &cfg.qos)?;
 
+    // Lossless runs lose nothing at start either: wait for the reader downstream.
+    if cfg.qos.lossless && !outlet.wait_for_readers(&node, 1, std::time::Duration::from_secs(30))? {
+        return Ok(());
+    }
     let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
     let mut guards = Vec::new();
     for inlet in &axis_in {

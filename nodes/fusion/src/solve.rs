@@ -351,6 +351,21 @@ mod tests {
     }
 
     #[test]
+    fn lossless_pairing_waits_for_a_slow_camera_however_long() {
+        let obs = |cam: u32, t: i64| AxisObservation { camera: cam, exposure_ns: t, ..AxisObservation::default() };
+        let mut p = Pairing::new(2, 10, i64::MAX);
+        for t in 0..50 {
+            p.add(obs(0, t * 100), 0);
+        }
+        assert!(p.ready(i64::MAX / 2).is_empty(), "camera 1 is slow, not lost");
+        p.add(obs(1, 0), 0);
+        p.add(obs(1, 100), 0);
+        let r = p.ready(i64::MAX / 2);
+        assert_eq!(r.len(), 2);
+        assert!(r.iter().all(|q| q.complete()));
+    }
+
+    #[test]
     fn pairs_by_exposure_and_gives_up_on_a_lost_camera() {
         let mut p = Pairing::new(2, 10, 300);
         let obs = |cam: u32, t: i64| AxisObservation { camera: cam, exposure_ns: t, ..AxisObservation::default() };

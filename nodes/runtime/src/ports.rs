@@ -18,6 +18,7 @@ use plumb_shm_types::FrameHeader;
 pub struct Outlet<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend = ()> {
     pub publisher: Publisher<S, T, H>,
     notifier: Notifier<S>,
+    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, H>,
     name: String,
 }
 
@@ -30,6 +31,27 @@ impl<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopyS
 
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Subscribers connected to this service now.
+    pub fn readers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Waits until at least `n` subscribers are connected (a finite source must not send into
+    /// the void: with no history, a sample sent before its reader exists is lost). Fails after
+    /// `timeout`, or returns `Ok(false)` on SIGINT/SIGTERM.
+    pub fn wait_for_readers(&self, node: &Node<S>, n: usize, timeout: core::time::Duration) -> Result<bool> {
+        let start = std::time::Instant::now();
+        while self.readers() < n {
+            if start.elapsed() > timeout {
+                anyhow::bail!("{}: no reader connected within {timeout:?}", self.name);
+            }
+            if node.wait(core::time::Duration::from_millis(10)).is_err() {
+                return Ok(false);
+            }
+        }
+        Ok(true)
     }
 }
 
@@ -151,7 +173,7 @@ pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(
         .notifier_builder()
         .create()
         .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
-    Ok(Outlet { publisher, notifier, name: name.into() })
+    Ok(Outlet { publisher, notifier, service, name: name.into() })
 }
 
 /// A subscriber of small messages on `name`.
@@ -190,7 +212,7 @@ pub fn frames_outlet<S: Service>(
         .notifier_builder()
         .create()
         .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
-    Ok(Outlet { publisher, notifier, name: name.into() })
+    Ok(Outlet { publisher, notifier, service, name: name.into() })
 }
 
 /// The frame subscriber of an extractor: it reads each frame in place.
