@@ -102,6 +102,29 @@ fn remove_domain_segment(iox: &iceoryx2::config::Config) {
     }
 }
 
+/// Removes what is left of this run's prefix once no node of it lives: a node stopped while it was
+/// still creating a service can leave that service's static file behind. The launcher owns the
+/// prefix for the run (it refused to start on a prefix in use), so what remains is stale.
+fn sweep_prefix(iox: &iceoryx2::config::Config) {
+    let prefix = iox.global.prefix.as_string().to_string();
+    if prefix.is_empty() || prefix == "iox2_" {
+        return;
+    }
+    let dirs = [iox.global.service_dir().to_string(), iox.global.node_dir().to_string(), "/dev/shm".to_string()];
+    for dir in dirs {
+        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let path = e.path();
+                let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+                if removed.is_ok() {
+                    tracing::debug!("removed stale {}", path.display());
+                }
+            }
+        }
+    }
+}
+
 fn spawn(spec: &NodeSpec, cfg_path: &Path, out: &Path, prefix: &str) -> Result<Running> {
     let mut cmd = match (spec.kind, &spec.exec) {
         (NodeKind::Exec, Some(exec)) => {
@@ -274,6 +297,7 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
     let stale = live_nodes(&iox)?;
     if stale.is_empty() {
         remove_domain_segment(&iox);
+        sweep_prefix(&iox);
     } else {
         eprintln!("plumb: iceoryx2 nodes still listed after the run: {stale:?}");
     }
