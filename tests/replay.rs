@@ -95,5 +95,5 @@ fn a_dataset_with_a_bad_header_is_refused_with_one_line() {
     std::fs::write(ds.join("frames.csv"), "t_ns,file\n1,frames/left_000000.png\n").unwrap();
     let (status, err) = replay(&sb, &ds);
     assert!(!status.success());
-    assert!(err.contains("frames.csv") && err.contains("header"), "{err}");
+    assert!(err.contains("frames.csv") && err.contains("no column \"camera\""), "{err}");
 }

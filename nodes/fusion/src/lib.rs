@@ -46,6 +46,9 @@ fn default_min_angle() -> f64 {
     5.0
 }
 
+/// How far past the newest exposure the attitude buffer reads ahead.
+const ATTITUDE_LOOKAHEAD_NS: i64 = 2_000_000_000;
+
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let p: Params = spec.params().map_err(|e| anyhow!(e))?;
     for (name, v) in [
@@ -114,11 +117,18 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
                     }
                 })?;
             }
-            attitude_in.for_each(|s| {
-                if !attitude.add(s) {
-                    rejected_attitude += 1;
+            attitude_in.drain_events();
+            let newest = pairing.newest_exposure();
+            while attitude.wants_more(newest, ATTITUDE_LOOKAHEAD_NS) {
+                match attitude_in.subscriber.receive().map_err(|e| anyhow!("{}: receive: {e:?}", attitude_in.name()))? {
+                    Some(s) => {
+                        if !attitude.add(*s.payload()) {
+                            rejected_attitude += 1;
+                        }
+                    }
+                    None => break,
                 }
-            })?;
+            }
             Ok(())
         })();
         if let Err(e) = received {

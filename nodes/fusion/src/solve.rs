@@ -108,6 +108,11 @@ impl Pairing {
         out
     }
 
+    /// The newest exposure of any camera so far.
+    pub fn newest_exposure(&self) -> Option<i64> {
+        (self.newest_exposure_ns != i64::MIN).then_some(self.newest_exposure_ns)
+    }
+
     /// Takes every pending pair, complete or not, in exposure order (the end of the stream).
     pub fn drain_all(&mut self) -> Vec<Pair> {
         std::mem::take(&mut self.pending)
@@ -158,6 +163,18 @@ impl AttitudeBuffer {
 
     pub fn new(wait_ns: i64, stale_ns: i64) -> Self {
         Self { samples: VecDeque::new(), wait_ns, stale_ns }
+    }
+
+    /// Whether to take more samples now: not when the buffer already reaches `lookahead_ns`
+    /// past the newest exposure seen (or is half full before any exposure). A replayed sensor
+    /// can run far ahead of the frames; leaving its samples unread makes its publisher wait
+    /// (backpressure) instead of pushing out samples that frames still need.
+    pub fn wants_more(&self, newest_exposure_ns: Option<i64>, lookahead_ns: i64) -> bool {
+        let Some(last) = self.samples.back() else { return true };
+        match newest_exposure_ns {
+            Some(t) => last.t_ns <= t.saturating_add(lookahead_ns),
+            None => self.samples.len() < Self::CAPACITY / 2,
+        }
     }
 
     /// Adds a sample; a non-finite or out-of-order one is dropped (returns false).

@@ -30,16 +30,19 @@ fn read(path: &Path) -> Result<String, DatasetError> {
     std::fs::read_to_string(path).map_err(|source| DatasetError::Read { path: path.display().to_string(), source })
 }
 
-/// Checks a CSV header against the expected column names.
-fn check_header(path: &Path, header: Option<&str>, expect: &[&str]) -> Result<(), DatasetError> {
+/// The positions of the expected columns in a CSV header (extra columns are allowed and
+/// ignored; a missing one is an error naming it).
+fn columns(path: &Path, header: Option<&str>, expect: &[&str]) -> Result<Vec<usize>, DatasetError> {
     let got: Vec<&str> = header.unwrap_or("").split(',').map(str::trim).collect();
-    if got != expect {
-        return Err(DatasetError::Invalid {
-            path: path.display().to_string(),
-            message: format!("header is {:?}, expected {:?}", got.join(","), expect.join(",")),
-        });
-    }
-    Ok(())
+    expect
+        .iter()
+        .map(|name| {
+            got.iter().position(|g| g == name).ok_or_else(|| DatasetError::Invalid {
+                path: path.display().to_string(),
+                message: format!("header {:?} has no column {name:?} (needs {})", got.join(","), expect.join(",")),
+            })
+        })
+        .collect()
 }
 
 /// `frames.csv`, in time order (`t_ns,camera,file`; files relative to the dataset).
@@ -47,19 +50,19 @@ pub fn read_frames(dataset: &Path) -> Result<Vec<FrameRow>, DatasetError> {
     let path = dataset.join("frames.csv");
     let text = read(&path)?;
     let mut lines = text.lines();
-    check_header(&path, lines.next(), &["t_ns", "camera", "file"])?;
+    let col = columns(&path, lines.next(), &["t_ns", "camera", "file"])?;
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         if line.trim().is_empty() {
             continue;
         }
         let bad = |message: String| DatasetError::Line { path: path.display().to_string(), line: i + 2, message };
-        let mut f = line.splitn(3, ',');
-        let (Some(t), Some(c), Some(file)) = (f.next(), f.next(), f.next()) else {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let (Some(t), Some(c), Some(file)) = (f.get(col[0]), f.get(col[1]), f.get(col[2])) else {
             return Err(bad(format!("expected t_ns,camera,file, got {line:?}")));
         };
-        let t_ns = t.trim().parse::<i64>().map_err(|e| bad(format!("t_ns {t:?}: {e}")))?;
-        rows.push(FrameRow { t_ns, camera: c.trim().to_string(), file: dataset.join(file.trim()) });
+        let t_ns = t.parse::<i64>().map_err(|e| bad(format!("t_ns {t:?}: {e}")))?;
+        rows.push(FrameRow { t_ns, camera: c.to_string(), file: dataset.join(file) });
     }
     rows.sort_by_key(|r| r.t_ns);
     Ok(rows)
@@ -78,21 +81,18 @@ pub fn read_attitude(dataset: &Path) -> Result<(Vec<AttitudeRow>, Vec<DatasetErr
     let path = dataset.join("attitude.csv");
     let text = read(&path)?;
     let mut lines = text.lines();
-    check_header(&path, lines.next(), &["t_ns", "roll_deg", "pitch_deg", "yaw_deg"])?;
+    let col = columns(&path, lines.next(), &["t_ns", "roll_deg", "pitch_deg", "yaw_deg"])?;
     let (mut rows, mut bad) = (Vec::new(), Vec::new());
     for (i, line) in lines.enumerate() {
         if line.trim().is_empty() {
             continue;
         }
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let parsed = (f.len() == 4)
-            .then(|| {
-                let t = f[0].parse::<i64>().ok()?;
-                let v: Vec<f64> = f[1..].iter().map(|x| x.parse::<f64>().ok()).collect::<Option<_>>()?;
-                let e = EulerDeg::new(v[0], v[1], v[2]);
-                e.is_finite().then_some(AttitudeRow { t_ns: t, euler: e })
-            })
-            .flatten();
+        let num = |k: usize| f.get(col[k]).and_then(|x| x.parse::<f64>().ok());
+        let parsed = f.get(col[0]).and_then(|t| t.parse::<i64>().ok()).and_then(|t| {
+            let e = EulerDeg::new(num(1)?, num(2)?, num(3)?);
+            e.is_finite().then_some(AttitudeRow { t_ns: t, euler: e })
+        });
         match parsed {
             Some(r) => rows.push(r),
             None => bad.push(DatasetError::Line {
@@ -184,7 +184,11 @@ mod tests {
         assert_eq!(bad.len(), 2);
         assert!(bad[0].to_string().contains("attitude.csv:3"));
         std::fs::write(d.path().join("attitude.csv"), "time,roll\n").unwrap();
-        assert!(read_attitude(d.path()).unwrap_err().to_string().contains("header"));
+        assert!(read_attitude(d.path()).unwrap_err().to_string().contains("no column \"t_ns\""));
+        // Extra columns are fine.
+        std::fs::write(d.path().join("attitude.csv"), "t_ns,heave_m,roll_deg,pitch_deg,yaw_deg\n0,0.5,1,2,3\n")
+            .unwrap();
+        assert_eq!(read_attitude(d.path()).unwrap().0[0].euler.pitch_deg, 2.0);
     }
 
     #[test]

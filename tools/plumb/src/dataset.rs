@@ -127,7 +127,8 @@ pub fn replay_pipeline(dataset: &Path, speed: f64) -> Result<String> {
     for (name, _) in &rig.cameras {
         writeln!(p, "[[node]]\nname = \"axis-{name}\"\nkind = \"axis\"\ncamera = \"{name}\"\n")?;
     }
-    writeln!(p, "[[node]]\nname = \"fusion\"\nkind = \"fusion\"\n")?;
+    // Cameras that are not triggered together pair by nearest time, within half a period.
+    writeln!(p, "[[node]]\nname = \"fusion\"\nkind = \"fusion\"\npair_tolerance_ms = {}\n", 500.0 / rate_hz)?;
     writeln!(p, "[[node]]\nname = \"publish\"\nkind = \"publish\"")?;
     if dataset.join("truth.json").exists() {
         writeln!(p, "truth_from = \"{d}\"")?;
