@@ -368,6 +368,43 @@ mod tests {
     }
 
     #[test]
+    fn nearly_parallel_planes_are_flagged_not_reported_ok() {
+        let cam = CameraModel::new(
+            plumb_model::camera::Intrinsics {
+                width: 100,
+                height: 100,
+                fx: 100.0,
+                fy: 100.0,
+                cx: 50.0,
+                cy: 50.0,
+                dist: [0.0; 5],
+            },
+            Mat3::identity(),
+            Vec3::zeros(),
+        )
+        .unwrap();
+        let obs =
+            |cam: u32, n: [f64; 3]| AxisObservation { camera: cam, plane_normal_hull: n, ..AxisObservation::default() };
+        let att =
+            Interpolated { global_from_hull: Some(Mat3::identity()), status: measurement_status::OK, trace: None };
+        let pair = |a: f64| Pair {
+            exposure_ns: 0,
+            obs: vec![Some(obs(0, [1.0, 0.0, 0.0])), Some(obs(1, [a.cos(), a.sin(), 0.0]))],
+            arrived_mono_ns: 0,
+        };
+        let min_sine = 5f64.to_radians().sin();
+        let ok = measure(&pair(1.2), &[cam, cam], &att, min_sine);
+        assert_eq!(ok.status, measurement_status::OK);
+        assert!((ok.verticality_deg - 90.0).abs() < 1e-9);
+        let flat = measure(&pair(2f64.to_radians()), &[cam, cam], &att, min_sine);
+        assert_eq!(flat.status, measurement_status::DEGENERATE_GEOMETRY);
+        let lost =
+            measure(&Pair { obs: vec![Some(obs(0, [1.0, 0.0, 0.0])), None], ..pair(1.0) }, &[cam, cam], &att, min_sine);
+        assert_eq!((lost.status, lost.status_camera), (measurement_status::CAMERA_LOST, 1));
+        assert!(lost.verticality_deg.is_nan());
+    }
+
+    #[test]
     fn lossless_pairing_waits_for_a_slow_camera_however_long() {
         let obs = |cam: u32, t: i64| AxisObservation { camera: cam, exposure_ns: t, ..AxisObservation::default() };
         let mut p = Pairing::new(2, 10, i64::MAX);
