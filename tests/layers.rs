@@ -34,7 +34,7 @@ fn crates_only_point_down() {
     let shm = &m["plumb-shm-types"];
     assert_eq!(shm, &vec!["iceoryx2".to_string()], "shm_types depends on iceoryx2 only");
     assert!(plumb_deps(&m["plumb-model"]).is_empty(), "the model depends on no plumb crate");
-    for lib in ["plumb-model", "plumb-sim", "plumb-vision", "plumb-runtime", "plumb-shm-types"] {
+    for lib in ["plumb-model", "plumb-sim", "plumb-vision", "plumb-runtime", "plumb-sensors", "plumb-shm-types"] {
         for d in plumb_deps(&m[lib]) {
             assert!(!NODES.contains(&d), "library {lib} depends on node crate {d}");
         }
