@@ -290,6 +290,10 @@ pub struct PileMeasurement {
     pub sigma_deg: f64,
     /// The attitude used (R_sg as Euler), degrees.
     pub attitude_deg: [f64; 3],
+    /// Verticality, roll and pitch, degrees, as a "latest sample" fusion would have given them
+    /// (the newest attitude sample that had arrived at the exposure; no interpolation, no
+    /// latency correction): the comparison that shows what alignment in time is worth.
+    pub latest_sample_deg: [f64; 3],
     pub cameras: [CameraQuality; MAX_CAMERAS],
     pub trace: Trace,
 }

@@ -36,6 +36,75 @@ fn default_speed() -> f64 {
     1.0
 }
 
+/// One sample to publish: its time on the run clock and the reading in plumb's signs.
+#[derive(Debug, Clone, Copy)]
+struct Timed {
+    t_ns: i64,
+    euler: EulerDeg,
+    heave_mm: f64,
+}
+
+/// The samples of a dataset: `attitude.csv` when there is one (already in plumb's conventions),
+/// else `attitude.log` read with the rig's protocol, signs and latency. Lines that cannot be
+/// used come back as messages beside the good samples.
+fn read_samples(cfg: &PipelineConfig, dir: &std::path::Path) -> Result<(Vec<Timed>, Vec<String>)> {
+    if dir.join("attitude.csv").exists() {
+        let (rows, bad) = plumb_runtime::dataset::read_attitude(dir)?;
+        let rows = rows.into_iter().map(|r| Timed { t_ns: r.t_ns, euler: r.euler, heave_mm: f64::NAN }).collect();
+        return Ok((rows, bad.into_iter().map(|e| e.to_string()).collect()));
+    }
+    let path = dir.join("attitude.log");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{} (and no attitude.csv)", path.display()))?;
+    let setup = &cfg.rig.attitude;
+    let protocol: plumb_sensors::Protocol =
+        setup.protocol.parse().map_err(|e: String| anyhow!("{}: {e}", path.display()))?;
+    let mut reader = plumb_sensors::SentenceReader::new(protocol);
+    let latency_ns = (setup.latency_ms * 1e6).round() as i64;
+    let (mut rows, mut bad) = (Vec::new(), Vec::new());
+    for (i, line) in text.lines().enumerate() {
+        let Some((t, sentence)) = line.split_once('\t') else {
+            bad.push(format!("{}:{}: not \"t_ns<TAB>sentence\"", path.display(), i + 1));
+            continue;
+        };
+        let Ok(arrival_ns) = t.trim().parse::<i64>() else {
+            bad.push(format!("{}:{}: t_ns {t:?} is not an integer", path.display(), i + 1));
+            continue;
+        };
+        match reader.feed(sentence) {
+            Ok(Some(r)) => rows.push(Timed {
+                t_ns: stamp(arrival_ns, latency_ns, r.time_of_day_s),
+                euler: setup.signed(&r.euler),
+                heave_mm: r.heave_m.map_or(f64::NAN, |h| h * 1e3),
+            }),
+            Ok(None) => {}
+            Err(e) => bad.push(format!("{}:{}: {e}", path.display(), i + 1)),
+        }
+    }
+    rows.sort_by_key(|r| r.t_ns);
+    rows.dedup_by_key(|r| r.t_ns);
+    Ok((rows, bad))
+}
+
+/// A sample's time on the run clock: the sensor's own time of day where the protocol carries it
+/// (on the arrival's UTC day, or the day before when that is nearer), else the arrival time
+/// minus the configured latency.
+fn stamp(arrival_ns: i64, latency_ns: i64, time_of_day_s: Option<f64>) -> i64 {
+    const DAY: i64 = 86_400_000_000_000;
+    match time_of_day_s {
+        Some(tod) => {
+            let day = arrival_ns.div_euclid(DAY) * DAY;
+            let t = day + (tod * 1e9).round() as i64;
+            // A sample from just before midnight that arrives just after it.
+            if t > arrival_ns + DAY / 2 {
+                t - DAY
+            } else {
+                t
+            }
+        }
+        None => arrival_ns - latency_ns,
+    }
+}
+
 /// Replayed samples are sent this much ahead of their time, so fusion never waits for them.
 const REPLAY_LEAD_NS: i64 = 200_000_000;
 
@@ -43,12 +112,12 @@ fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, dir: &std::path::Path, spe
     if !(speed.is_finite() && speed >= 0.0) {
         bail!("node {}: speed must be ≥ 0, got {speed}", spec.name);
     }
-    let (rows, bad) = plumb_runtime::dataset::read_attitude(dir)?;
+    let (rows, bad) = read_samples(cfg, dir)?;
     for e in bad.iter().take(5) {
         tracing::warn!(node = %spec.name, "skipping: {e}");
     }
     if rows.is_empty() {
-        bail!("{}: no usable attitude samples", dir.join("attitude.csv").display());
+        bail!("{}: no usable attitude samples", dir.display());
     }
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
@@ -58,6 +127,7 @@ fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, dir: &std::path::Path, spe
     }
     let (t0, start) = (plumb_runtime::dataset::earliest_t_ns(dir).unwrap_or(rows[0].t_ns), mono_ns());
     for (seq, r) in rows.iter().enumerate() {
+        let r = *r;
         let pause = if speed > 0.0 {
             let due = start + ((r.t_ns - t0) as f64 / speed) as i64 - REPLAY_LEAD_NS;
             (due - mono_ns()).max(0)
@@ -68,7 +138,7 @@ fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, dir: &std::path::Path, spe
             return Ok(());
         }
         let begin = mono_ns();
-        let mut sample = sample_for(cfg, seq as u64, r.t_ns, &r.euler, f64::NAN);
+        let mut sample = sample_for(cfg, seq as u64, r.t_ns, &r.euler, r.heave_mm);
         sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
         outlet.send(sample)?;
     }
@@ -120,6 +190,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     tracing::info!(node = %spec.name, service = names::ATTITUDE, "simulated vessel at {} Hz", params.rate_hz);
     let mut last_slot = run_clock_ns() / period_ns;
     let mut seq = 0u64;
+    let mut noise = plumb_sim::Gauss::new(scene.look.seed ^ 0xA771);
     loop {
         // As in the camera: wait every turn, so a stop request is never missed.
         let now = run_clock_ns();
@@ -134,7 +205,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         let start = mono_ns();
         last_slot = now / period_ns;
         let t_ns = last_slot * period_ns;
-        let mut sample = sample_for(cfg, seq, t_ns, &scene.vessel, 0.0);
+        // The simulated sensor: the vessel's motion at the sample's time, with its noise and bias.
+        let reading = plumb_sim::sensor_reading(scene, plumb_sim::live_time_s(t_ns), &mut noise);
+        let mut sample = sample_for(cfg, seq, t_ns, &reading, scene.heave_at(plumb_sim::live_time_s(t_ns)));
         sample.trace.push(Stage::Attitude, NO_CAMERA, start, mono_ns());
         outlet.send(sample)?;
         seq += 1;

@@ -175,8 +175,10 @@ fn run_sim(
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
     let period_ns = cfg.frame_period_ns();
-    let global_from_hull = scene.global_from_hull();
     tracing::info!(node = %spec.name, service = %outlet.name(), "{}×{} frames at {} Hz from the simulator", header.width, header.height, cfg.frame_rate_hz);
+    if scene.moves() {
+        tracing::warn!(node = %spec.name, "the vessel moves: every frame is rendered anew (~0.3 s each on this machine), so the live rate drops; record and replay a moving scene for full rate");
+    }
     let mut renderer = plumb_sim::Renderer::new();
     let mut last_slot = run_clock_ns() / period_ns;
     let mut sent = 0u64;
@@ -195,6 +197,7 @@ fn run_sim(
         last_slot = slot;
         let hdr = FrameHeader { seq: slot as u64, exposure_ns: slot * period_ns, ..header };
         let w = header.width as usize;
+        let global_from_hull = scene.vessel_at(plumb_sim::live_time_s(hdr.exposure_ns)).global_from_hull();
         let mut visible = true;
         send_frame(&outlet, hdr, len, |buf| {
             visible = renderer.render(scene, &true_cam, index, &global_from_hull, slot as u64, buf, w);

@@ -31,6 +31,10 @@ struct Params {
     /// Planes meeting at less than this angle are degenerate, degrees.
     #[serde(default = "default_min_angle")]
     min_plane_angle_deg: f64,
+    /// Half-width of the local fit that smooths attitude noise (0 = plain slerp). Fusion then
+    /// waits for the samples up to the exposure plus this; keep `attitude_wait_ms` above it.
+    #[serde(default)]
+    attitude_smoothing_ms: f64,
 }
 
 fn default_tolerance() -> f64 {
@@ -92,7 +96,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     // slow.
     let give_up_ns = if cfg.qos.lossless { i64::MAX } else { 3 * cfg.frame_period_ns() };
     let mut pairing = Pairing::new(cameras.len(), ms(p.pair_tolerance_ms), give_up_ns);
-    let mut attitude = AttitudeBuffer::new(ms(p.attitude_wait_ms), ms(p.attitude_stale_ms));
+    if !(p.attitude_smoothing_ms.is_finite() && p.attitude_smoothing_ms >= 0.0) {
+        anyhow::bail!("node {}: attitude_smoothing_ms must be ≥ 0", spec.name);
+    }
+    let mut attitude = AttitudeBuffer::new(ms(p.attitude_wait_ms), ms(p.attitude_stale_ms))
+        .with_smoothing(ms(p.attitude_smoothing_ms));
+    let sensor_latency_ns = ms(cfg.rig.attitude.latency_ms);
     let min_sine = p.min_plane_angle_deg.to_radians().sin();
     let mut seq = 0u64;
     let mut error: Option<anyhow::Error> = None;
@@ -100,6 +109,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let mut rejected_attitude = 0u64;
     let mut ended = vec![false; cameras.len()];
     let mut flushed = false;
+    let mut ended_at: Option<i64> = None;
     let mut last_exposure = i64::MIN;
     tracing::info!(node = %spec.name, "fusing {} cameras with attitude into {}", cameras.len(), names::MEASUREMENT);
 
@@ -140,7 +150,15 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         let now = mono_ns();
         // At the end of every camera's stream, everything pending is measured with the
         // attitude there is, then the end is passed on.
-        let at_end = !flushed && ended.iter().all(|e| *e);
+        // The end waits (at most attitude_wait_ms) until the attitude reaches past the last
+        // exposure, so the last pairs are interpolated, not extrapolated.
+        let all_ended = !flushed && ended.iter().all(|e| *e);
+        if all_ended && ended_at.is_none() {
+            ended_at = Some(now);
+        }
+        let attitude_done =
+            attitude.newest_t_ns().is_some_and(|t| t >= last_exposure.saturating_add(ms(p.attitude_smoothing_ms)));
+        let at_end = all_ended && (attitude_done || ended_at.is_some_and(|t0| now - t0 >= ms(p.attitude_wait_ms)));
         let pairs = if at_end { pairing.drain_all() } else { pairing.ready(now) };
         let mut waiting = false;
         for pair in pairs {
@@ -156,6 +174,8 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             pairing.done(pair.exposure_ns);
             let start = mono_ns();
             let mut m = solve::measure(&pair, &cameras, &interp, min_sine);
+            m.latest_sample_deg =
+                solve::angles_with(&m, attitude.latest_arrived_by(pair.exposure_ns, sensor_latency_ns).as_ref());
             m.seq = seq;
             seq += 1;
             for o in pair.obs.iter().flatten() {
@@ -166,6 +186,15 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             }
             m.trace.push(Stage::Fusion, NO_CAMERA, start, mono_ns());
             counts[(m.status as usize).min(5)] += 1;
+            if m.status == measurement_status::ATTITUDE_EXTRAPOLATED || m.status == measurement_status::ATTITUDE_STALE {
+                tracing::debug!(node = %spec.name, exposure_ns = pair.exposure_ns, newest_attitude_ns = ?attitude.newest_t_ns(), at_end, "attitude not bracketing the exposure");
+            }
+            if m.status == measurement_status::DEGENERATE_GEOMETRY {
+                let n: Vec<plumb_model::Vec3> = pair.obs.iter().flatten().map(|o| o.plane_normal_hull.into()).collect();
+                if let [a, b] = n.as_slice() {
+                    tracing::debug!(node = %spec.name, "degenerate: planes meet at {:.2}°", plumb_model::plane::plane_intersection_sine(a, b).asin().to_degrees());
+                }
+            }
             if m.status != measurement_status::OK && counts[(m.status as usize).min(5)].is_power_of_two() {
                 tracing::warn!(node = %spec.name, status = m.status, "measurement not ok ({} so far)", counts[(m.status as usize).min(5)]);
             }

@@ -145,6 +145,8 @@ pub struct AttitudeBuffer {
     samples: VecDeque<AttitudeSample>,
     wait_ns: i64,
     stale_ns: i64,
+    /// Half-width of the local fit that smooths sensor noise (0 = plain slerp).
+    smoothing_ns: i64,
 }
 
 fn rotation_of(s: &AttitudeSample) -> UnitQuaternion<f64> {
@@ -162,7 +164,55 @@ impl AttitudeBuffer {
     const CAPACITY: usize = 4096;
 
     pub fn new(wait_ns: i64, stale_ns: i64) -> Self {
-        Self { samples: VecDeque::new(), wait_ns, stale_ns }
+        Self { samples: VecDeque::new(), wait_ns, stale_ns, smoothing_ns: 0 }
+    }
+
+    /// Smooths the attitude at an exposure by a local quadratic fit, on rotations, to the
+    /// samples within ±`half_window_ns` (sensor noise drops by about √(n/4); a swell's curve is
+    /// kept, its odd terms cancelling at the window's centre). Fusion then waits for the samples
+    /// up to `t + half_window`.
+    pub fn with_smoothing(mut self, half_window_ns: i64) -> Self {
+        self.smoothing_ns = half_window_ns.max(0);
+        self
+    }
+
+    /// The local fit at `t_ns` around the slerped rotation `q`: the rotation vectors of the
+    /// samples relative to `q`, fitted per component by `c0 + c1·τ + c2·τ²`; `q·exp(c0)`.
+    /// `None` when the window is not covered on both sides.
+    fn smoothed(&self, t_ns: i64, q: &UnitQuaternion<f64>) -> Option<UnitQuaternion<f64>> {
+        let w = self.smoothing_ns;
+        let lo = self.samples.partition_point(|s| s.t_ns < t_ns - w);
+        let hi = self.samples.partition_point(|s| s.t_ns <= t_ns + w);
+        let window: Vec<&AttitudeSample> = self.samples.range(lo..hi).collect();
+        let covered = |f: &dyn Fn(i64) -> bool| window.iter().filter(|s| f(s.t_ns - t_ns)).count();
+        if window.len() < 5 || covered(&|d| d < -w / 2) == 0 || covered(&|d| d > w / 2) == 0 {
+            return None;
+        }
+        let (mut a, mut b) = (nalgebra::Matrix3::<f64>::zeros(), nalgebra::Matrix3::<f64>::zeros());
+        for s in &window {
+            let tau = (s.t_ns - t_ns) as f64 / w as f64;
+            let x = nalgebra::Vector3::new(1.0, tau, tau * tau);
+            let d = (q.inverse() * rotation_of(s)).scaled_axis();
+            a += x * x.transpose();
+            b += x * d.transpose();
+        }
+        let c = a.try_inverse()? * b;
+        let c0 = nalgebra::Vector3::new(c[(0, 0)], c[(0, 1)], c[(0, 2)]);
+        Some(q * UnitQuaternion::from_scaled_axis(c0))
+    }
+
+    /// The newest sample that had arrived by `t_ns` when arrival is its stamp plus
+    /// `latency_ns`: what a "latest sample" fusion (no interpolation, no latency correction)
+    /// would have used, for comparison.
+    pub fn latest_arrived_by(&self, t_ns: i64, latency_ns: i64) -> Option<Mat3> {
+        let n = self.samples.partition_point(|s| s.t_ns + latency_ns <= t_ns);
+        let s = self.samples.get(n.checked_sub(1)?)?;
+        Some(rotation_of(s).to_rotation_matrix().into_inner())
+    }
+
+    /// The time of the newest sample.
+    pub fn newest_t_ns(&self) -> Option<i64> {
+        self.samples.back().map(|s| s.t_ns)
     }
 
     /// Whether to take more samples now: not when the buffer already reaches `lookahead_ns`
@@ -206,7 +256,16 @@ impl AttitudeBuffer {
                 });
             }
             let f = if gap > 0 { (t_ns - s0.t_ns) as f64 / gap as f64 } else { 0.0 };
-            let q = rotation_of(s0).slerp(&rotation_of(s1), f);
+            let mut q = rotation_of(s0).slerp(&rotation_of(s1), f);
+            if self.smoothing_ns > 0 {
+                let reaches = self.samples.back().is_some_and(|b| b.t_ns >= t_ns + self.smoothing_ns);
+                if !reaches && waited_ns < self.wait_ns {
+                    return None;
+                }
+                if let Some(smooth) = self.smoothed(t_ns, &q) {
+                    q = smooth;
+                }
+            }
             return Some(Interpolated {
                 global_from_hull: Some(q.to_rotation_matrix().into_inner()),
                 status: measurement_status::OK,
@@ -270,6 +329,7 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, min_sin
         axis_hull: nan3,
         sigma_deg: f64::NAN,
         attitude_deg: nan3,
+        latest_sample_deg: nan3,
         ..PileMeasurement::default()
     };
     for (i, q) in m.cameras.iter_mut().enumerate().take(MAX_CAMERAS) {
@@ -332,6 +392,16 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, min_sin
     m
 }
 
+/// Verticality, roll and pitch of a measurement's hull axis under another attitude (for the
+/// "latest sample" comparison); NaN when there is none.
+pub fn angles_with(m: &PileMeasurement, global_from_hull: Option<&Mat3>) -> [f64; 3] {
+    let axis = Vec3::from(m.axis_hull);
+    match global_from_hull.and_then(|r| PileAngles::from_axis_global(&(r * axis))) {
+        Some(a) => [a.verticality_deg, a.roll_deg, a.pitch_deg],
+        None => [f64::NAN; 3],
+    }
+}
+
 /// `R_sg` of a rotation matrix as a checked rotation (for tests and tools).
 pub fn as_rotation(m: &Mat3) -> Rotation3<f64> {
     Rotation3::from_matrix(m)
@@ -345,6 +415,50 @@ mod tests {
         let r = plumb_model::rotation_from_euler_deg(roll_deg, 0.0, 0.0);
         let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
         AttitudeSample { t_ns, global_from_hull_wxyz: [q.w, q.i, q.j, q.k], ..AttitudeSample::default() }
+    }
+
+    #[test]
+    fn smoothing_keeps_a_swell_and_drops_noise() {
+        let mut noise = 0x1234_5678u64;
+        let mut next = || {
+            noise ^= noise << 13;
+            noise ^= noise >> 7;
+            noise ^= noise << 17;
+            (noise % 2001) as f64 / 1000.0 - 1.0
+        };
+        let roll = |t: f64| 3.0 * (std::f64::consts::TAU * t / 6.0).sin();
+        let (mut plain, mut smooth) =
+            (AttitudeBuffer::new(0, 1_000_000_000), AttitudeBuffer::new(0, 1_000_000_000).with_smoothing(250_000_000));
+        for k in 0..200 {
+            let t = k as f64 / 20.0;
+            let s = sample((t * 1e9) as i64, roll(t) + 0.02 * next());
+            plain.add(s);
+            smooth.add(s);
+        }
+        let (mut e_plain, mut e_smooth, mut n) = (0.0f64, 0.0f64, 0.0);
+        let mut clean = AttitudeBuffer::new(0, 1_000_000_000).with_smoothing(250_000_000);
+        for k in 0..200 {
+            let t = k as f64 / 20.0;
+            clean.add(sample((t * 1e9) as i64, roll(t)));
+        }
+        let mut bias = 0.0f64;
+        for k in 20..180 {
+            let t = k as f64 / 20.0 + 0.013;
+            let truth = roll(t);
+            let at = |b: &AttitudeBuffer| {
+                plumb_model::EulerDeg::from_global_from_hull(
+                    &b.at((t * 1e9) as i64, i64::MAX).unwrap().global_from_hull.unwrap(),
+                )
+                .roll_deg
+            };
+            e_plain += (at(&plain) - truth).powi(2);
+            e_smooth += (at(&smooth) - truth).powi(2);
+            bias = bias.max((at(&clean) - truth).abs());
+            n += 1.0;
+        }
+        let (e_plain, e_smooth) = ((e_plain / n).sqrt(), (e_smooth / n).sqrt());
+        assert!(e_smooth < 0.7 * e_plain, "RMS smoothed {e_smooth:.4}° vs plain {e_plain:.4}°");
+        assert!(bias < 0.002, "the swell's curve is kept: {bias:.4}°");
     }
 
     #[test]

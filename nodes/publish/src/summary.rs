@@ -65,6 +65,11 @@ pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
         "axis_hull": m.axis_hull.iter().map(|v| num(*v)).collect::<Vec<_>>(),
         "sigma_deg": num(m.sigma_deg),
         "status": measurement_status::name(m.status, camera),
+        "latest_sample": {
+            "verticality_deg": num(m.latest_sample_deg[0]),
+            "roll_deg": num(m.latest_sample_deg[1]),
+            "pitch_deg": num(m.latest_sample_deg[2]),
+        },
         "cameras": cams,
         "latency_us": lat,
     })
@@ -156,6 +161,10 @@ impl Summary {
             e.entry("inclination_deg").or_default().add(m.inclination_deg - t.inclination_deg);
             e.entry("roll_deg").or_default().add(wrap_diff_half_turn_deg(m.roll_deg, t.roll_deg));
             e.entry("pitch_deg").or_default().add(wrap_diff_half_turn_deg(m.pitch_deg, t.pitch_deg));
+            let l = m.latest_sample_deg;
+            e.entry("latest_sample.verticality_deg").or_default().add(l[0] - t.verticality_deg);
+            e.entry("latest_sample.roll_deg").or_default().add(wrap_diff_half_turn_deg(l[1], t.roll_deg));
+            e.entry("latest_sample.pitch_deg").or_default().add(wrap_diff_half_turn_deg(l[2], t.pitch_deg));
             // The lean direction is only defined for a pile that leans.
             if t.inclination_deg > 0.05 {
                 e.entry("azimuth_deg").or_default().add(wrap_diff_deg(m.azimuth_deg, t.azimuth_deg));
@@ -240,7 +249,14 @@ impl Summary {
                 "\ntruth: verticality {:.4}°, inclination {:.4}°, azimuth {:.2}°",
                 t.verticality_deg, t.inclination_deg, t.azimuth_deg
             ));
-            for k in ["verticality_deg", "roll_deg", "pitch_deg"] {
+            for k in [
+                "verticality_deg",
+                "roll_deg",
+                "pitch_deg",
+                "latest_sample.verticality_deg",
+                "latest_sample.roll_deg",
+                "latest_sample.pitch_deg",
+            ] {
                 if let Some(e) = self.errors.get(k).filter(|e| e.n > 0) {
                     s.push_str(&format!(
                         "\nerror {k}: max {:.6}°, rms {:.6}°",

@@ -20,12 +20,24 @@ pub struct Outlet<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debu
     notifier: Notifier<S>,
     service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, H>,
     name: String,
+    /// Lossless: after the first sample, readers get a moment to connect (see `notify`).
+    lossless: bool,
+    greeted: std::cell::Cell<bool>,
 }
+
+/// How long a lossless publisher pauses after its first sample. iceoryx2 connects a subscriber
+/// to a publisher on the subscriber's first receive after the publisher appeared; until then a
+/// full queue is not waited on but dropped. The first sample wakes the readers, they receive and
+/// are connected, and from then on backpressure holds.
+const LOSSLESS_GREETING: core::time::Duration = core::time::Duration::from_millis(100);
 
 impl<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend> Outlet<S, T, H> {
     /// Wakes the readers after a `send`.
     pub fn notify(&self) -> Result<()> {
         self.notifier.notify().map_err(|e| anyhow!("{}: notify: {e:?}", self.name))?;
+        if self.lossless && !self.greeted.replace(true) {
+            std::thread::sleep(LOSSLESS_GREETING);
+        }
         Ok(())
     }
 
@@ -173,7 +185,14 @@ pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(
         .notifier_builder()
         .create()
         .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
-    Ok(Outlet { publisher, notifier, service, name: name.into() })
+    Ok(Outlet {
+        publisher,
+        notifier,
+        service,
+        name: name.into(),
+        lossless: qos.lossless,
+        greeted: std::cell::Cell::new(false),
+    })
 }
 
 /// A subscriber of small messages on `name`.
@@ -212,7 +231,14 @@ pub fn frames_outlet<S: Service>(
         .notifier_builder()
         .create()
         .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
-    Ok(Outlet { publisher, notifier, service, name: name.into() })
+    Ok(Outlet {
+        publisher,
+        notifier,
+        service,
+        name: name.into(),
+        lossless: qos.lossless,
+        greeted: std::cell::Cell::new(false),
+    })
 }
 
 /// The frame subscriber of an extractor: it reads each frame in place.

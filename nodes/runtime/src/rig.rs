@@ -42,6 +42,8 @@ struct CameraToml {
 #[serde(deny_unknown_fields)]
 pub struct AttitudeToml {
     pub reference_deg: Option<[f64; 3]>,
+    /// The sensor's attitude in the hull frame (Euler, degrees): a sensor not mounted square.
+    pub mounting_deg: Option<[f64; 3]>,
     pub protocol: Option<String>,
     pub signs: Option<[f64; 3]>,
     pub latency_ms: Option<f64>,
@@ -60,6 +62,8 @@ pub struct RigToml {
 pub struct AttitudeSetup {
     /// The attitude at which the global frame was set up (paper Eq. 26–27).
     pub reference: Option<EulerDeg>,
+    /// `hull_from_sensor` as Euler angles; `None` when the sensor is mounted square.
+    pub mounting: Option<EulerDeg>,
     pub protocol: String,
     pub signs: [f64; 3],
     pub latency_ms: f64,
@@ -67,7 +71,7 @@ pub struct AttitudeSetup {
 
 impl Default for AttitudeSetup {
     fn default() -> Self {
-        Self { reference: None, protocol: "csv".into(), signs: [1.0; 3], latency_ms: 0.0 }
+        Self { reference: None, mounting: None, protocol: "csv".into(), signs: [1.0; 3], latency_ms: 0.0 }
     }
 }
 
@@ -98,15 +102,33 @@ impl AttitudeSetup {
         if !PROTOCOLS.contains(&protocol.as_str()) {
             return Err(invalid(format!("attitude.protocol {protocol:?} is not one of {PROTOCOLS:?}")));
         }
-        Ok(Self { reference, protocol, signs, latency_ms })
+        let mounting = match a.mounting_deg {
+            Some([r, p, y]) if [r, p, y].iter().all(|v| v.is_finite()) => Some(EulerDeg::new(r, p, y)),
+            Some(_) => return Err(invalid("attitude.mounting_deg must be finite".into())),
+            None => None,
+        };
+        Ok(Self { reference, mounting, protocol, signs, latency_ms })
     }
 
-    /// `R_sg` for a sensor reading, with the reference attitude applied when there is one.
+    /// `R_sg` for a sensor reading (already in plumb's signs), with the reference attitude
+    /// (Eq. 26–27) and the sensor's mounting applied: with M = hull_from_sensor,
+    /// `R_sg = M · R(ref)ᵀ · R(reading) · Mᵀ` (the global frame is the hull at the reference), or
+    /// `R(reading) · Mᵀ` without a reference.
     pub fn global_from_hull(&self, reading: &EulerDeg) -> Mat3 {
+        let m = self.mounting.map_or_else(Mat3::identity, |e| e.global_from_hull());
         match &self.reference {
-            Some(r) => plumb_model::global_from_hull_relative(r, reading),
-            None => reading.global_from_hull(),
+            Some(r) => m * plumb_model::global_from_hull_relative(r, reading) * m.transpose(),
+            None => reading.global_from_hull() * m.transpose(),
         }
+    }
+
+    /// A sensor's reading in plumb's signs (`[attitude] signs`).
+    pub fn signed(&self, reading: &EulerDeg) -> EulerDeg {
+        EulerDeg::new(
+            reading.roll_deg * self.signs[0],
+            reading.pitch_deg * self.signs[1],
+            reading.yaw_deg * self.signs[2],
+        )
     }
 }
 
@@ -184,9 +206,18 @@ impl Rig {
     /// Writes the rig in the rig-file form (INTERFACES.md §2).
     pub fn to_toml(&self) -> String {
         let mut s = String::new();
-        if let Some(r) = &self.attitude.reference {
-            s.push_str(&format!("[attitude]\nreference_deg = [{}, {}, {}]\n\n", r.roll_deg, r.pitch_deg, r.yaw_deg));
+        let a = &self.attitude;
+        s.push_str(&format!(
+            "[attitude]\nprotocol = {:?}\nsigns = {:?}\nlatency_ms = {:?}\n",
+            a.protocol, a.signs, a.latency_ms
+        ));
+        if let Some(r) = &a.reference {
+            s.push_str(&format!("reference_deg = [{}, {}, {}]\n", r.roll_deg, r.pitch_deg, r.yaw_deg));
         }
+        if let Some(m) = &a.mounting {
+            s.push_str(&format!("mounting_deg = [{}, {}, {}]\n", m.roll_deg, m.pitch_deg, m.yaw_deg));
+        }
+        s.push('\n');
         for (name, m) in &self.cameras {
             let k = &m.intrinsics;
             let r: Vec<String> = (0..9).map(|i| format!("{:.12}", m.cam_from_hull[(i / 3, i % 3)])).collect();

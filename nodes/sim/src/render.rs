@@ -143,6 +143,23 @@ impl Rng {
     }
 }
 
+/// Gaussian noise for simulated sensors (deterministic for a seed).
+#[derive(Debug, Clone)]
+pub struct Gauss(Rng);
+
+impl Gauss {
+    pub fn new(seed: u64) -> Self {
+        Self(Rng::new(seed))
+    }
+
+    /// A standard normal sample (Box–Muller).
+    pub fn sample(&mut self) -> f64 {
+        let a = f64::from(self.0.unit()).max(1e-9);
+        let b = f64::from(self.0.unit());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    }
+}
+
 /// A tileable value-noise texture in [0, 1], sampled bilinearly.
 struct Tile {
     v: Vec<f32>,

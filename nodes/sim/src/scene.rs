@@ -19,8 +19,8 @@ pub enum SceneError {
 /// Where the cameras stand: the layout of paper §3.5 (Eq. 18–19), in the hull frame.
 ///
 /// The two cameras stand on the hull's X axis, `L = 2·S·tan(θ/2)` apart, at `camera_height_mm`
-/// above the water line; the pile stands at `(0, S, 0)` in the global frame and both optical
-/// axes aim at its axis at `aim_height_mm`.
+/// above the water line; the pile stands at `(0, S)` in the hull frame (on the water line of the
+/// global frame) and both optical axes aim at its axis at `aim_height_mm`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Layout {
@@ -146,6 +146,45 @@ impl Look {
     }
 }
 
+/// How the vessel moves (`[scene.motion]`): a swell of sinusoids about `vessel_deg`, and/or a
+/// move from one attitude to another (the paper's θ0 → θ1, §4.4.2). Angles in degrees, periods
+/// and times in seconds from the start of the run.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Motion {
+    pub roll_amplitude_deg: f64,
+    pub roll_period_s: f64,
+    pub pitch_amplitude_deg: f64,
+    pub pitch_period_s: f64,
+    pub yaw_amplitude_deg: f64,
+    pub yaw_period_s: f64,
+    pub heave_amplitude_mm: f64,
+    pub heave_period_s: f64,
+    /// A smooth move to `vessel_deg + move_by_deg`, from `move_start_s` over `move_duration_s`.
+    pub move_by_deg: [f64; 3],
+    pub move_start_s: f64,
+    pub move_duration_s: f64,
+}
+
+/// The attitude sensor the simulator feeds (`[scene.sensor]`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorSim {
+    pub rate_hz: f64,
+    /// White noise on each angle, 1σ, degrees.
+    pub noise_deg: f64,
+    /// Constant offsets of roll, pitch, yaw, degrees.
+    pub bias_deg: [f64; 3],
+    /// Delay from the sample's time to its arrival, ms (what `[attitude] latency_ms` corrects).
+    pub latency_ms: f64,
+}
+
+impl Default for SensorSim {
+    fn default() -> Self {
+        Self { rate_hz: 20.0, noise_deg: 0.0, bias_deg: [0.0; 3], latency_ms: 0.0 }
+    }
+}
+
 /// Things in front of the pile (`[[scene.occluders]]`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, tag = "kind", rename_all = "lowercase")]
@@ -179,6 +218,10 @@ pub struct SceneToml {
     pub look: Look,
     #[serde(default)]
     pub occluders: Vec<Occluder>,
+    #[serde(default)]
+    pub motion: Motion,
+    #[serde(default)]
+    pub sensor: SensorSim,
 }
 
 /// One simulated camera: its name and its true model.
@@ -203,6 +246,8 @@ pub struct Scene {
     /// The paint's grey level.
     pub albedo: f32,
     pub occluders: Vec<Occluder>,
+    pub motion: Motion,
+    pub sensor: SensorSim,
 }
 
 /// A camera at `centre` (hull frame) whose optical axis points at `target`, rolled about it.
@@ -251,6 +296,36 @@ impl Scene {
             c.validate()?;
         }
         t.look.validate()?;
+        let m = &t.motion;
+        let swell = [
+            ("roll", m.roll_amplitude_deg, m.roll_period_s),
+            ("pitch", m.pitch_amplitude_deg, m.pitch_period_s),
+            ("yaw", m.yaw_amplitude_deg, m.yaw_period_s),
+            ("heave", m.heave_amplitude_mm, m.heave_period_s),
+        ];
+        for (name, amplitude, period) in swell {
+            if !(amplitude.is_finite() && period.is_finite() && period >= 0.0) || (amplitude != 0.0 && period <= 0.0) {
+                return Err(SceneError::Invalid(format!(
+                    "motion.{name}: a swell needs a finite amplitude and a positive period"
+                )));
+            }
+        }
+        if m.move_by_deg.iter().any(|v| !v.is_finite())
+            || !(m.move_start_s.is_finite() && m.move_duration_s.is_finite() && m.move_duration_s >= 0.0)
+        {
+            return Err(SceneError::Invalid("motion.move_*: finite numbers, duration ≥ 0".into()));
+        }
+        let ss = &t.sensor;
+        if !(ss.rate_hz.is_finite()
+            && ss.rate_hz > 0.0
+            && ss.noise_deg.is_finite()
+            && ss.noise_deg >= 0.0
+            && ss.latency_ms.is_finite()
+            && ss.latency_ms >= 0.0)
+            || ss.bias_deg.iter().any(|b| !b.is_finite())
+        {
+            return Err(SceneError::Invalid("sensor: rate_hz > 0, noise_deg ≥ 0, latency_ms ≥ 0, finite bias".into()));
+        }
         for o in &t.occluders {
             let ok = match *o {
                 Occluder::Ring { height_mm, thickness_mm, radius_mm, shade } => {
@@ -278,7 +353,10 @@ impl Scene {
         }
         let s = t.layout.distance_s_mm;
         let spacing = camera_spacing(s, t.layout.axis_angle_deg.to_radians());
-        let base = Vec3::new(0.0, s, 0.0);
+        // The pile stands in front of the cameras' baseline as the hull is set up (yaw and all):
+        // at (0, S) in the hull frame, on the water line.
+        let ahead = vessel.global_from_hull() * Vec3::new(0.0, s, 0.0);
+        let base = Vec3::new(ahead.x, ahead.y, 0.0);
         let axis = PileAngles::axis_from_inclination(t.inclination_deg, t.azimuth_deg);
         // The layout is set up with the vessel at its given attitude: aim at the pile as the
         // hull sees it, so the pile is centred whatever the attitude.
@@ -303,6 +381,8 @@ impl Scene {
             albedo: t.look.albedo()?,
             look: t.look.clone(),
             occluders: t.occluders.clone(),
+            motion: t.motion.clone(),
+            sensor: t.sensor.clone(),
         })
     }
 
@@ -331,6 +411,49 @@ impl Scene {
             .try_into()
             .map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
         Self::from_toml(&raw)
+    }
+
+    /// The vessel's true attitude `t_s` seconds into the run.
+    pub fn vessel_at(&self, t_s: f64) -> EulerDeg {
+        let m = &self.motion;
+        let wave = |a: f64, period: f64, phase: f64| {
+            if a == 0.0 || period <= 0.0 {
+                0.0
+            } else {
+                a * (std::f64::consts::TAU * t_s / period + phase).sin()
+            }
+        };
+        // A smooth step (raised cosine) for the move.
+        let f = if m.move_duration_s > 0.0 {
+            let x = ((t_s - m.move_start_s) / m.move_duration_s).clamp(0.0, 1.0);
+            0.5 - 0.5 * (std::f64::consts::PI * x).cos()
+        } else if t_s >= m.move_start_s {
+            1.0
+        } else {
+            0.0
+        };
+        EulerDeg::new(
+            self.vessel.roll_deg + wave(m.roll_amplitude_deg, m.roll_period_s, 0.0) + f * m.move_by_deg[0],
+            self.vessel.pitch_deg + wave(m.pitch_amplitude_deg, m.pitch_period_s, 1.1) + f * m.move_by_deg[1],
+            self.vessel.yaw_deg + wave(m.yaw_amplitude_deg, m.yaw_period_s, 2.3) + f * m.move_by_deg[2],
+        )
+    }
+
+    /// Heave at `t_s`, mm, positive up.
+    pub fn heave_at(&self, t_s: f64) -> f64 {
+        let m = &self.motion;
+        if m.heave_amplitude_mm == 0.0 || m.heave_period_s <= 0.0 {
+            0.0
+        } else {
+            m.heave_amplitude_mm * (std::f64::consts::TAU * t_s / m.heave_period_s + 0.4).sin()
+        }
+    }
+
+    /// Whether the vessel moves at all.
+    pub fn moves(&self) -> bool {
+        let m = &self.motion;
+        [m.roll_amplitude_deg, m.pitch_amplitude_deg, m.yaw_amplitude_deg].iter().any(|a| *a != 0.0)
+            || m.move_by_deg.iter().any(|a| *a != 0.0)
     }
 
     /// `R_sg` of the vessel in this scene.

@@ -34,28 +34,33 @@ pub fn record(
     scene_path: Option<&Path>,
     seconds: f64,
     rate_hz: f64,
-    attitude_hz: f64,
+    attitude_log: Option<plumb_sensors::Protocol>,
 ) -> Result<ExitCode> {
-    for (name, v) in [("--seconds", seconds), ("--rate", rate_hz), ("--attitude-rate", attitude_hz)] {
+    for (name, v) in [("--seconds", seconds), ("--rate", rate_hz)] {
         if !(v.is_finite() && v > 0.0) {
             bail!("{name} must be a positive number, got {v}");
         }
     }
     let scene = load_scene(scene_path)?;
+    let attitude_hz = scene.sensor.rate_hz;
     std::fs::create_dir_all(dataset.join("frames")).with_context(|| format!("creating {}", dataset.display()))?;
-    let rig = Rig {
+    let mut rig = Rig {
         cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
         attitude: Default::default(),
     };
+    if let Some(p) = attitude_log {
+        rig.attitude.protocol = protocol_name(p).into();
+        rig.attitude.latency_ms = scene.sensor.latency_ms;
+    }
     std::fs::write(dataset.join("rig.toml"), rig.to_toml())
         .with_context(|| format!("writing {}/rig.toml", dataset.display()))?;
     let period = (1e9 / rate_hz).round() as i64;
     let frames = ((seconds * rate_hz).round() as usize).max(1);
-    let r_sg = scene.global_from_hull();
     let mut csv = String::from("t_ns,camera,file\n");
     let mut renderers: Vec<Renderer> = scene.cameras.iter().map(|_| Renderer::new()).collect();
     for k in 0..frames {
         let t = T0_NS + k as i64 * period;
+        let r_sg = scene.vessel_at((t - T0_NS) as f64 / 1e9).global_from_hull();
         for (c, cam) in scene.cameras.iter().enumerate() {
             let (w, h) = (cam.model.intrinsics.width, cam.model.intrinsics.height);
             let mut img = vec![0u8; (w * h) as usize];
@@ -71,23 +76,55 @@ pub fn record(
         }
     }
     std::fs::write(dataset.join("frames.csv"), csv)?;
-    // Attitude brackets the frames by half a second on each side.
-    let e = scene.vessel;
-    let mut att = String::from("t_ns,roll_deg,pitch_deg,yaw_deg\n");
-    let step = (1e9 / attitude_hz).round() as i64;
-    let (first, last) = (T0_NS - 500_000_000, T0_NS + (frames as i64 - 1) * period + 500_000_000);
-    let mut t = first;
-    while t <= last {
-        writeln!(att, "{t},{},{},{}", e.roll_deg, e.pitch_deg, e.yaw_deg)?;
-        t += step;
+    // The simulated sensor, bracketing the frames by half a second on each side: attitude.csv
+    // stamped on the sensor's time, or attitude.log stamped on arrival (time + latency).
+    let mut noise = plumb_sim::Gauss::new(scene.look.seed ^ 0xA771);
+    let mut lines = String::new();
+    let step = 1e9 / attitude_hz;
+    // The sensor is not synchronised with the cameras: its samples fall 17 ms off the frame grid.
+    let (first, last) = (T0_NS - 483_000_000, T0_NS + (frames as i64 - 1) * period + 500_000_000);
+    let latency_ns = (scene.sensor.latency_ms * 1e6).round() as i64;
+    let mut j = 0i64;
+    loop {
+        let t = first + (j as f64 * step).round() as i64;
+        if t > last {
+            break;
+        }
+        let t_s = (t - T0_NS) as f64 / 1e9;
+        let e = plumb_sim::sensor_reading(&scene, t_s, &mut noise);
+        match attitude_log {
+            None => writeln!(lines, "{t},{},{},{}", e.roll_deg, e.pitch_deg, e.yaw_deg)?,
+            Some(p) => {
+                let tod = t.rem_euclid(86_400_000_000_000) as f64 / 1e9;
+                for sentence in plumb_sensors::write_sentence(p, &e, scene.heave_at(t_s) / 1e3, tod) {
+                    writeln!(lines, "{}\t{sentence}", t + latency_ns)?;
+                }
+            }
+        }
+        j += 1;
     }
-    std::fs::write(dataset.join("attitude.csv"), att)?;
+    match attitude_log {
+        None => std::fs::write(dataset.join("attitude.csv"), format!("t_ns,roll_deg,pitch_deg,yaw_deg\n{lines}"))?,
+        Some(_) => std::fs::write(dataset.join("attitude.log"), lines)?,
+    }
     write_truth(dataset, &scene.axis_global)?;
     println!(
         "recorded {frames} frame pairs at {rate_hz} Hz and attitude at {attitude_hz} Hz into {}",
         dataset.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+fn protocol_name(p: plumb_sensors::Protocol) -> &'static str {
+    use plumb_sensors::Protocol::*;
+    match p {
+        Csv => "csv",
+        Tss1 => "tss1",
+        Pashr => "pashr",
+        Psxn23 => "psxn23",
+        PhtroHdt => "phtro_hdt",
+        Inclinometer => "inclinometer",
+    }
 }
 
 /// The pipeline that replays a dataset: the default graph with dataset sources.
@@ -128,7 +165,12 @@ pub fn replay_pipeline(dataset: &Path, speed: f64) -> Result<String> {
         writeln!(p, "[[node]]\nname = \"axis-{name}\"\nkind = \"axis\"\ncamera = \"{name}\"\n")?;
     }
     // Cameras that are not triggered together pair by nearest time, within half a period.
-    writeln!(p, "[[node]]\nname = \"fusion\"\nkind = \"fusion\"\npair_tolerance_ms = {}\n", 500.0 / rate_hz)?;
+    // Replay can afford to wait for the samples after an exposure: smooth the attitude noise.
+    writeln!(
+        p,
+        "[[node]]\nname = \"fusion\"\nkind = \"fusion\"\npair_tolerance_ms = {}\nattitude_smoothing_ms = 250.0\nattitude_wait_ms = 1000.0\n",
+        500.0 / rate_hz
+    )?;
     writeln!(p, "[[node]]\nname = \"publish\"\nkind = \"publish\"")?;
     if dataset.join("truth.json").exists() {
         writeln!(p, "truth_from = \"{d}\"")?;

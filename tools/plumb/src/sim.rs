@@ -19,9 +19,11 @@ pub enum SimCommand {
         /// Frame pairs per second.
         #[arg(long, default_value_t = 10.0)]
         rate: f64,
-        /// Attitude samples per second.
-        #[arg(long, default_value_t = 20.0)]
-        attitude_rate: f64,
+        /// Write the attitude as raw sentences of this protocol (attitude.log: tss1, pashr,
+        /// psxn23, phtro_hdt, inclinometer, csv) instead of attitude.csv. The scene's
+        /// [sensor] sets the rate, noise, bias and latency.
+        #[arg(long)]
+        attitude_log: Option<String>,
     },
     /// Render one frame of a scene to a PNG, to look at it.
     Preview {
@@ -40,8 +42,12 @@ pub enum SimCommand {
 
 pub fn run(cmd: SimCommand) -> Result<ExitCode> {
     match cmd {
-        SimCommand::Record { dataset, scene, seconds, rate, attitude_rate } => {
-            crate::dataset::record(&dataset, scene.as_deref(), seconds, rate, attitude_rate)
+        SimCommand::Record { dataset, scene, seconds, rate, attitude_log } => {
+            let protocol = attitude_log
+                .map(|p| p.parse::<plumb_sensors::Protocol>())
+                .transpose()
+                .map_err(|e| anyhow::anyhow!("--attitude-log: {e}"))?;
+            crate::dataset::record(&dataset, scene.as_deref(), seconds, rate, protocol)
         }
         SimCommand::Preview { scene, camera, shrink, out } => {
             let s = Scene::from_file(&scene)?;
