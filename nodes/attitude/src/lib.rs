@@ -27,6 +27,105 @@ struct Params {
     /// For `dataset`: playback speed (1 = real time, 0 = unpaced).
     #[serde(default = "default_speed")]
     speed: f64,
+    /// For `udp`: the address to listen on, e.g. "0.0.0.0:5602".
+    #[serde(default)]
+    listen: Option<String>,
+}
+
+/// Rejects readings that imply an impossible motion: a checksum can pass a corrupted sentence
+/// (XOR misses an even number of equal flips), but no vessel turns 30°/s.
+#[derive(Debug, Default)]
+struct Plausible {
+    last: Option<(i64, EulerDeg)>,
+}
+
+impl Plausible {
+    const MAX_RATE_DEG_S: f64 = 30.0;
+
+    fn check(&mut self, t_ns: i64, e: &EulerDeg) -> Result<(), String> {
+        if let Some((t0, e0)) = self.last {
+            let dt = ((t_ns - t0) as f64 / 1e9).max(1e-3);
+            let d = plumb_model::angles::wrap_diff_deg(e.roll_deg, e0.roll_deg)
+                .abs()
+                .max(plumb_model::angles::wrap_diff_deg(e.pitch_deg, e0.pitch_deg).abs());
+            // A long gap resets the check (after a dropout the vessel may have moved).
+            if dt < 1.0 && d / dt > Self::MAX_RATE_DEG_S {
+                return Err(format!("implausible: roll/pitch changed {d:.2}° in {:.0} ms", dt * 1e3));
+            }
+        }
+        self.last = Some((t_ns, *e));
+        Ok(())
+    }
+}
+
+/// A live UDP stream of sentences in the rig's protocol: each datagram holds one or more lines;
+/// each reading is stamped on arrival (minus the rig's latency), or on the sensor's own time
+/// where the protocol carries it. Bad lines are counted, logged at a falling rate, and skipped.
+fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, listen: &str) -> Result<()> {
+    let setup = &cfg.rig.attitude;
+    let protocol: plumb_sensors::Protocol =
+        setup.protocol.parse().map_err(|e: String| anyhow!("node {}: {e}", spec.name))?;
+    let socket =
+        std::net::UdpSocket::bind(listen).with_context(|| format!("node {}: listening on udp {listen}", spec.name))?;
+    // A bounded wait, so stop requests are seen; not a sleep: the receive returns on data.
+    socket.set_read_timeout(Some(Duration::from_millis(100)))?;
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
+    let mut reader = plumb_sensors::SentenceReader::new(protocol);
+    let latency_ns = (setup.latency_ms * 1e6).round() as i64;
+    tracing::info!(node = %spec.name, "{} sentences on udp {listen}", setup.protocol);
+    let mut buf = vec![0u8; 4096];
+    let (mut seq, mut bad, mut last_t) = (0u64, 0u64, i64::MIN);
+    let mut plausible = Plausible::default();
+    while node.wait(Duration::ZERO).is_ok() {
+        let n = match socket.recv(&mut buf) {
+            Ok(n) => n,
+            // Timeouts, and signals (a stop request is seen at the top of the loop).
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
+                ) =>
+            {
+                continue
+            }
+            Err(e) => return Err(anyhow!("udp {listen}: {e}")),
+        };
+        let arrival = run_clock_ns();
+        let begin = mono_ns();
+        for line in String::from_utf8_lossy(&buf[..n]).lines().filter(|l| !l.trim().is_empty()) {
+            match reader.feed(line) {
+                Ok(Some(r)) => {
+                    let t_ns = stamp(arrival, latency_ns, r.time_of_day_s);
+                    if t_ns <= last_t {
+                        continue;
+                    }
+                    if let Err(why) = plausible.check(t_ns, &setup.signed(&r.euler)) {
+                        bad += 1;
+                        if bad.is_power_of_two() {
+                            tracing::warn!(node = %spec.name, "skipping a bad sentence ({bad} so far): {why}");
+                        }
+                        continue;
+                    }
+                    last_t = t_ns;
+                    let mut sample =
+                        sample_for(cfg, seq, t_ns, &setup.signed(&r.euler), r.heave_m.map_or(f64::NAN, |h| h * 1e3));
+                    sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
+                    outlet.send(sample)?;
+                    seq += 1;
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    bad += 1;
+                    if bad.is_power_of_two() {
+                        tracing::warn!(node = %spec.name, "skipping a bad sentence ({bad} so far): {e}");
+                    }
+                }
+            }
+        }
+    }
+    tracing::info!(node = %spec.name, "stopped: {seq} samples, {bad} bad sentences");
+    Ok(())
 }
 
 fn default_rate() -> f64 {
@@ -61,6 +160,7 @@ fn read_samples(cfg: &PipelineConfig, dir: &std::path::Path) -> Result<(Vec<Time
     let mut reader = plumb_sensors::SentenceReader::new(protocol);
     let latency_ns = (setup.latency_ms * 1e6).round() as i64;
     let (mut rows, mut bad) = (Vec::new(), Vec::new());
+    let mut plausible = Plausible::default();
     for (i, line) in text.lines().enumerate() {
         let Some((t, sentence)) = line.split_once('\t') else {
             bad.push(format!("{}:{}: not \"t_ns<TAB>sentence\"", path.display(), i + 1));
@@ -71,11 +171,14 @@ fn read_samples(cfg: &PipelineConfig, dir: &std::path::Path) -> Result<(Vec<Time
             continue;
         };
         match reader.feed(sentence) {
-            Ok(Some(r)) => rows.push(Timed {
-                t_ns: stamp(arrival_ns, latency_ns, r.time_of_day_s),
-                euler: setup.signed(&r.euler),
-                heave_mm: r.heave_m.map_or(f64::NAN, |h| h * 1e3),
-            }),
+            Ok(Some(r)) => {
+                let t_ns = stamp(arrival_ns, latency_ns, r.time_of_day_s);
+                let euler = setup.signed(&r.euler);
+                match plausible.check(t_ns, &euler) {
+                    Ok(()) => rows.push(Timed { t_ns, euler, heave_mm: r.heave_m.map_or(f64::NAN, |h| h * 1e3) }),
+                    Err(why) => bad.push(format!("{}:{}: {why}", path.display(), i + 1)),
+                }
+            }
             Ok(None) => {}
             Err(e) => bad.push(format!("{}:{}: {e}", path.display(), i + 1)),
         }
@@ -178,7 +281,11 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             let dir = params.dataset.as_deref().context("source = \"dataset\" needs dataset = \"DIR\"")?;
             return run_dataset(cfg, spec, dir, params.speed);
         }
-        other => bail!("node {}: source {other:?} is not one of \"sim\", \"dataset\"", spec.name),
+        "udp" => {
+            let listen = params.listen.as_deref().context("source = \"udp\" needs listen = \"HOST:PORT\"")?;
+            return run_udp(cfg, spec, listen);
+        }
+        other => bail!("node {}: source {other:?} is not one of \"sim\", \"dataset\", \"udp\"", spec.name),
     }
     if !(params.rate_hz.is_finite() && params.rate_hz > 0.0 && params.rate_hz <= 1000.0) {
         bail!("node {}: rate_hz must be in (0, 1000], got {}", spec.name, params.rate_hz);
