@@ -1,6 +1,6 @@
 //! `plumb eval SCENES…`: accuracy of plumb's extraction and of the naive baseline (Canny +
 //! HoughLinesP midline + Eq. 4) on simulated scenes, frame by frame, through the same fusion
-//! math as the pipeline.
+//! math as the pipeline, with the true attitude (a moving scene is seen at 10 Hz).
 
 use anyhow::{Context, Result};
 use plumb_fusion::solve::{measure, Interpolated, Pair};
@@ -61,7 +61,6 @@ pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool, verbose: bool) -
         let scene = Scene::from_file(path)?;
         let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().to_string());
         let truth = scene.truth();
-        let r_sg = scene.global_from_hull();
         let cams: Vec<_> = scene.cameras.iter().map(|c| c.model).collect();
         let mut renderers = [Renderer::new(), Renderer::new()];
         let mut extractors = [Extractor::new(ExtractParams::default()), Extractor::new(ExtractParams::default())];
@@ -69,6 +68,9 @@ pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool, verbose: bool) -
             cams.iter().map(|c| vec![0u8; (c.intrinsics.width * c.intrinsics.height) as usize]).collect();
         let (mut ours, mut base) = (Stats::default(), Stats::default());
         for f in 0..frames {
+            // A moving scene is seen at 10 Hz with its true attitude: this measures the vision;
+            // the attitude sensor's part is measured by record → replay.
+            let r_sg = scene.vessel_at(f as f64 * 0.1).global_from_hull();
             let mut pair = Pair { exposure_ns: f as i64, obs: vec![None, None], arrived_mono_ns: 0 };
             let mut base_normals = [None, None];
             for c in 0..2 {
