@@ -30,6 +30,142 @@ struct Params {
     /// For `udp`: the address to listen on, e.g. "0.0.0.0:5602".
     #[serde(default)]
     listen: Option<String>,
+    /// For `tcp`: the sensor's address to connect to, e.g. "192.0.2.10:4001".
+    #[serde(default)]
+    connect: Option<String>,
+    /// For `serial`: the device, e.g. "/dev/ttyUSB0" (set its baud rate with `stty` first).
+    #[serde(default)]
+    device: Option<std::path::PathBuf>,
+}
+
+/// Turns sentences into published samples: stamping, signs, plausibility, counting bad lines.
+struct SentenceSink<'a> {
+    cfg: &'a PipelineConfig,
+    name: &'a str,
+    outlet: &'a plumb_runtime::Outlet<ipc::Service, AttitudeSample>,
+    reader: plumb_sensors::SentenceReader,
+    plausible: Plausible,
+    latency_ns: i64,
+    seq: u64,
+    bad: u64,
+    last_t: i64,
+}
+
+impl<'a> SentenceSink<'a> {
+    fn new(
+        cfg: &'a PipelineConfig,
+        name: &'a str,
+        outlet: &'a plumb_runtime::Outlet<ipc::Service, AttitudeSample>,
+    ) -> Result<Self> {
+        let setup = &cfg.rig.attitude;
+        let protocol: plumb_sensors::Protocol = setup.protocol.parse().map_err(|e: String| anyhow!("{e}"))?;
+        Ok(Self {
+            cfg,
+            name,
+            outlet,
+            reader: plumb_sensors::SentenceReader::new(protocol),
+            plausible: Plausible::default(),
+            latency_ns: (setup.latency_ms * 1e6).round() as i64,
+            seq: 0,
+            bad: 0,
+            last_t: i64::MIN,
+        })
+    }
+
+    fn skip(&mut self, why: &dyn std::fmt::Display) {
+        self.bad += 1;
+        if self.bad.is_power_of_two() {
+            tracing::warn!(node = %self.name, "skipping a bad sentence ({} so far): {why}", self.bad);
+        }
+    }
+
+    /// One line that arrived at `arrival_ns` on the run clock.
+    fn line(&mut self, line: &str, arrival_ns: i64) -> Result<()> {
+        if line.trim().is_empty() {
+            return Ok(());
+        }
+        let begin = mono_ns();
+        match self.reader.feed(line) {
+            Ok(Some(r)) => {
+                let setup = &self.cfg.rig.attitude;
+                let t_ns = stamp(arrival_ns, self.latency_ns, r.time_of_day_s);
+                if t_ns <= self.last_t {
+                    return Ok(());
+                }
+                let euler = setup.signed(&r.euler);
+                if let Err(why) = self.plausible.check(t_ns, &euler) {
+                    self.skip(&why);
+                    return Ok(());
+                }
+                self.last_t = t_ns;
+                let mut sample = sample_for(self.cfg, self.seq, t_ns, &euler, r.heave_m.map_or(f64::NAN, |h| h * 1e3));
+                sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
+                self.outlet.send(sample)?;
+                self.seq += 1;
+            }
+            Ok(None) => {}
+            Err(e) => self.skip(&e),
+        }
+        Ok(())
+    }
+}
+
+/// A stream source (TCP client or serial device): reads lines, and reconnects by itself after
+/// an error or the end of the stream, once a second, until stopped.
+fn run_stream(
+    cfg: &PipelineConfig,
+    spec: &NodeSpec,
+    what: &str,
+    open: impl Fn() -> std::io::Result<Box<dyn std::io::Read>>,
+) -> Result<()> {
+    use std::io::BufRead;
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
+    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet)?;
+    tracing::info!(node = %spec.name, "{} sentences from {what}", cfg.rig.attitude.protocol);
+    let mut connections = 0u64;
+    while node.wait(Duration::ZERO).is_ok() {
+        let stream = match open() {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!(node = %spec.name, "{what}: {e}; retrying in 1 s");
+                if node.wait(Duration::from_secs(1)).is_err() {
+                    break;
+                }
+                continue;
+            }
+        };
+        connections += 1;
+        tracing::info!(node = %spec.name, "connected to {what} (connection {connections})");
+        let mut lines = std::io::BufReader::new(stream);
+        let mut line = String::new();
+        loop {
+            if node.wait(Duration::ZERO).is_err() {
+                break;
+            }
+            line.clear();
+            match lines.read_line(&mut line) {
+                Ok(0) => {
+                    tracing::warn!(node = %spec.name, "{what} closed the stream; reconnecting");
+                    break;
+                }
+                Ok(_) => sink.line(&line, run_clock_ns())?,
+                // Timeouts keep stop requests seen; invalid UTF-8 is one bad line.
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
+                    ) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::InvalidData => sink.skip(&e),
+                Err(e) => {
+                    tracing::warn!(node = %spec.name, "{what}: {e}; reconnecting");
+                    break;
+                }
+            }
+        }
+    }
+    tracing::info!(node = %spec.name, "stopped: {} samples, {} bad sentences, {connections} connections", sink.seq, sink.bad);
+    Ok(())
 }
 
 /// Rejects readings that imply an impossible motion: a checksum can pass a corrupted sentence
@@ -63,20 +199,15 @@ impl Plausible {
 /// where the protocol carries it. Bad lines are counted, logged at a falling rate, and skipped.
 fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, listen: &str) -> Result<()> {
     let setup = &cfg.rig.attitude;
-    let protocol: plumb_sensors::Protocol =
-        setup.protocol.parse().map_err(|e: String| anyhow!("node {}: {e}", spec.name))?;
     let socket =
         std::net::UdpSocket::bind(listen).with_context(|| format!("node {}: listening on udp {listen}", spec.name))?;
     // A bounded wait, so stop requests are seen; not a sleep: the receive returns on data.
     socket.set_read_timeout(Some(Duration::from_millis(100)))?;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
-    let mut reader = plumb_sensors::SentenceReader::new(protocol);
-    let latency_ns = (setup.latency_ms * 1e6).round() as i64;
+    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet)?;
     tracing::info!(node = %spec.name, "{} sentences on udp {listen}", setup.protocol);
     let mut buf = vec![0u8; 4096];
-    let (mut seq, mut bad, mut last_t) = (0u64, 0u64, i64::MIN);
-    let mut plausible = Plausible::default();
     while node.wait(Duration::ZERO).is_ok() {
         let n = match socket.recv(&mut buf) {
             Ok(n) => n,
@@ -92,38 +223,11 @@ fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, listen: &str) -> Result<()> {
             Err(e) => return Err(anyhow!("udp {listen}: {e}")),
         };
         let arrival = run_clock_ns();
-        let begin = mono_ns();
-        for line in String::from_utf8_lossy(&buf[..n]).lines().filter(|l| !l.trim().is_empty()) {
-            match reader.feed(line) {
-                Ok(Some(r)) => {
-                    let t_ns = stamp(arrival, latency_ns, r.time_of_day_s);
-                    if t_ns <= last_t {
-                        continue;
-                    }
-                    if let Err(why) = plausible.check(t_ns, &setup.signed(&r.euler)) {
-                        bad += 1;
-                        if bad.is_power_of_two() {
-                            tracing::warn!(node = %spec.name, "skipping a bad sentence ({bad} so far): {why}");
-                        }
-                        continue;
-                    }
-                    last_t = t_ns;
-                    let mut sample =
-                        sample_for(cfg, seq, t_ns, &setup.signed(&r.euler), r.heave_m.map_or(f64::NAN, |h| h * 1e3));
-                    sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
-                    outlet.send(sample)?;
-                    seq += 1;
-                }
-                Ok(None) => {}
-                Err(e) => {
-                    bad += 1;
-                    if bad.is_power_of_two() {
-                        tracing::warn!(node = %spec.name, "skipping a bad sentence ({bad} so far): {e}");
-                    }
-                }
-            }
+        for line in String::from_utf8_lossy(&buf[..n]).lines() {
+            sink.line(line, arrival)?;
         }
     }
+    let (seq, bad) = (sink.seq, sink.bad);
     tracing::info!(node = %spec.name, "stopped: {seq} samples, {bad} bad sentences");
     Ok(())
 }
@@ -285,7 +389,22 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             let listen = params.listen.as_deref().context("source = \"udp\" needs listen = \"HOST:PORT\"")?;
             return run_udp(cfg, spec, listen);
         }
-        other => bail!("node {}: source {other:?} is not one of \"sim\", \"dataset\", \"udp\"", spec.name),
+        "tcp" => {
+            let addr = params.connect.clone().context("source = \"tcp\" needs connect = \"HOST:PORT\"")?;
+            return run_stream(cfg, spec, &format!("tcp {addr}"), || {
+                let s = std::net::TcpStream::connect(&addr)?;
+                s.set_read_timeout(Some(Duration::from_millis(200)))?;
+                Ok(Box::new(s))
+            });
+        }
+        "serial" => {
+            let dev = params.device.clone().context("source = \"serial\" needs device = \"/dev/tty…\"")?;
+            return run_stream(cfg, spec, &dev.display().to_string(), || Ok(Box::new(std::fs::File::open(&dev)?)));
+        }
+        other => bail!(
+            "node {}: source {other:?} is not one of \"sim\", \"dataset\", \"udp\", \"tcp\", \"serial\"",
+            spec.name
+        ),
     }
     if !(params.rate_hz.is_finite() && params.rate_hz > 0.0 && params.rate_hz <= 1000.0) {
         bail!("node {}: rate_hz must be in (0, 1000], got {}", spec.name, params.rate_hz);
