@@ -180,6 +180,10 @@ fn run_sim(
         tracing::warn!(node = %spec.name, "the vessel moves: every frame is rendered anew (~0.3 s each on this machine), so the live rate drops; record and replay a moving scene for full rate");
     }
     let mut renderer = plumb_sim::Renderer::new();
+    // Render the scene once before the first slot, so the first frames are not late (the
+    // noise-free image is kept while the pose stays).
+    let start_pose = scene.vessel_at(plumb_sim::live_time_s(run_clock_ns())).global_from_hull();
+    renderer.render(scene, &true_cam, index, &start_pose, 0, &mut vec![0u8; len], header.width as usize);
     let mut last_slot = run_clock_ns() / period_ns;
     let mut sent = 0u64;
     loop {
