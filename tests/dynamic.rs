@@ -6,7 +6,6 @@
 
 mod util;
 
-use std::process::Stdio;
 use std::time::Duration;
 use util::*;
 
@@ -40,18 +39,8 @@ fn rolling_vessel_through_tss1_sentences_with_garbage() {
     }
     std::fs::write(ds.join("attitude.log"), garbled).unwrap();
 
-    let mut child = sb
-        .command()
-        .arg("replay")
-        .arg(&ds)
-        .arg("--out")
-        .arg(sb.out())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let status = wait_with(&mut child, Duration::from_secs(120), |_| {});
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    let (status, _, err) =
+        run_to_end(sb.command().arg("replay").arg(&ds).arg("--out").arg(sb.out()), Duration::from_secs(120));
     assert!(status.success(), "{err}");
     assert!(err.contains("skipping"), "garbled sentences are reported: {err}");
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));

@@ -6,7 +6,6 @@
 
 mod util;
 
-use std::process::Stdio;
 use std::time::Duration;
 use util::*;
 
@@ -26,18 +25,8 @@ fn record(sb: &Sandbox, scene: &str, seconds: &str) -> std::path::PathBuf {
 }
 
 fn replay(sb: &Sandbox, ds: &std::path::Path) -> (std::process::ExitStatus, String) {
-    let mut child = sb
-        .command()
-        .arg("replay")
-        .arg(ds)
-        .arg("--out")
-        .arg(sb.out())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let status = wait_with(&mut child, Duration::from_secs(120), |_| {});
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
+    let (status, _, err) =
+        run_to_end(sb.command().arg("replay").arg(ds).arg("--out").arg(sb.out()), Duration::from_secs(120));
     (status, err)
 }
 

@@ -99,6 +99,17 @@ pub fn wait_with(child: &mut Child, watchdog: Duration, mut each: impl FnMut(&Ch
     }
 }
 
+/// Runs a command to its end under a watchdog; its exit status, stdout and stderr.
+pub fn run_to_end(cmd: &mut Command, watchdog: Duration) -> (ExitStatus, String, String) {
+    let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    // Read both pipes while it runs, so a chatty child never blocks on a full pipe.
+    let out = child.stdout.take().map(|o| std::thread::spawn(move || std::io::read_to_string(o).unwrap_or_default()));
+    let err = child.stderr.take().map(|e| std::thread::spawn(move || std::io::read_to_string(e).unwrap_or_default()));
+    let status = wait_with(&mut child, watchdog, |_| {});
+    let join = |h: Option<std::thread::JoinHandle<String>>| h.map(|h| h.join().unwrap_or_default()).unwrap_or_default();
+    (status, join(out), join(err))
+}
+
 pub fn read_jsonl(path: &Path) -> Vec<serde_json::Value> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     text.lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad line {l}: {e}"))).collect()

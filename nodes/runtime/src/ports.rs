@@ -168,6 +168,35 @@ fn frames_service<S: Service>(
         .map_err(|e| anyhow!("frame service {name}: {e:?}"))
 }
 
+impl<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend> Outlet<S, T, H> {
+    /// The outlet of a publisher: the notifier beside it on the event service of the same name.
+    fn new(
+        node: &Node<S>,
+        service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, H>,
+        publisher: Publisher<S, T, H>,
+        name: &str,
+        qos: &Qos,
+    ) -> Result<Self> {
+        let notifier = event_service(node, name, qos)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
+        Ok(Self {
+            publisher,
+            notifier,
+            service,
+            name: name.into(),
+            lossless: qos.lossless,
+            greeted: std::cell::Cell::new(false),
+        })
+    }
+}
+
+/// The listener that wakes a reader of `name`.
+fn listener<S: Service>(node: &Node<S>, name: &str, qos: &Qos) -> Result<Listener<S>> {
+    event_service(node, name, qos)?.listener_builder().create().map_err(|e| anyhow!("listener on {name}: {e:?}"))
+}
+
 /// A publisher of small messages on `name`.
 pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(
     node: &Node<S>,
@@ -181,18 +210,7 @@ pub fn message_outlet<S: Service, T: Debug + ZeroCopySend + 'static>(
         .backpressure_strategy(backpressure(qos))
         .create()
         .map_err(|e| anyhow!("publisher on {name}: {e:?}"))?;
-    let notifier = event_service(node, name, qos)?
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
-    Ok(Outlet {
-        publisher,
-        notifier,
-        service,
-        name: name.into(),
-        lossless: qos.lossless,
-        greeted: std::cell::Cell::new(false),
-    })
+    Outlet::new(node, service, publisher, name, qos)
 }
 
 /// A subscriber of small messages on `name`.
@@ -203,11 +221,7 @@ pub fn message_inlet<S: Service, T: Debug + ZeroCopySend + 'static>(
 ) -> Result<Inlet<S, T>> {
     let service = message_service::<S, T>(node, name, qos)?;
     let subscriber = service.subscriber_builder().create().map_err(|e| anyhow!("subscriber on {name}: {e:?}"))?;
-    let listener = event_service(node, name, qos)?
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow!("listener on {name}: {e:?}"))?;
-    Ok(Inlet { subscriber, listener, name: name.into() })
+    Ok(Inlet { subscriber, listener: listener(node, name, qos)?, name: name.into() })
 }
 
 /// The frame publisher of a camera, sized for frames of `max_bytes`: the camera loans a slice,
@@ -227,29 +241,14 @@ pub fn frames_outlet<S: Service>(
         .backpressure_strategy(backpressure(qos))
         .create()
         .map_err(|e| anyhow!("frame publisher on {name}: {e:?}"))?;
-    let notifier = event_service(node, name, qos)?
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow!("notifier on {name}: {e:?}"))?;
-    Ok(Outlet {
-        publisher,
-        notifier,
-        service,
-        name: name.into(),
-        lossless: qos.lossless,
-        greeted: std::cell::Cell::new(false),
-    })
+    Outlet::new(node, service, publisher, name, qos)
 }
 
 /// The frame subscriber of an extractor: it reads each frame in place.
 pub fn frames_inlet<S: Service>(node: &Node<S>, name: &str, qos: &Qos) -> Result<Inlet<S, [u8], FrameHeader>> {
     let service = frames_service(node, name, qos)?;
     let subscriber = service.subscriber_builder().create().map_err(|e| anyhow!("frame subscriber on {name}: {e:?}"))?;
-    let listener = event_service(node, name, qos)?
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow!("listener on {name}: {e:?}"))?;
-    Ok(Inlet { subscriber, listener, name: name.into() })
+    Ok(Inlet { subscriber, listener: listener(node, name, qos)?, name: name.into() })
 }
 
 /// Creates this process's iceoryx2 node, named after the graph node, under the run's prefix.
