@@ -149,3 +149,100 @@ fn tcp_sensor_that_drops_the_connection_is_reconnected() {
         .filter(|l| l["status"] == "ok")
         .all(|l| (l["verticality_deg"].as_f64().unwrap() - 89.5).abs() < 0.02));
 }
+
+/// A sensor that falls silent: the measurements say so from the first frame after its last
+/// sample (fusion waits `attitude_wait_ms` = 2 periods of a 20 Hz sensor), and recover after.
+#[test]
+fn a_sensor_dropout_shows_in_the_status_at_once() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("dropout");
+    let port = std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let pipeline = std::fs::read_to_string(repo().join("pipeline.toml"))
+        .unwrap()
+        .replace("source = \"sim\"\nrate_hz = 20.0", &format!("source = \"udp\"\nlisten = \"127.0.0.1:{port}\""))
+        .replace("[rig]\n", "[attitude]\nprotocol = \"psxn23\"\n\n[rig]\n");
+    let path = sb.dir.path().join("dropout.toml");
+    std::fs::write(&path, pipeline).unwrap();
+    let now_ns = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as i64;
+    let sender = std::thread::spawn(move || {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let good = plumb_sensors::with_checksum("PSXN,23,0.000,0.000,0.000,0.000");
+        // 2.5 s of samples at 20 Hz, 1.5 s of silence, then samples again; returns when they resumed.
+        let mut resumed = None;
+        let start = std::time::Instant::now();
+        while start.elapsed() < Duration::from_secs(6) {
+            let t = start.elapsed().as_secs_f64();
+            if (2.5..4.0).contains(&t) {
+                std::thread::sleep(Duration::from_millis(10));
+                continue;
+            }
+            if t >= 4.0 && resumed.is_none() {
+                resumed = Some(now_ns());
+            }
+            let _ = s.send_to(format!("{good}\r\n").as_bytes(), ("127.0.0.1", port));
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        resumed.unwrap_or(i64::MAX)
+    });
+    let (status, _, err) = run_to_end(
+        sb.command().arg("run").arg(&path).args(["--seconds", "6", "--out"]).arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    let resumed = sender.join().unwrap();
+    assert!(status.success(), "{err}");
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    let statuses: Vec<(i64, String)> =
+        lines.iter().map(|l| (l["t_ns"].as_i64().unwrap(), l["status"].as_str().unwrap().to_string())).collect();
+    let flagged: Vec<_> = statuses.iter().filter(|(_, s)| s.starts_with("attitude_")).collect();
+    assert!(!flagged.is_empty(), "the dropout is flagged: {statuses:?}");
+    // The first flagged frame follows the last ok one directly: no frame after the dropout is ok.
+    let first = statuses.iter().position(|(_, s)| s.starts_with("attitude_")).unwrap();
+    assert!(first > 5 && statuses[first - 1].1 == "ok", "{statuses:?}");
+    let gap: Vec<_> = statuses.iter().skip(first).take_while(|(_, s)| s != "ok").collect();
+    assert!(gap.len() >= 10, "1.5 s of silence at 10 Hz: {gap:?}");
+    // It recovers once the sensor is back.
+    assert!(statuses.iter().any(|(t, s)| *t > resumed + 200_000_000 && s == "ok"), "{statuses:?}");
+}
+
+/// A serial sensor (a FIFO stands in for the device) whose writer goes away and comes back.
+#[test]
+fn serial_sensor_is_reopened_after_it_goes_away() {
+    use std::io::Write;
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("serial");
+    let dev = sb.dir.path().join("ttyFAKE");
+    assert!(std::process::Command::new("mkfifo").arg(&dev).status().unwrap().success());
+    let pipeline = std::fs::read_to_string(repo().join("pipeline.toml"))
+        .unwrap()
+        .replace("source = \"sim\"\nrate_hz = 20.0", &format!("source = \"serial\"\ndevice = \"{}\"", dev.display()))
+        .replace("[rig]\n", "[attitude]\nprotocol = \"psxn23\"\n\n[rig]\n");
+    let path = sb.dir.path().join("serial.toml");
+    std::fs::write(&path, pipeline).unwrap();
+    let writer = {
+        let dev = dev.clone();
+        std::thread::spawn(move || {
+            for _ in 0..2 {
+                let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&dev) else { return };
+                for _ in 0..40 {
+                    let line = plumb_sensors::with_checksum("PSXN,23,0.000,0.000,0.000,0.000");
+                    if f.write_all(format!("{line}\r\n").as_bytes()).is_err() {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                drop(f);
+                std::thread::sleep(Duration::from_millis(300));
+            }
+        })
+    };
+    let (status, _, err) = run_to_end(
+        sb.command().arg("run").arg(&path).args(["--seconds", "5", "--out"]).arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    writer.join().unwrap();
+    assert!(status.success(), "{err}");
+    assert!(err.contains("connection 2"), "reopened: {err}");
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    let ok = lines.iter().filter(|l| l["status"] == "ok").count();
+    assert!(ok >= 20, "{ok} of {} ok", lines.len());
+}

@@ -110,13 +110,22 @@ impl<'a> SentenceSink<'a> {
     }
 }
 
-/// A stream source (TCP client or serial device): reads lines, and reconnects by itself after
-/// an error or the end of the stream, once a second, until stopped.
+/// What a stream's reader thread hands over.
+enum StreamEvent {
+    /// A line and its arrival time on the run clock.
+    Line(String, i64),
+    /// The stream ended or failed; the source reconnects.
+    Closed(String),
+}
+
+/// A stream source (TCP client or serial device): a reader thread does the blocking reads and
+/// stamps each line on arrival; this loop publishes them, sees stop requests at least every
+/// 200 ms, and reconnects by itself, once a second, after an error or the end of the stream.
 fn run_stream(
     cfg: &PipelineConfig,
     spec: &NodeSpec,
     what: &str,
-    open: impl Fn() -> std::io::Result<Box<dyn std::io::Read>>,
+    open: impl Fn() -> std::io::Result<Box<dyn std::io::Read + Send>>,
 ) -> Result<()> {
     use std::io::BufRead;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
@@ -124,7 +133,7 @@ fn run_stream(
     let mut sink = SentenceSink::new(cfg, &spec.name, &outlet)?;
     tracing::info!(node = %spec.name, "{} sentences from {what}", cfg.rig.attitude.protocol);
     let mut connections = 0u64;
-    while node.wait(Duration::ZERO).is_ok() {
+    'connect: while node.wait(Duration::ZERO).is_ok() {
         let stream = match open() {
             Ok(s) => s,
             Err(e) => {
@@ -137,35 +146,66 @@ fn run_stream(
         };
         connections += 1;
         tracing::info!(node = %spec.name, "connected to {what} (connection {connections})");
-        let mut lines = std::io::BufReader::new(stream);
-        let mut line = String::new();
+        let (tx, rx) = crossbeam::channel::bounded::<StreamEvent>(1024);
+        std::thread::spawn(move || {
+            let mut lines = std::io::BufReader::new(stream);
+            let mut buf = Vec::new();
+            loop {
+                buf.clear();
+                let event = match lines.read_until(b'\n', &mut buf) {
+                    Ok(0) => StreamEvent::Closed("the stream ended".into()),
+                    Ok(_) => StreamEvent::Line(String::from_utf8_lossy(&buf).into_owned(), run_clock_ns()),
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::Interrupted
+                                | std::io::ErrorKind::WouldBlock
+                                | std::io::ErrorKind::TimedOut
+                        ) =>
+                    {
+                        continue
+                    }
+                    Err(e) => StreamEvent::Closed(e.to_string()),
+                };
+                let closed = matches!(event, StreamEvent::Closed(_));
+                if tx.send(event).is_err() || closed {
+                    return;
+                }
+            }
+        });
         loop {
             if node.wait(Duration::ZERO).is_err() {
-                break;
+                break 'connect;
             }
-            line.clear();
-            match lines.read_line(&mut line) {
-                Ok(0) => {
-                    tracing::warn!(node = %spec.name, "{what} closed the stream; reconnecting");
+            match rx.recv_timeout(Duration::from_millis(200)) {
+                Ok(StreamEvent::Line(line, arrival)) => sink.line(&line, arrival)?,
+                Ok(StreamEvent::Closed(why)) => {
+                    tracing::warn!(node = %spec.name, "{what}: {why}; reconnecting");
                     break;
                 }
-                Ok(_) => sink.line(&line, run_clock_ns())?,
-                // Timeouts keep stop requests seen; invalid UTF-8 is one bad line.
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
-                    ) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::InvalidData => sink.skip(&e),
-                Err(e) => {
-                    tracing::warn!(node = %spec.name, "{what}: {e}; reconnecting");
-                    break;
-                }
+                Err(crossbeam::channel::RecvTimeoutError::Timeout) => {}
+                Err(crossbeam::channel::RecvTimeoutError::Disconnected) => break,
             }
+        }
+        if node.wait(Duration::from_secs(1)).is_err() {
+            break;
         }
     }
     tracing::info!(node = %spec.name, "stopped: {} samples, {} bad sentences, {connections} connections", sink.seq, sink.bad);
     Ok(())
+}
+
+/// Opens a serial device (or a FIFO) for reading without waiting for the other end (a stop
+/// request must not hang in `open`), then makes reads block as usual.
+fn open_device(path: &std::path::Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags((rustix::fs::OFlags::NONBLOCK | rustix::fs::OFlags::NOCTTY).bits() as i32)
+        .open(path)?;
+    let flags = rustix::fs::fcntl_getfl(&file)?;
+    rustix::fs::fcntl_setfl(&file, flags - rustix::fs::OFlags::NONBLOCK)?;
+    Ok(file)
 }
 
 /// Rejects readings that imply an impossible motion: a checksum can pass a corrupted sentence
@@ -392,14 +432,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         "tcp" => {
             let addr = params.connect.clone().context("source = \"tcp\" needs connect = \"HOST:PORT\"")?;
             return run_stream(cfg, spec, &format!("tcp {addr}"), || {
-                let s = std::net::TcpStream::connect(&addr)?;
-                s.set_read_timeout(Some(Duration::from_millis(200)))?;
-                Ok(Box::new(s))
+                Ok(Box::new(std::net::TcpStream::connect(&addr)?))
             });
         }
         "serial" => {
             let dev = params.device.clone().context("source = \"serial\" needs device = \"/dev/tty…\"")?;
-            return run_stream(cfg, spec, &dev.display().to_string(), || Ok(Box::new(std::fs::File::open(&dev)?)));
+            return run_stream(cfg, spec, &dev.display().to_string(), || Ok(Box::new(open_device(&dev)?)));
         }
         other => bail!(
             "node {}: source {other:?} is not one of \"sim\", \"dataset\", \"udp\", \"tcp\", \"serial\"",
