@@ -56,6 +56,14 @@ impl Sandbox {
                     if name.contains(&self.prefix) {
                         found.push(format!("{dir}/{name}"));
                     }
+                    // Node directories are named by id; their files carry the prefix.
+                    if let Ok(inner) = std::fs::read_dir(e.path()) {
+                        for f in inner.flatten() {
+                            if f.file_name().to_string_lossy().contains(&self.prefix) {
+                                found.push(format!("{dir}/{name}/{}", f.file_name().to_string_lossy()));
+                            }
+                        }
+                    }
                 }
             }
         }

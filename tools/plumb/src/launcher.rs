@@ -111,11 +111,17 @@ fn sweep_prefix(iox: &iceoryx2::config::Config) {
         return;
     }
     let dirs = [iox.global.service_dir().to_string(), iox.global.node_dir().to_string(), "/dev/shm".to_string()];
+    let ours = |path: &Path| path.file_name().is_some_and(|n| n.to_string_lossy().starts_with(&prefix));
     for dir in dirs {
         let Ok(entries) = std::fs::read_dir(&dir) else { continue };
         for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&prefix) {
-                let path = e.path();
+            let path = e.path();
+            // A node's directory is named by its id; its files carry the prefix (a node stopped
+            // while it was starting leaves one behind).
+            let stale = ours(&path)
+                || (path.is_dir()
+                    && std::fs::read_dir(&path).is_ok_and(|mut inner| inner.any(|f| f.is_ok_and(|f| ours(&f.path())))));
+            if stale {
                 let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
                 if removed.is_ok() {
                     tracing::debug!("removed stale {}", path.display());
