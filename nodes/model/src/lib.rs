@@ -10,6 +10,7 @@ pub mod attitude;
 pub mod camera;
 pub mod error_model;
 pub mod plane;
+pub mod survey;
 
 pub use angles::PileAngles;
 pub use attitude::{global_from_hull_relative, rotation_from_euler_deg, EulerDeg, InclinometerDeg};

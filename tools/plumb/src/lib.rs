@@ -7,6 +7,7 @@ pub mod eval;
 pub mod launcher;
 pub mod node;
 pub mod sim;
+pub mod survey;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -68,6 +69,11 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         speed: f64,
     },
+    /// Total-station survey: the pile's axis and angles from surveyed points.
+    Survey {
+        #[command(subcommand)]
+        command: survey::SurveyCommand,
+    },
     /// Run one node of a pipeline in this process (the launcher starts these).
     #[command(hide = true)]
     Node {
@@ -97,6 +103,7 @@ pub fn main() -> ExitCode {
         },
         Command::Node { kind, pipeline, name, out } => node::run(&kind, &pipeline, &name, &out),
         Command::Sim { command } => sim::run(command),
+        Command::Survey { command } => survey::run(command),
         Command::Replay { dataset: d, out, speed } => dataset::replay(&d, out, speed),
         Command::Eval { scenes, frames, json, verbose } => eval::run(scenes, frames, json, verbose),
     };

@@ -1,0 +1,63 @@
+//! The survey tool as a user runs it: partial-arc sections with 0.1 mm noise, the paper's two
+//! static points, and a CSV with a missing column.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
+
+mod util;
+
+use util::*;
+
+#[test]
+fn survey_axis_from_partial_arcs_and_from_two_points() {
+    let sb = Sandbox::new("survey");
+    // A 5 m pile leaning 0.6° towards 120°, surveyed on a 90° arc in 4 sections, ±0.1 mm noise.
+    let (si, ci) = 0.6f64.to_radians().sin_cos();
+    let (sa, ca) = 120f64.to_radians().sin_cos();
+    let axis = [si * ca, si * sa, ci];
+    let mut csv = String::from("section,x_mm,y_mm,z_mm\n");
+    let mut seed = 11u64;
+    let mut noise = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        ((seed % 2001) as f64 / 1000.0 - 1.0) * 0.1
+    };
+    for k in 0..4 {
+        let z = 2000.0 + 4000.0 * k as f64;
+        let c = [10_000.0 + axis[0] * z / axis[2], 20_000.0 + axis[1] * z / axis[2]];
+        for i in 0..10 {
+            let a = f64::to_radians(240.0 + 90.0 * i as f64 / 9.0);
+            csv.push_str(&format!(
+                "s{k},{},{},{}\n",
+                c[0] + 2500.0 * a.cos() + noise(),
+                c[1] + 2500.0 * a.sin() + noise(),
+                z + noise()
+            ));
+        }
+    }
+    let path = sb.dir.path().join("points.csv");
+    std::fs::write(&path, csv).unwrap();
+    let out = sb.command().args(["survey", "axis", "--json", "--points"]).arg(&path).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = j["verticality_deg"].as_f64().unwrap();
+    assert!((v - 89.4).abs() < 0.05, "verticality {v}");
+    assert_eq!(j["sections"].as_array().unwrap().len(), 4);
+
+    let out = sb
+        .command()
+        .args(["survey", "axis", "--json", "--from", "4185,5456,24", "--to", "4194,5475,1393"])
+        .output()
+        .unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for (k, want) in [("verticality_deg", 89.1), ("roll_deg", 89.6), ("pitch_deg", 89.2)] {
+        assert!((j[k].as_f64().unwrap() - want).abs() < 0.05, "{k}: {}", j[k]);
+    }
+
+    let bad = sb.dir.path().join("bad.csv");
+    std::fs::write(&bad, "section,x_mm,y_mm\n1,2,3\n").unwrap();
+    let out = sb.command().args(["survey", "axis", "--points"]).arg(&bad).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("z_mm") && err.lines().count() == 1, "{err}");
+}
