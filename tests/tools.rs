@@ -61,3 +61,26 @@ fn survey_axis_from_partial_arcs_and_from_two_points() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("z_mm") && err.lines().count() == 1, "{err}");
 }
+
+#[test]
+fn plan_reproduces_figure_10() {
+    let sb = Sandbox::new("plan");
+    let out = sb.command().args(["plan", "--json", "--step-deg", "15"]).output().unwrap();
+    assert!(out.status.success());
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let at = |deg: f64| {
+        rows.as_array()
+            .unwrap()
+            .iter()
+            .find(|r| (r["axis_angle_deg"].as_f64().unwrap() - deg).abs() < 1e-9)
+            .unwrap()
+            .clone()
+    };
+    for (deg, want) in [(60.0, 0.5773), (90.0, 0.5), (120.0, 0.5773), (75.0, 0.5176)] {
+        assert!((at(deg)["verticality_error_deg"].as_f64().unwrap() - want).abs() < 5e-5, "{deg}°");
+    }
+    assert!((at(90.0)["spacing_m"].as_f64().unwrap() - 60.0).abs() < 1e-9);
+    assert!((at(90.0)["distance_m"].as_f64().unwrap() - 42.43).abs() < 0.01);
+    let bad = sb.command().args(["plan", "--distance-m", "-3"]).output().unwrap();
+    assert!(!bad.status.success());
+}

@@ -6,6 +6,7 @@ pub mod dataset;
 pub mod eval;
 pub mod launcher;
 pub mod node;
+pub mod plan;
 pub mod sim;
 pub mod survey;
 
@@ -69,6 +70,8 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         speed: f64,
     },
+    /// The camera layout and its expected error (paper §3.5, Figure 10).
+    Plan(plan::PlanArgs),
     /// Total-station survey: the pile's axis and angles from surveyed points.
     Survey {
         #[command(subcommand)]
@@ -104,6 +107,7 @@ pub fn main() -> ExitCode {
         Command::Node { kind, pipeline, name, out } => node::run(&kind, &pipeline, &name, &out),
         Command::Sim { command } => sim::run(command),
         Command::Survey { command } => survey::run(command),
+        Command::Plan(args) => plan::run(args),
         Command::Replay { dataset: d, out, speed } => dataset::replay(&d, out, speed),
         Command::Eval { scenes, frames, json, verbose } => eval::run(scenes, frames, json, verbose),
     };

@@ -1,0 +1,71 @@
+//! `plumb plan`: where the cameras go (paper §3.5, Eq. 16–19): for a distance S from the
+//! cameras' baseline to the pile and a range of optical-axis angles θ, the camera spacing L, the
+//! camera–pile distance D and the verticality error ω expected from the error ω0 at 90°.
+
+use anyhow::{bail, Result};
+use plumb_model::error_model::{camera_distance, camera_spacing, error_at_axis_angle};
+use serde_json::json;
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Args)]
+pub struct PlanArgs {
+    /// Distance S from the cameras' baseline to the pile, metres.
+    #[arg(long, default_value_t = 30.0)]
+    distance_m: f64,
+    /// Smallest optical-axis angle θ between the cameras, degrees.
+    #[arg(long, default_value_t = 60.0)]
+    angle_min_deg: f64,
+    /// Largest optical-axis angle, degrees.
+    #[arg(long, default_value_t = 120.0)]
+    angle_max_deg: f64,
+    #[arg(long, default_value_t = 5.0)]
+    step_deg: f64,
+    /// The verticality error at θ = 90° (the extraction's error), degrees.
+    #[arg(long, default_value_t = 0.5)]
+    omega0_deg: f64,
+    /// The largest verticality error the installation allows, degrees: angles that keep below it
+    /// are marked.
+    #[arg(long)]
+    target_deg: Option<f64>,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: PlanArgs) -> Result<ExitCode> {
+    let ok = |v: f64| v.is_finite() && v > 0.0;
+    if !(ok(a.distance_m) && ok(a.step_deg) && ok(a.omega0_deg) && a.omega0_deg < 45.0) {
+        bail!("--distance-m, --step-deg and --omega0-deg must be positive (ω0 < 45°)");
+    }
+    if !(a.angle_min_deg > 0.0 && a.angle_max_deg < 180.0 && a.angle_min_deg <= a.angle_max_deg) {
+        bail!("angles must satisfy 0 < --angle-min-deg ≤ --angle-max-deg < 180");
+    }
+    let mut rows = Vec::new();
+    let mut theta = a.angle_min_deg;
+    while theta <= a.angle_max_deg + 1e-9 {
+        let t = theta.to_radians();
+        let l = camera_spacing(a.distance_m, t);
+        let d = camera_distance(a.distance_m, l);
+        let w = error_at_axis_angle(a.omega0_deg.to_radians(), t).to_degrees();
+        rows.push((theta, l, d, w));
+        theta += a.step_deg;
+    }
+    if a.json {
+        let out: Vec<_> = rows
+            .iter()
+            .map(|(t, l, d, w)| json!({ "axis_angle_deg": t, "spacing_m": l, "distance_m": d, "verticality_error_deg": w, "within_target": a.target_deg.map(|g| *w <= g) }))
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("S = {} m from the baseline to the pile, ω0 = {}° at 90°", a.distance_m, a.omega0_deg);
+    println!("{:>10} {:>12} {:>12} {:>12}", "θ (°)", "L (m)", "D (m)", "ω (°)");
+    for (t, l, d, w) in &rows {
+        let mark = match a.target_deg {
+            Some(g) if *w <= g => "  ok",
+            Some(_) => "  over target",
+            None => "",
+        };
+        println!("{t:>10.1} {l:>12.2} {d:>12.2} {w:>12.4}{mark}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
