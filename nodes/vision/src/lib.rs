@@ -7,6 +7,7 @@
 //! the extractor owns its scratch buffers, so the hot path does not allocate once warm.
 
 pub mod baseline;
+pub mod calib;
 pub mod edges;
 pub mod fit;
 pub mod search;
