@@ -84,3 +84,51 @@ fn plan_reproduces_figure_10() {
     let bad = sb.command().args(["plan", "--distance-m", "-3"]).output().unwrap();
     assert!(!bad.status.success());
 }
+
+#[test]
+fn calib_extrinsics_from_the_papers_left_targets() {
+    let sb = Sandbox::new("calib");
+    let k = sb.dir.path().join("left.toml");
+    std::fs::write(&k, "width = 2048\nheight = 4096\nfx = 7360.27\nfy = 7359.57\ncx = 1043.91\ncy = 2071.70\n")
+        .unwrap();
+    // Table 3, read in the hull axes of Table 5 (see nodes/vision/tests/paper_extrinsics.rs).
+    let pts = sb.dir.path().join("targets.csv");
+    std::fs::write(
+        &pts,
+        "id,x_mm,y_mm,z_mm,u_px,v_px\n0,6819,8971,2460,427.16,1473.50\n14,8547,7966,2242,1973.33,1788.52\n144,7377,8644,1190,955.39,2580.13\n197,5617,6630,370,1451.83,3166.67\n",
+    )
+    .unwrap();
+    let out = sb.dir.path().join("cam.toml");
+    let r = sb
+        .command()
+        .args(["calib", "extrinsics", "--json", "--intrinsics"])
+        .arg(&k)
+        .arg("--points")
+        .arg(&pts)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    let r00 = j["R_hull_cam"][0].as_f64().unwrap().abs();
+    assert!((r00 - 0.6396).abs() < 0.005, "{j}");
+    assert!(j["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("only 4 targets")));
+    // The written table is a rig camera: it parses as one.
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("R_hull_cam") && text.contains("[cameras.camera]"));
+
+    std::fs::write(&pts, "id,x_mm,y_mm,z_mm,u_px,v_px\n0,1,2,3,4,5\n1,1,2,3,4,5\n2,1,2,3,4,5\n").unwrap();
+    let r = sb
+        .command()
+        .args(["calib", "extrinsics", "--intrinsics"])
+        .arg(&k)
+        .arg("--points")
+        .arg(&pts)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!r.status.success());
+    assert!(String::from_utf8_lossy(&r.stderr).contains("at least 4"));
+}

@@ -2,6 +2,7 @@
 //! by the launcher), and the tools. Every failure prints one line naming the input at fault and
 //! exits non-zero.
 
+pub mod calib;
 pub mod dataset;
 pub mod eval;
 pub mod launcher;
@@ -70,6 +71,11 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         speed: f64,
     },
+    /// Calibration: a camera's pose from surveyed targets.
+    Calib {
+        #[command(subcommand)]
+        command: calib::CalibCommand,
+    },
     /// The camera layout and its expected error (paper §3.5, Figure 10).
     Plan(plan::PlanArgs),
     /// Total-station survey: the pile's axis and angles from surveyed points.
@@ -108,6 +114,7 @@ pub fn main() -> ExitCode {
         Command::Sim { command } => sim::run(command),
         Command::Survey { command } => survey::run(command),
         Command::Plan(args) => plan::run(args),
+        Command::Calib { command } => calib::run(command),
         Command::Replay { dataset: d, out, speed } => dataset::replay(&d, out, speed),
         Command::Eval { scenes, frames, json, verbose } => eval::run(scenes, frames, json, verbose),
     };

@@ -1,0 +1,151 @@
+//! `plumb calib extrinsics`: a camera's pose in the hull frame from surveyed targets (EPnP, then
+//! Levenberg–Marquardt), written as the camera's table of the rig file (INTERFACES.md §2).
+
+use anyhow::{bail, Context, Result};
+use clap::Subcommand;
+use plumb_model::camera::Intrinsics;
+use plumb_model::Vec3;
+use plumb_vision::calib::pose_from_targets;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Debug, Subcommand)]
+pub enum CalibCommand {
+    /// Hull→camera pose from targets: `id,x_mm,y_mm,z_mm,u_px,v_px` (hull-frame centres, pixels).
+    Extrinsics {
+        /// One camera's intrinsics: flat keys (width, height, fx, fy, cx, cy, dist) or a single
+        /// [cameras.NAME] table.
+        #[arg(long)]
+        intrinsics: PathBuf,
+        #[arg(long)]
+        points: PathBuf,
+        /// Where the camera's rig table goes.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Deserialize)]
+struct CameraKeys {
+    width: u32,
+    height: u32,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    #[serde(default)]
+    dist: Vec<f64>,
+}
+
+/// One camera's intrinsics from a file (flat keys, or one `[cameras.NAME]` table) and its name.
+pub fn read_intrinsics(path: &Path) -> Result<(String, Intrinsics)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let table: toml::Table = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    let (name, keys) = match table.get("cameras").and_then(|c| c.as_table()) {
+        Some(cams) if cams.len() == 1 => {
+            let (n, v) = cams.iter().next().context("empty [cameras]")?;
+            (n.clone(), v.clone())
+        }
+        Some(cams) => bail!("{}: {} cameras; give a file with one", path.display(), cams.len()),
+        None => ("camera".to_string(), toml::Value::Table(table.clone())),
+    };
+    let k: CameraKeys = keys.try_into().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let dist = match k.dist.len() {
+        0 => [0.0; 5],
+        4 => [k.dist[0], k.dist[1], k.dist[2], k.dist[3], 0.0],
+        5 => [k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]],
+        n => bail!("{}: dist needs 4 or 5 coefficients, got {n}", path.display()),
+    };
+    let i = Intrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy, dist };
+    i.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok((name, i))
+}
+
+fn read_targets(path: &Path) -> Result<Vec<(String, Vec3, (f64, f64))>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+    let names = ["id", "x_mm", "y_mm", "z_mm", "u_px", "v_px"];
+    let cols: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            header
+                .iter()
+                .position(|h| h == n)
+                .with_context(|| format!("{}: no column {n:?} (needs {})", path.display(), names.join(",")))
+        })
+        .collect::<Result<_>>()?;
+    let mut out = Vec::new();
+    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let get = |c: usize| {
+            f.get(cols[c]).copied().with_context(|| format!("{}:{}: too few columns", path.display(), i + 2))
+        };
+        let num = |c: usize| -> Result<f64> {
+            let s = get(c)?;
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .with_context(|| format!("{}:{}: {s:?} is not a number", path.display(), i + 2))
+        };
+        out.push((get(0)?.to_string(), Vec3::new(num(1)?, num(2)?, num(3)?), (num(4)?, num(5)?)));
+    }
+    Ok(out)
+}
+
+pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
+    let CalibCommand::Extrinsics { intrinsics, points, out, json } = cmd;
+    let (name, k) = read_intrinsics(&intrinsics)?;
+    let targets = read_targets(&points)?;
+    if targets.len() < 4 {
+        bail!(
+            "{}: {} targets; a pose needs at least 4 (6 or more, spread in depth, for a firm one)",
+            points.display(),
+            targets.len()
+        );
+    }
+    let pairs: Vec<(Vec3, (f64, f64))> = targets.iter().map(|(_, p, q)| (*p, *q)).collect();
+    let fit = pose_from_targets(&k, &pairs)?;
+    let cam = &fit.camera;
+    let mut warnings = Vec::new();
+    if targets.len() < 6 {
+        warnings.push(format!("only {} targets: the pose has little redundancy", targets.len()));
+    }
+    if fit.planarity < 0.05 {
+        warnings
+            .push(format!("the targets are nearly coplanar (off-plane spread {:.3} of their extent)", fit.planarity));
+    }
+    let worst = fit.residuals_px.iter().copied().fold(0.0, f64::max);
+    if worst > 2.0 {
+        warnings.push(format!("a target reprojects {worst:.2} px off: check its survey or its pixel centre"));
+    }
+    let r: Vec<String> = (0..9).map(|i| format!("{:.9}", cam.cam_from_hull[(i / 3, i % 3)])).collect();
+    let t = &cam.t_cam_from_hull_mm;
+    let table = format!(
+        "[cameras.{name}]\nwidth = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\nR_hull_cam = [{}]\nt_hull_cam_mm = [{:.3}, {:.3}, {:.3}]\n",
+        k.width, k.height, k.fx, k.fy, k.cx, k.cy, k.dist, r.join(", "), t.x, t.y, t.z
+    );
+    std::fs::write(&out, &table).with_context(|| format!("writing {}", out.display()))?;
+    if json {
+        let v = serde_json::json!({
+            "camera": name,
+            "R_hull_cam": (0..9).map(|i| cam.cam_from_hull[(i / 3, i % 3)]).collect::<Vec<_>>(),
+            "t_hull_cam_mm": [t.x, t.y, t.z],
+            "residuals_px": targets.iter().zip(&fit.residuals_px).map(|((id, _, _), r)| serde_json::json!({ "id": id, "px": r })).collect::<Vec<_>>(),
+            "warnings": warnings,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        for ((id, _, _), r) in targets.iter().zip(&fit.residuals_px) {
+            println!("target {id:>6}: {r:.3} px");
+        }
+        for w in &warnings {
+            eprintln!("warning: {w}");
+        }
+        println!("wrote {} ({name})", out.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
