@@ -64,7 +64,10 @@ pub fn read_intrinsics(path: &Path) -> Result<(String, Intrinsics)> {
     Ok((name, i))
 }
 
-fn read_targets(path: &Path) -> Result<Vec<(String, Vec3, (f64, f64))>> {
+/// A surveyed target: its id, hull-frame centre (mm) and pixel centre.
+type Target = (String, Vec3, (f64, f64));
+
+fn read_targets(path: &Path) -> Result<Vec<Target>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
