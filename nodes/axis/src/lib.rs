@@ -67,6 +67,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     let camera = spec.camera.as_deref().context("axis node without camera")?;
     let (index, cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
     let cam = *cam;
+    if params.min_points < 8 || params.row_step == 0 || !(params.min_contrast.is_finite() && params.min_contrast > 0.0)
+    {
+        anyhow::bail!("node {}: min_points must be ≥ 8, row_step ≥ 1 and min_contrast > 0", spec.name);
+    }
     let roi = match params.roi {
         Some([u0, v0, u1, v1]) if u1 > u0 && v1 > v0 => Some(Roi { u0, v0, u1, v1 }),
         Some(r) => anyhow::bail!("node {}: roi {r:?} must be [u0, v0, u1, v1] with u1 > u0 and v1 > v0", spec.name),

@@ -303,8 +303,12 @@ impl Extractor {
         let candidates = s.left.len() + s.right.len();
         let mut steps: Vec<f32> = s.left.iter().chain(s.right.iter()).map(|e| e.step.abs()).collect();
         let mid = steps.len() / 2;
-        steps.select_nth_unstable_by(mid, f32::total_cmp);
-        let contrast = f64::from(steps[mid]);
+        let contrast = if steps.is_empty() {
+            0.0
+        } else {
+            steps.select_nth_unstable_by(mid, f32::total_cmp);
+            f64::from(steps[mid])
+        };
 
         // Paths for the next frame, from this frame's points.
         let next =
