@@ -118,6 +118,22 @@ fn calib_extrinsics_from_the_papers_left_targets() {
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.contains("R_hull_cam") && text.contains("[cameras.camera]"));
 
+    // Two camera tables merge into a rig file that plumb reads.
+    let rig = sb.dir.path().join("rig.toml");
+    let r = sb
+        .command()
+        .args(["calib", "rig", "--left"])
+        .arg(&out)
+        .arg("--right")
+        .arg(&out)
+        .arg("--out")
+        .arg(&rig)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = std::fs::read_to_string(&rig).unwrap();
+    assert!(text.contains("[cameras.left]") && text.contains("[cameras.right]"), "{text}");
+
     std::fs::write(&pts, "id,x_mm,y_mm,z_mm,u_px,v_px\n0,1,2,3,4,5\n1,1,2,3,4,5\n2,1,2,3,4,5\n").unwrap();
     let r = sb
         .command()

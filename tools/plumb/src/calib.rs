@@ -12,6 +12,20 @@ use std::process::ExitCode;
 
 #[derive(Debug, Subcommand)]
 pub enum CalibCommand {
+    /// Merge two cameras' tables (from `calib extrinsics`) into a rig file for `plumb run` and
+    /// `plumb replay`.
+    Rig {
+        /// The left camera's table (a file with one [cameras.NAME] table, or flat keys).
+        #[arg(long)]
+        left: PathBuf,
+        #[arg(long)]
+        right: PathBuf,
+        /// An [attitude] table to include (protocol, signs, latency_ms, reference_deg, …).
+        #[arg(long)]
+        attitude: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Hull→camera pose from targets: `id,x_mm,y_mm,z_mm,u_px,v_px` (hull-frame centres, pixels).
     Extrinsics {
         /// One camera's intrinsics: flat keys (width, height, fx, fy, cx, cy, dist) or a single
@@ -99,8 +113,47 @@ fn read_targets(path: &Path) -> Result<Vec<Target>> {
     Ok(out)
 }
 
+/// One camera's keys from a file: the single `[cameras.NAME]` table, or the flat keys.
+fn camera_keys(path: &Path) -> Result<toml::Table> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let table: toml::Table = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    match table.get("cameras").and_then(|c| c.as_table()) {
+        Some(cams) if cams.len() == 1 => {
+            cams.values().next().and_then(|v| v.as_table()).cloned().context("empty [cameras]")
+        }
+        Some(cams) => bail!("{}: {} cameras; give a file with one", path.display(), cams.len()),
+        None => Ok(table),
+    }
+}
+
+fn rig(left: &Path, right: &Path, attitude: Option<&Path>, out: &Path) -> Result<ExitCode> {
+    let mut cameras = toml::Table::new();
+    cameras.insert("left".into(), toml::Value::Table(camera_keys(left)?));
+    cameras.insert("right".into(), toml::Value::Table(camera_keys(right)?));
+    let mut rig = toml::Table::new();
+    if let Some(a) = attitude {
+        let text = std::fs::read_to_string(a).with_context(|| format!("{}", a.display()))?;
+        let mut t: toml::Table = toml::from_str(&text).with_context(|| format!("{}", a.display()))?;
+        let table = match t.remove("attitude") {
+            Some(toml::Value::Table(inner)) => inner,
+            _ => t,
+        };
+        rig.insert("attitude".into(), toml::Value::Table(table));
+    }
+    rig.insert("cameras".into(), toml::Value::Table(cameras));
+    let text = toml::to_string(&rig)?;
+    // What is written must be a rig plumb accepts: check it with the rig reader.
+    plumb_runtime::Rig::from_toml_str(&text, &out.display().to_string())?;
+    std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+    println!("wrote {} (cameras left = {}, right = {})", out.display(), left.display(), right.display());
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
-    let CalibCommand::Extrinsics { intrinsics, points, out, json } = cmd;
+    let (intrinsics, points, out, json) = match cmd {
+        CalibCommand::Rig { left, right, attitude, out } => return rig(&left, &right, attitude.as_deref(), &out),
+        CalibCommand::Extrinsics { intrinsics, points, out, json } => (intrinsics, points, out, json),
+    };
     let (name, k) = read_intrinsics(&intrinsics)?;
     let targets = read_targets(&points)?;
     if targets.len() < 4 {
