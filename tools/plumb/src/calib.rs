@@ -56,16 +56,8 @@ struct CameraKeys {
 
 /// One camera's intrinsics from a file (flat keys, or one `[cameras.NAME]` table) and its name.
 pub fn read_intrinsics(path: &Path) -> Result<(String, Intrinsics)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let table: toml::Table = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
-    let (name, keys) = match table.get("cameras").and_then(|c| c.as_table()) {
-        Some(cams) if cams.len() == 1 => {
-            let (n, v) = cams.iter().next().context("empty [cameras]")?;
-            (n.clone(), v.clone())
-        }
-        Some(cams) => bail!("{}: {} cameras; give a file with one", path.display(), cams.len()),
-        None => ("camera".to_string(), toml::Value::Table(table.clone())),
-    };
+    let (name, keys) = camera_keys(path)?;
+    let keys = toml::Value::Table(keys);
     let k: CameraKeys = keys.try_into().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let dist = match k.dist.len() {
         0 => [0.0; 5],
@@ -113,23 +105,28 @@ fn read_targets(path: &Path) -> Result<Vec<Target>> {
     Ok(out)
 }
 
-/// One camera's keys from a file: the single `[cameras.NAME]` table, or the flat keys.
-fn camera_keys(path: &Path) -> Result<toml::Table> {
+/// One camera's name and keys from a file: the single `[cameras.NAME]` table, or flat keys
+/// (named "camera").
+fn camera_keys(path: &Path) -> Result<(String, toml::Table)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let table: toml::Table = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
     match table.get("cameras").and_then(|c| c.as_table()) {
         Some(cams) if cams.len() == 1 => {
-            cams.values().next().and_then(|v| v.as_table()).cloned().context("empty [cameras]")
+            let (name, v) = cams.iter().next().context("empty [cameras]")?;
+            Ok((
+                name.clone(),
+                v.as_table().cloned().with_context(|| format!("{}: cameras.{name} is not a table", path.display()))?,
+            ))
         }
         Some(cams) => bail!("{}: {} cameras; give a file with one", path.display(), cams.len()),
-        None => Ok(table),
+        None => Ok(("camera".into(), table)),
     }
 }
 
 fn rig(left: &Path, right: &Path, attitude: Option<&Path>, out: &Path) -> Result<ExitCode> {
     let mut cameras = toml::Table::new();
-    cameras.insert("left".into(), toml::Value::Table(camera_keys(left)?));
-    cameras.insert("right".into(), toml::Value::Table(camera_keys(right)?));
+    cameras.insert("left".into(), toml::Value::Table(camera_keys(left)?.1));
+    cameras.insert("right".into(), toml::Value::Table(camera_keys(right)?.1));
     let mut rig = toml::Table::new();
     if let Some(a) = attitude {
         let text = std::fs::read_to_string(a).with_context(|| format!("{}", a.display()))?;
