@@ -12,17 +12,23 @@ use std::sync::Arc;
 use std::time::Duration;
 use util::*;
 
+/// The default pipeline with its attitude node reading `source` (the node's keys) in `protocol`.
+fn sensor_pipeline(sb: &Sandbox, source: &str, protocol: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(repo().join("pipeline.toml"))
+        .unwrap()
+        .replace("source = \"sim\"\nrate_hz = 20.0", source)
+        .replace("[rig]\n", &format!("[attitude]\nprotocol = \"{protocol}\"\n\n[rig]\n"));
+    assert!(!text.contains("rate_hz = 20.0"), "the attitude node's table was not replaced");
+    let path = sb.dir.path().join("sensor.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 fn run_with_udp_sensor(tag: &str, garbage: bool) {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new(tag);
     let port = std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let pipeline = std::fs::read_to_string(repo().join("pipeline.toml"))
-        .unwrap()
-        .replace("source = \"sim\"\nrate_hz = 20.0", &format!("source = \"udp\"\nlisten = \"127.0.0.1:{port}\""))
-        .replace("[rig]\n", "[attitude]\nprotocol = \"psxn23\"\n\n[rig]\n");
-    assert!(pipeline.contains("source = \"udp\""));
-    let path = sb.dir.path().join("udp.toml");
-    std::fs::write(&path, pipeline).unwrap();
+    let path = sensor_pipeline(&sb, &format!("source = \"udp\"\nlisten = \"127.0.0.1:{port}\""), "psxn23");
 
     let stop = Arc::new(AtomicBool::new(false));
     let sender = {
@@ -93,12 +99,7 @@ fn tcp_sensor_that_drops_the_connection_is_reconnected() {
     let sb = Sandbox::new("tcp");
     let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let port = listener.local_addr().unwrap().port();
-    let pipeline = std::fs::read_to_string(repo().join("pipeline.toml"))
-        .unwrap()
-        .replace("source = \"sim\"\nrate_hz = 20.0", &format!("source = \"tcp\"\nconnect = \"127.0.0.1:{port}\""))
-        .replace("[rig]\n", "[attitude]\nprotocol = \"pashr\"\n\n[rig]\n");
-    let path = sb.dir.path().join("tcp.toml");
-    std::fs::write(&path, pipeline).unwrap();
+    let path = sensor_pipeline(&sb, &format!("source = \"tcp\"\nconnect = \"127.0.0.1:{port}\""), "pashr");
     let stop = Arc::new(AtomicBool::new(false));
     let server = {
         let stop = stop.clone();
@@ -157,12 +158,7 @@ fn a_sensor_dropout_shows_in_the_status_at_once() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("dropout");
     let port = std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let pipeline = std::fs::read_to_string(repo().join("pipeline.toml"))
-        .unwrap()
-        .replace("source = \"sim\"\nrate_hz = 20.0", &format!("source = \"udp\"\nlisten = \"127.0.0.1:{port}\""))
-        .replace("[rig]\n", "[attitude]\nprotocol = \"psxn23\"\n\n[rig]\n");
-    let path = sb.dir.path().join("dropout.toml");
-    std::fs::write(&path, pipeline).unwrap();
+    let path = sensor_pipeline(&sb, &format!("source = \"udp\"\nlisten = \"127.0.0.1:{port}\""), "psxn23");
     let now_ns = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as i64;
     let sender = std::thread::spawn(move || {
         let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -212,12 +208,7 @@ fn serial_sensor_is_reopened_after_it_goes_away() {
     let sb = Sandbox::new("serial");
     let dev = sb.dir.path().join("ttyFAKE");
     assert!(std::process::Command::new("mkfifo").arg(&dev).status().unwrap().success());
-    let pipeline = std::fs::read_to_string(repo().join("pipeline.toml"))
-        .unwrap()
-        .replace("source = \"sim\"\nrate_hz = 20.0", &format!("source = \"serial\"\ndevice = \"{}\"", dev.display()))
-        .replace("[rig]\n", "[attitude]\nprotocol = \"psxn23\"\n\n[rig]\n");
-    let path = sb.dir.path().join("serial.toml");
-    std::fs::write(&path, pipeline).unwrap();
+    let path = sensor_pipeline(&sb, &format!("source = \"serial\"\ndevice = \"{}\"", dev.display()), "psxn23");
     let writer = {
         let dev = dev.clone();
         std::thread::spawn(move || {

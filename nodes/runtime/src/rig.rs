@@ -37,6 +37,41 @@ struct CameraToml {
     t_hull_cam_mm: Vec<f64>,
 }
 
+/// OpenCV's `[k1, k2, p1, p2, k3]` from the 0, 4 or 5 coefficients a file may give.
+fn dist_array(d: &[f64]) -> Option<[f64; 5]> {
+    match *d {
+        [] => Some([0.0; 5]),
+        [k1, k2, p1, p2] => Some([k1, k2, p1, p2, 0.0]),
+        [k1, k2, p1, p2, k3] => Some([k1, k2, p1, p2, k3]),
+        _ => None,
+    }
+}
+
+/// The intrinsic keys of a camera's table; any other key (the pose) is left to the caller.
+#[derive(Debug, Clone, Deserialize)]
+struct IntrinsicKeys {
+    width: u32,
+    height: u32,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    #[serde(default)]
+    dist: Vec<f64>,
+}
+
+/// A camera's intrinsics from its table (the rig's `[cameras.NAME]` keys, or a file of one
+/// camera's flat keys), checked; `origin` names it in errors.
+pub fn intrinsics_from_table(table: &toml::Table, origin: &str) -> Result<Intrinsics, RigError> {
+    let invalid = |message: String| RigError::Invalid { path: origin.into(), message };
+    let k: IntrinsicKeys = toml::Value::Table(table.clone()).try_into().map_err(|e| invalid(e.to_string()))?;
+    let dist = dist_array(&k.dist)
+        .ok_or_else(|| invalid(format!("dist needs 4 or 5 coefficients [k1, k2, p1, p2, k3], got {}", k.dist.len())))?;
+    let i = Intrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy, dist };
+    i.validate().map_err(|e| invalid(e.to_string()))?;
+    Ok(i)
+}
+
 /// `[attitude]` of the rig, as written.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -161,16 +196,12 @@ impl Rig {
         }
         let mut cameras = Vec::new();
         for (name, c) in raw.cameras {
-            let dist: [f64; 5] = match c.dist.len() {
-                0 => [0.0; 5],
-                4 => [c.dist[0], c.dist[1], c.dist[2], c.dist[3], 0.0],
-                5 => [c.dist[0], c.dist[1], c.dist[2], c.dist[3], c.dist[4]],
-                n => {
-                    return Err(invalid(format!(
-                        "cameras.{name}.dist needs 4 or 5 coefficients [k1, k2, p1, p2, k3], got {n}"
-                    )))
-                }
-            };
+            let dist = dist_array(&c.dist).ok_or_else(|| {
+                invalid(format!(
+                    "cameras.{name}.dist needs 4 or 5 coefficients [k1, k2, p1, p2, k3], got {}",
+                    c.dist.len()
+                ))
+            })?;
             if c.r_hull_cam.len() != 9 {
                 return Err(invalid(format!(
                     "cameras.{name}.R_hull_cam needs 9 numbers (row-major), got {}",

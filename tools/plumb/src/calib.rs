@@ -6,7 +6,6 @@ use clap::Subcommand;
 use plumb_model::camera::Intrinsics;
 use plumb_model::Vec3;
 use plumb_vision::calib::pose_from_targets;
-use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -42,32 +41,10 @@ pub enum CalibCommand {
     },
 }
 
-#[derive(Debug, Deserialize)]
-struct CameraKeys {
-    width: u32,
-    height: u32,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    #[serde(default)]
-    dist: Vec<f64>,
-}
-
 /// One camera's intrinsics from a file (flat keys, or one `[cameras.NAME]` table) and its name.
 pub fn read_intrinsics(path: &Path) -> Result<(String, Intrinsics)> {
     let (name, keys) = camera_keys(path)?;
-    let keys = toml::Value::Table(keys);
-    let k: CameraKeys = keys.try_into().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let dist = match k.dist.len() {
-        0 => [0.0; 5],
-        4 => [k.dist[0], k.dist[1], k.dist[2], k.dist[3], 0.0],
-        5 => [k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]],
-        n => bail!("{}: dist needs 4 or 5 coefficients, got {n}", path.display()),
-    };
-    let i = Intrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy, dist };
-    i.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Ok((name, i))
+    Ok((name, plumb_runtime::rig::intrinsics_from_table(&keys, &path.display().to_string())?))
 }
 
 /// A surveyed target: its id, hull-frame centre (mm) and pixel centre.
