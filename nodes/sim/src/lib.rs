@@ -1,6 +1,7 @@
 //! The built-in simulator: a scene (pile, camera layout, vessel), its exact truth, and a renderer
 //! of each camera's view with an area-sampled silhouette, so that the truth is known exactly.
 
+pub mod calib;
 pub mod render;
 pub mod scene;
 

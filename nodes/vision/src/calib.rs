@@ -16,6 +16,8 @@ pub enum CalibError {
     NoPose,
     #[error("{0}")]
     Model(#[from] plumb_model::ModelError),
+    #[error("{0}")]
+    Input(String),
 }
 
 /// A pose from targets and its quality.

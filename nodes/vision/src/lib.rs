@@ -6,8 +6,10 @@
 //! Functions borrow the image (`GrayView`), so a shared-memory sample is the input with no copy;
 //! the extractor owns its scratch buffers, so the hot path does not allocate once warm.
 
+pub mod aruco;
 pub mod baseline;
 pub mod calib;
+pub mod chessboard;
 pub mod edges;
 pub mod fit;
 pub mod search;

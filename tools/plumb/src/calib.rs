@@ -1,16 +1,46 @@
-//! `plumb calib extrinsics`: a camera's pose in the hull frame from surveyed targets (EPnP, then
-//! Levenberg–Marquardt), written as the camera's table of the rig file (INTERFACES.md §2).
+//! `plumb calib`: a camera's intrinsics from chessboard views (`intrinsics`), its pose in the
+//! hull frame from surveyed targets (`extrinsics`: EPnP, then Levenberg–Marquardt; pixel centres
+//! picked or ArUco markers found), and two cameras merged into a rig (`rig`), all written in the
+//! rig file's form (INTERFACES.md §2).
 
 use anyhow::{bail, Context, Result};
 use clap::Subcommand;
 use plumb_model::camera::Intrinsics;
 use plumb_model::Vec3;
 use plumb_vision::calib::pose_from_targets;
+use plumb_vision::chessboard::LensModel;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Debug, Subcommand)]
 pub enum CalibCommand {
+    /// A camera's intrinsics and distortion from chessboard views (every image in a folder).
+    Intrinsics {
+        /// A folder of views (png, jpg, bmp, tif) of one chessboard through one camera.
+        #[arg(long)]
+        images: PathBuf,
+        /// Inner corners, COLSxROWS (OpenCV's pattern size), e.g. 11x8.
+        #[arg(long)]
+        board: String,
+        /// The side of one square, mm.
+        #[arg(long)]
+        square_mm: f64,
+        /// Where the camera's keys go (flat keys of INTERFACES.md §2, the input of `extrinsics`).
+        #[arg(long)]
+        out: PathBuf,
+        /// Views that reproject worse than this (px RMS), or than 3× the median view, are
+        /// dropped and named.
+        #[arg(long, default_value_t = 1.0)]
+        max_view_rms_px: f64,
+        /// Hold k3 at zero (narrow lenses constrain it poorly).
+        #[arg(long)]
+        fix_k3: bool,
+        /// Hold p1, p2 at zero (on narrow lenses they trade off against the principal point).
+        #[arg(long)]
+        zero_tangent: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// Merge two cameras' tables (from `calib extrinsics`) into a rig file for `plumb run` and
     /// `plumb replay`.
     Rig {
@@ -31,8 +61,18 @@ pub enum CalibCommand {
         /// [cameras.NAME] table.
         #[arg(long)]
         intrinsics: PathBuf,
+        /// `id,x_mm,y_mm,z_mm,u_px,v_px`; with --images, `id,x_mm,y_mm,z_mm` (the pixel centres
+        /// come from the ArUco markers found, matched by id).
         #[arg(long)]
         points: PathBuf,
+        /// Views through this camera, at the pose being calibrated, in which to find the targets'
+        /// ArUco markers (their centres are averaged over the views).
+        #[arg(long, num_args = 1..)]
+        images: Vec<PathBuf>,
+        /// The markers' ArUco dictionary (4x4_50, 4x4_100, 5x5_100, 6x6_250, 7x7_1000,
+        /// aruco_original).
+        #[arg(long, default_value = "4x4_50")]
+        dictionary: String,
         /// Where the camera's rig table goes.
         #[arg(long)]
         out: PathBuf,
@@ -47,14 +87,17 @@ pub fn read_intrinsics(path: &Path) -> Result<(String, Intrinsics)> {
     Ok((name, plumb_runtime::rig::intrinsics_from_table(&keys, &path.display().to_string())?))
 }
 
-/// A surveyed target: its id, hull-frame centre (mm) and pixel centre.
-type Target = (String, Vec3, (f64, f64));
+/// A surveyed target: its id, hull-frame centre (mm) and pixel centre (when the CSV has one).
+type Target = (String, Vec3, Option<(f64, f64)>);
 
-fn read_targets(path: &Path) -> Result<Vec<Target>> {
+/// Targets from `id,x_mm,y_mm,z_mm[,u_px,v_px]`; the pixel columns are required when
+/// `need_pixels`.
+fn read_targets(path: &Path, need_pixels: bool) -> Result<Vec<Target>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
-    let names = ["id", "x_mm", "y_mm", "z_mm", "u_px", "v_px"];
+    let names: &[&str] =
+        if need_pixels { &["id", "x_mm", "y_mm", "z_mm", "u_px", "v_px"] } else { &["id", "x_mm", "y_mm", "z_mm"] };
     let cols: Vec<usize> = names
         .iter()
         .map(|n| {
@@ -77,7 +120,273 @@ fn read_targets(path: &Path) -> Result<Vec<Target>> {
                 .filter(|v| v.is_finite())
                 .with_context(|| format!("{}:{}: {s:?} is not a number", path.display(), i + 2))
         };
-        out.push((get(0)?.to_string(), Vec3::new(num(1)?, num(2)?, num(3)?), (num(4)?, num(5)?)));
+        let pixel = if need_pixels { Some((num(4)?, num(5)?)) } else { None };
+        out.push((get(0)?.to_string(), Vec3::new(num(1)?, num(2)?, num(3)?), pixel));
+    }
+    Ok(out)
+}
+
+/// An image file as 8-bit gray, or why not.
+fn read_gray(path: &Path) -> Result<image::GrayImage> {
+    let img = image::ImageReader::open(path)
+        .with_context(|| format!("{}", path.display()))?
+        .with_guessed_format()
+        .with_context(|| format!("{}", path.display()))?
+        .decode()
+        .with_context(|| format!("{}: unreadable image", path.display()))?;
+    Ok(img.to_luma8())
+}
+
+/// The image files of a folder, in name order.
+fn image_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("--images {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                ["png", "jpg", "jpeg", "bmp", "tif", "tiff"].contains(&e.to_ascii_lowercase().as_str())
+            })
+        })
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+/// What became of one chessboard view.
+enum View {
+    Corners { size: (u32, u32), corners: Vec<(f64, f64)> },
+    NotFound,
+    Unreadable(String),
+}
+
+fn intrinsics(
+    images: &Path,
+    board: &str,
+    square_mm: f64,
+    out: &Path,
+    (max_view_rms_px, model): (f64, LensModel),
+    json: bool,
+) -> Result<ExitCode> {
+    let (cols, rows) = crate::sim::parse_board(board)?;
+    if !(square_mm.is_finite() && square_mm > 0.0) {
+        bail!("--square-mm must be a positive length, got {square_mm}");
+    }
+    let files = image_files(images)?;
+    if files.is_empty() {
+        bail!("{}: no images (png, jpg, bmp, tif)", images.display());
+    }
+    // Corners are searched on every core; a view is a few hundred ms.
+    let bar = crate::progress(files.len() as u64, "finding corners");
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<std::sync::Mutex<Option<View>>> = files.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(files.len());
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(file) = files.get(i) else { break };
+                let view = match read_gray(file) {
+                    Err(e) => View::Unreadable(crate::error_chain(&e)),
+                    Ok(img) => match plumb_vision::chessboard::find_chessboard(
+                        img.as_raw(),
+                        img.width(),
+                        img.height(),
+                        cols,
+                        rows,
+                    ) {
+                        Ok(Some(corners)) => View::Corners { size: img.dimensions(), corners },
+                        Ok(None) => View::NotFound,
+                        Err(e) => View::Unreadable(format!("{}: {e}", file.display())),
+                    },
+                };
+                if let Ok(mut slot) = results[i].lock() {
+                    *slot = Some(view);
+                }
+                bar.inc(1);
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let mut skipped: Vec<(String, String)> = Vec::new();
+    let mut found: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let mut size: Option<(u32, u32)> = None;
+    for (file, slot) in files.iter().zip(results) {
+        let name = file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into_owned());
+        match slot.into_inner().ok().flatten() {
+            Some(View::Corners { size: s, corners }) => match size {
+                Some(first) if first != s => {
+                    skipped.push((name, format!("{}×{}, unlike the first view's {}×{}", s.0, s.1, first.0, first.1)))
+                }
+                _ => {
+                    size = Some(s);
+                    found.push((name, corners));
+                }
+            },
+            Some(View::NotFound) => skipped.push((name, format!("no {cols}x{rows} chessboard found"))),
+            Some(View::Unreadable(why)) => skipped.push((name, why)),
+            None => skipped.push((name, "not processed".into())),
+        }
+    }
+    for (name, why) in &skipped {
+        eprintln!("skipped {name}: {why}");
+    }
+    let Some((width, height)) = size else {
+        bail!("{}: no view shows the {cols}x{rows} chessboard whole ({} images)", images.display(), files.len());
+    };
+    const MIN_VIEWS: usize = 5;
+    if found.len() < MIN_VIEWS {
+        bail!(
+            "{}: only {} of {} views are usable; a calibration needs at least {MIN_VIEWS} (10–20 is usual), the board tilted and moved over the whole image",
+            images.display(),
+            found.len(),
+            files.len()
+        );
+    }
+    let corners: Vec<Vec<(f64, f64)>> = found.iter().map(|(_, c)| c.clone()).collect();
+    let mut fit =
+        plumb_vision::chessboard::calibrate_intrinsics(&corners, (cols, rows), square_mm, (width, height), model)?;
+    // Drop the views that disagree with the rest (a moved board, motion blur, a mis-ordered
+    // detection) and calibrate again on the others.
+    let mut sorted = fit.view_rms_px.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let limit = max_view_rms_px.min((3.0 * median).max(0.25));
+    let keep: Vec<bool> = fit.view_rms_px.iter().map(|e| *e <= limit).collect();
+    let mut rejected: Vec<(String, f64)> = Vec::new();
+    if keep.iter().any(|k| !k) {
+        for ((name, _), (e, k)) in found.iter().zip(fit.view_rms_px.iter().zip(&keep)) {
+            if !k {
+                rejected.push((name.clone(), *e));
+                eprintln!("rejected {name}: reprojects {e:.3} px RMS (limit {limit:.3} px)");
+            }
+        }
+        let kept: Vec<(String, Vec<(f64, f64)>)> =
+            found.into_iter().zip(&keep).filter(|(_, k)| **k).map(|(v, _)| v).collect();
+        if kept.len() < MIN_VIEWS {
+            bail!(
+                "{}: only {} views are left after rejecting {} outliers; a calibration needs at least {MIN_VIEWS}",
+                images.display(),
+                kept.len(),
+                rejected.len()
+            );
+        }
+        let corners: Vec<Vec<(f64, f64)>> = kept.iter().map(|(_, c)| c.clone()).collect();
+        fit =
+            plumb_vision::chessboard::calibrate_intrinsics(&corners, (cols, rows), square_mm, (width, height), model)?;
+        found = kept;
+    }
+    let corners: Vec<Vec<(f64, f64)>> = found.iter().map(|(_, c)| c.clone()).collect();
+    let coverage = plumb_vision::chessboard::coverage(&corners, width, height);
+    let mut warnings = Vec::new();
+    if found.len() < 10 {
+        warnings.push(format!("only {} views: 10–20 views give firmer intrinsics", found.len()));
+    }
+    if coverage < 0.5 {
+        warnings.push(format!(
+            "the corners cover only {:.0}% of the image (6×6 cells): the distortion near the edges is guessed; add views with the board near the edges and corners",
+            100.0 * coverage
+        ));
+    }
+    let k = fit.intrinsics;
+    let text = format!(
+        "# plumb calib intrinsics: {} views of {cols}x{rows} corners, {square_mm} mm squares, from {}; RMS {:.4} px\n{}",
+        found.len(),
+        images.display(),
+        fit.rms_px,
+        crate::sim::intrinsics_toml(&k)
+    );
+    std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+    if json {
+        let v = serde_json::json!({
+            "width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "dist": k.dist,
+            "rms_px": fit.rms_px,
+            "coverage": coverage,
+            "views": found.iter().zip(&fit.view_rms_px).map(|((n, _), e)| serde_json::json!({ "file": n, "rms_px": e })).collect::<Vec<_>>(),
+            "rejected": rejected.iter().map(|(n, e)| serde_json::json!({ "file": n, "rms_px": e })).collect::<Vec<_>>(),
+            "skipped": skipped.iter().map(|(n, why)| serde_json::json!({ "file": n, "why": why })).collect::<Vec<_>>(),
+            "warnings": warnings,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        for ((name, _), e) in found.iter().zip(&fit.view_rms_px) {
+            println!("view {name}: {e:.4} px RMS");
+        }
+        println!(
+            "fx {:.3} fy {:.3} cx {:.3} cy {:.3} dist [{:.5}, {:.5}, {:.6}, {:.6}, {:.5}]",
+            k.fx, k.fy, k.cx, k.cy, k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]
+        );
+        println!(
+            "RMS {:.4} px over {} views ({} skipped, {} rejected); corners cover {:.0}% of the image",
+            fit.rms_px,
+            found.len(),
+            skipped.len(),
+            rejected.len(),
+            100.0 * coverage
+        );
+        for w in &warnings {
+            eprintln!("warning: {w}");
+        }
+        println!("wrote {}", out.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Pixel centres of the targets from ArUco markers in `images`, averaged over the views;
+/// targets not seen are dropped (and named), markers not surveyed are named.
+fn targets_from_markers(
+    targets: Vec<Target>,
+    images: &[PathBuf],
+    dictionary: &str,
+    k: &Intrinsics,
+) -> Result<Vec<Target>> {
+    let mut seen: std::collections::BTreeMap<String, Vec<(f64, f64)>> = Default::default();
+    let mut views = 0;
+    for path in images {
+        let img = match read_gray(path) {
+            Ok(img) => img,
+            Err(e) => {
+                eprintln!("skipped {}", crate::error_chain(&e));
+                continue;
+            }
+        };
+        if img.dimensions() != (k.width, k.height) {
+            eprintln!(
+                "skipped {}: {}×{}, but the camera is {}×{}",
+                path.display(),
+                img.width(),
+                img.height(),
+                k.width,
+                k.height
+            );
+            continue;
+        }
+        views += 1;
+        for m in plumb_vision::aruco::detect_markers(img.as_raw(), img.width(), img.height(), dictionary, Some(k))? {
+            seen.entry(m.id.to_string()).or_default().push(m.centre_px);
+        }
+    }
+    if views == 0 {
+        bail!("none of the {} images given with --images could be read", images.len());
+    }
+    let surveyed: std::collections::BTreeSet<&str> = targets.iter().map(|(id, _, _)| id.as_str()).collect();
+    let strays: Vec<&str> = seen.keys().map(String::as_str).filter(|id| !surveyed.contains(id)).collect();
+    if !strays.is_empty() {
+        eprintln!("note: markers {} were found but are not in the survey", strays.join(", "));
+    }
+    let mut out = Vec::new();
+    let mut unseen = Vec::new();
+    for (id, p, _) in targets {
+        match seen.get(&id) {
+            Some(c) => {
+                let n = c.len() as f64;
+                let centre = c.iter().fold((0.0, 0.0), |a, q| (a.0 + q.0 / n, a.1 + q.1 / n));
+                out.push((id, p, Some(centre)));
+            }
+            None => unseen.push(id),
+        }
+    }
+    if !unseen.is_empty() {
+        eprintln!("note: surveyed targets {} were not found in the images", unseen.join(", "));
     }
     Ok(out)
 }
@@ -124,20 +433,30 @@ fn rig(left: &Path, right: &Path, attitude: Option<&Path>, out: &Path) -> Result
 }
 
 pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
-    let (intrinsics, points, out, json) = match cmd {
+    let (intrinsics, points, images, dictionary, out, json) = match cmd {
         CalibCommand::Rig { left, right, attitude, out } => return rig(&left, &right, attitude.as_deref(), &out),
-        CalibCommand::Extrinsics { intrinsics, points, out, json } => (intrinsics, points, out, json),
+        CalibCommand::Intrinsics { images, board, square_mm, out, max_view_rms_px, fix_k3, zero_tangent, json } => {
+            let model = LensModel { k3: !fix_k3, tangential: !zero_tangent };
+            return self::intrinsics(&images, &board, square_mm, &out, (max_view_rms_px, model), json);
+        }
+        CalibCommand::Extrinsics { intrinsics, points, images, dictionary, out, json } => {
+            (intrinsics, points, images, dictionary, out, json)
+        }
     };
     let (name, k) = read_intrinsics(&intrinsics)?;
-    let targets = read_targets(&points)?;
+    let mut targets = read_targets(&points, images.is_empty())?;
+    if !images.is_empty() {
+        targets = targets_from_markers(targets, &images, &dictionary, &k)?;
+    }
     if targets.len() < 4 {
         bail!(
-            "{}: {} targets; a pose needs at least 4 (6 or more, spread in depth, for a firm one)",
+            "{}: {} targets{}; a pose needs at least 4 (6 or more, spread in depth, for a firm one)",
             points.display(),
-            targets.len()
+            targets.len(),
+            if images.is_empty() { "" } else { " found in the images" }
         );
     }
-    let pairs: Vec<(Vec3, (f64, f64))> = targets.iter().map(|(_, p, q)| (*p, *q)).collect();
+    let pairs: Vec<(Vec3, (f64, f64))> = targets.iter().filter_map(|(_, p, q)| q.map(|q| (*p, q))).collect();
     let fit = pose_from_targets(&k, &pairs)?;
     let cam = &fit.camera;
     let mut warnings = Vec::new();

@@ -128,9 +128,15 @@ fn protocol_name(p: plumb_sensors::Protocol) -> &'static str {
 }
 
 /// The pipeline that replays a dataset: the default graph with dataset sources.
-pub fn replay_pipeline(dataset: &Path, speed: f64) -> Result<String> {
+///
+/// `rig` replaces the dataset's own `rig.toml` (e.g. a rig from the calibration tools).
+pub fn replay_pipeline(dataset: &Path, speed: f64, rig: Option<&Path>) -> Result<String> {
     let dataset = std::fs::canonicalize(dataset).with_context(|| format!("{}", dataset.display()))?;
-    let rig = Rig::from_file(&dataset.join("rig.toml"))?;
+    let rig_path = match rig {
+        Some(r) => std::fs::canonicalize(r).with_context(|| format!("--rig {}", r.display()))?,
+        None => dataset.join("rig.toml"),
+    };
+    let rig = Rig::from_file(&rig_path)?;
     let frames = read_frames(&dataset)?;
     if frames.is_empty() {
         bail!("{}: no frames", dataset.join("frames.csv").display());
@@ -156,7 +162,8 @@ pub fn replay_pipeline(dataset: &Path, speed: f64) -> Result<String> {
         p,
         "[services]\nlossless = true   # backpressure: no frame is dropped\nframes_buffer = 2\nmessages_buffer = 64\n"
     )?;
-    writeln!(p, "[rig]\nfile = \"{d}/rig.toml\"\n")?;
+    let rig_file = rig_path.display().to_string().replace('\\', "\\\\").replace('"', "\\\"");
+    writeln!(p, "[rig]\nfile = \"{rig_file}\"\n")?;
     for (name, _) in &rig.cameras {
         writeln!(p, "[[node]]\nname = \"camera-{name}\"\nkind = \"camera\"\ncamera = \"{name}\"\nsource = \"dataset\"\ndataset = \"{d}\"\nspeed = {speed}\n")?;
     }
@@ -178,11 +185,11 @@ pub fn replay_pipeline(dataset: &Path, speed: f64) -> Result<String> {
     Ok(p)
 }
 
-pub fn replay(dataset: &Path, out: Option<PathBuf>, speed: f64) -> Result<ExitCode> {
+pub fn replay(dataset: &Path, out: Option<PathBuf>, speed: f64, rig: Option<&Path>) -> Result<ExitCode> {
     if !(speed.is_finite() && speed >= 0.0) {
         bail!("--speed must be ≥ 0 (0 = as fast as the graph goes), got {speed}");
     }
-    let text = replay_pipeline(dataset, speed)?;
+    let text = replay_pipeline(dataset, speed, rig)?;
     let out = out.unwrap_or_else(|| PathBuf::from("out"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let path = out.join("pipeline.toml");

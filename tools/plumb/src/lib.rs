@@ -70,6 +70,10 @@ enum Command {
         /// Playback speed: 1 = real time, 0 = as fast as the graph goes (lossless either way).
         #[arg(long, default_value_t = 0.0)]
         speed: f64,
+        /// Measure with this rig instead of the dataset's own rig.toml (e.g. one from
+        /// `plumb calib rig`).
+        #[arg(long)]
+        rig: Option<PathBuf>,
     },
     /// Calibration: a camera's pose from surveyed targets.
     Calib {
@@ -115,7 +119,7 @@ pub fn main() -> ExitCode {
         Command::Survey { command } => survey::run(command),
         Command::Plan(args) => plan::run(args),
         Command::Calib { command } => calib::run(command),
-        Command::Replay { dataset: d, out, speed } => dataset::replay(&d, out, speed),
+        Command::Replay { dataset: d, out, speed, rig } => dataset::replay(&d, out, speed, rig.as_deref()),
         Command::Eval { scenes, frames, json, verbose } => eval::run(scenes, frames, json, verbose),
     };
     match result {
@@ -125,6 +129,16 @@ pub fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal, as in tests and logs).
+pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {elapsed}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(what.to_string());
+    bar
 }
 
 /// An error and its causes on one line.

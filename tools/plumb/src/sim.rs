@@ -1,9 +1,13 @@
-//! `plumb sim`: record a dataset from the simulator (`record`), look at a scene (`preview`).
+//! `plumb sim`: record a dataset from the simulator (`record`), look at a scene (`preview`), and
+//! render calibration data with its truth (`chessboard`, `calib`).
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Subcommand;
-use plumb_sim::{Renderer, Scene};
-use std::path::PathBuf;
+use plumb_model::camera::{CameraModel, Intrinsics};
+use plumb_model::{Mat3, Vec3};
+use plumb_sim::calib::{chessboard_views, render_planes, targets_in_view, Imaging, LensRays, Pattern, Plane};
+use plumb_sim::{Gauss, Renderer, Scene};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Debug, Subcommand)]
@@ -38,10 +42,222 @@ pub enum SimCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Chessboard views through one camera's lens (PNG files) and that camera's true intrinsics
+    /// (truth.toml), for checking `plumb calib intrinsics`.
+    Chessboard {
+        dir: PathBuf,
+        /// The scene whose camera's lens is used (default: the built-in pipeline's scene).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        #[arg(long, default_value = "left")]
+        camera: String,
+        /// A camera file (flat keys, or one [cameras.NAME] table) to use instead of a scene's.
+        #[arg(long)]
+        intrinsics: Option<PathBuf>,
+        #[arg(long, default_value_t = 18)]
+        views: usize,
+        /// Inner corners, COLSxROWS.
+        #[arg(long, default_value = "11x8")]
+        board: String,
+        #[arg(long, default_value_t = 30.0)]
+        square_mm: f64,
+        /// Sensor noise, grey levels (σ).
+        #[arg(long, default_value_t = 2.0)]
+        noise: f64,
+    },
+    /// A whole calibration campaign of a scene's rig: per camera, chessboard views and a view of
+    /// surveyed ArUco targets (with their picked pixel centres); the targets' survey; the true rig.
+    Calib {
+        dir: PathBuf,
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 18)]
+        views: usize,
+        /// Targets placed in each camera's view.
+        #[arg(long, default_value_t = 12)]
+        targets: usize,
+        /// ArUco dictionary of the targets.
+        #[arg(long, default_value = "4x4_50")]
+        dictionary: String,
+        /// Survey noise of the targets' centres, mm (σ per axis).
+        #[arg(long, default_value_t = 1.0)]
+        survey_noise_mm: f64,
+        /// Noise of the picked pixel centres in targets.csv, px (σ per axis).
+        #[arg(long, default_value_t = 0.2)]
+        pixel_noise_px: f64,
+    },
+}
+
+/// `COLSxROWS` (inner corners) as numbers.
+pub fn parse_board(s: &str) -> Result<(u32, u32)> {
+    let parsed = s
+        .split_once(['x', 'X', '×'])
+        .and_then(|(c, r)| Some((c.trim().parse::<u32>().ok()?, r.trim().parse::<u32>().ok()?)));
+    match parsed {
+        Some((c, r)) if c >= 2 && r >= 2 && c != r => Ok((c, r)),
+        Some((c, r)) if c == r => {
+            bail!("--board {s}: use a board with unequal sides (e.g. 11x8), so its orientation is unambiguous")
+        }
+        _ => bail!("--board {s:?}: expected COLSxROWS inner corners, e.g. 11x8"),
+    }
+}
+
+/// A camera's keys as a flat table: what `calib intrinsics` writes and the truth files hold.
+pub fn intrinsics_toml(k: &Intrinsics) -> String {
+    format!(
+        "width = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\n",
+        k.width, k.height, k.fx, k.fy, k.cx, k.cy, k.dist
+    )
+}
+
+fn save_gray(path: &Path, w: u32, h: u32, pixels: Vec<u8>) -> Result<()> {
+    let img = image::GrayImage::from_raw(w, h, pixels).context("image buffer")?;
+    img.save(path).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Renders `views` chessboard views through `intrinsics` into `dir` (view_NN.png) and its
+/// truth (truth.toml), two views at a time.
+fn write_chessboards(
+    dir: &Path,
+    intrinsics: &Intrinsics,
+    board: (u32, u32),
+    square_mm: f64,
+    views: usize,
+    noise: f64,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let rays = LensRays::new(*intrinsics);
+    let camera = CameraModel::new(*intrinsics, Mat3::identity(), Vec3::zeros())?;
+    let planes = chessboard_views(intrinsics, board.0, board.1, square_mm, views);
+    let bar = crate::progress(planes.len() as u64, "rendering chessboards");
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(planes.len().max(1));
+    std::thread::scope(|scope| -> Result<()> {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| -> Result<()> {
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(plane) = planes.get(i) else { return Ok(()) };
+                        let imaging = Imaging { noise, seed: 1000 + i as u64, ..Imaging::default() };
+                        let img = render_planes(&rays, &camera, std::slice::from_ref(plane), &imaging);
+                        save_gray(&dir.join(format!("view_{i:02}.png")), intrinsics.width, intrinsics.height, img)?;
+                        bar.inc(1);
+                    }
+                })
+            })
+            .collect();
+        for h in handles {
+            h.join().map_err(|_| anyhow::anyhow!("a render thread failed"))??;
+        }
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    let truth = format!(
+        "# The lens these views were rendered through ({views} views of {}x{} inner corners, {square_mm} mm squares).\n{}",
+        board.0,
+        board.1,
+        intrinsics_toml(intrinsics)
+    );
+    std::fs::write(dir.join("truth.toml"), truth).with_context(|| format!("writing {}/truth.toml", dir.display()))?;
+    Ok(())
+}
+
+/// A calibration campaign of a scene's rig (see `SimCommand::Calib`).
+fn write_campaign(
+    dir: &Path,
+    scene: &Scene,
+    views: usize,
+    count: usize,
+    dictionary: &str,
+    survey_noise_mm: f64,
+    pixel_noise_px: f64,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut gauss = Gauss::new(7);
+    let mut targets = Vec::new();
+    for (i, cam) in scene.cameras.iter().enumerate() {
+        targets.extend(targets_in_view(&cam.model, count, 12_000.0, 45_000.0, (i * count) as u32));
+    }
+    // Markers of 700 mm: about 110 px wide at 45 m through the default lens.
+    let size_mm = 700.0;
+    let planes: Vec<Plane> = targets
+        .iter()
+        .map(|t| {
+            let side = 120;
+            let pixels = plumb_vision::aruco::marker_image(dictionary, t.id, side)?;
+            Ok(Plane {
+                world_from_plane: t.world_from_plane,
+                origin_mm: t.centre_hull_mm,
+                pattern: Pattern::Bitmap { pixels, side: side as usize, size_mm, margin_mm: size_mm / 6.0 },
+            })
+        })
+        .collect::<Result<_>>()?;
+    let mut survey = String::from("id,x_mm,y_mm,z_mm\n");
+    for t in &targets {
+        let p = t.centre_hull_mm;
+        let n = Vec3::new(gauss.sample(), gauss.sample(), gauss.sample()) * survey_noise_mm;
+        survey.push_str(&format!("{},{:.2},{:.2},{:.2}\n", t.id, p.x + n.x, p.y + n.y, p.z + n.z));
+    }
+    std::fs::write(dir.join("survey.csv"), &survey).with_context(|| format!("writing {}/survey.csv", dir.display()))?;
+    for cam in &scene.cameras {
+        let k = cam.model.intrinsics;
+        let cam_dir = dir.join(&cam.name);
+        write_chessboards(&cam_dir.join("chessboard"), &k, (11, 8), 30.0, views, 2.0)?;
+        let rays = LensRays::new(k);
+        let img = render_planes(&rays, &cam.model, &planes, &Imaging { seed: 99, ..Imaging::default() });
+        save_gray(&cam_dir.join("targets.png"), k.width, k.height, img)?;
+        // The pixel centres an operator would pick, for the CSV route.
+        let mut csv = String::from("id,x_mm,y_mm,z_mm,u_px,v_px\n");
+        for (t, line) in targets.iter().zip(survey.lines().skip(1)) {
+            let Some(q) = cam.model.project(&t.centre_hull_mm) else { continue };
+            if q.x < 0.0 || q.y < 0.0 || q.x > f64::from(k.width) - 1.0 || q.y > f64::from(k.height) - 1.0 {
+                continue;
+            }
+            let (u, v) = (q.x + pixel_noise_px * gauss.sample(), q.y + pixel_noise_px * gauss.sample());
+            csv.push_str(&format!("{line},{u:.3},{v:.3}\n"));
+        }
+        std::fs::write(cam_dir.join("targets.csv"), csv).with_context(|| format!("writing {}", cam_dir.display()))?;
+    }
+    let rig = plumb_runtime::Rig {
+        cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
+        attitude: Default::default(),
+    };
+    std::fs::write(dir.join("truth.toml"), rig.to_toml())
+        .with_context(|| format!("writing {}/truth.toml", dir.display()))?;
+    Ok(())
 }
 
 pub fn run(cmd: SimCommand) -> Result<ExitCode> {
     match cmd {
+        SimCommand::Chessboard { dir, scene, camera, intrinsics, views, board, square_mm, noise } => {
+            let board = parse_board(&board)?;
+            if !(square_mm.is_finite() && square_mm > 0.0 && noise.is_finite() && noise >= 0.0) || views == 0 {
+                bail!("--square-mm must be > 0, --noise ≥ 0 and --views ≥ 1");
+            }
+            let k = match intrinsics {
+                Some(path) => crate::calib::read_intrinsics(&path)?.1,
+                None => {
+                    let s = crate::dataset::load_scene(scene.as_deref())?;
+                    s.camera(&camera).with_context(|| format!("the scene has no camera {camera:?}"))?.model.intrinsics
+                }
+            };
+            write_chessboards(&dir, &k, board, square_mm, views, noise)?;
+            println!("wrote {views} views and truth.toml to {}", dir.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        SimCommand::Calib { dir, scene, views, targets, dictionary, survey_noise_mm, pixel_noise_px } => {
+            let s = crate::dataset::load_scene(scene.as_deref())?;
+            if targets < 4 || views == 0 {
+                bail!("--targets must be ≥ 4 and --views ≥ 1");
+            }
+            write_campaign(&dir, &s, views, targets, &dictionary, survey_noise_mm, pixel_noise_px)?;
+            println!(
+                "wrote {}: survey.csv, truth.toml and per camera chessboard/, targets.png, targets.csv",
+                dir.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
         SimCommand::Record { dataset, scene, seconds, rate, attitude_log } => {
             let protocol = attitude_log
                 .map(|p| p.parse::<plumb_sensors::Protocol>())
