@@ -81,6 +81,17 @@ fn plan_reproduces_figure_10() {
     }
     assert!((at(90.0)["spacing_m"].as_f64().unwrap() - 60.0).abs() < 1e-9);
     assert!((at(90.0)["distance_m"].as_f64().unwrap() - 42.43).abs() < 0.01);
+
+    // The plot of Figure 10: a PNG whose curve (the series colour) spans the chart.
+    let png = sb.dir.path().join("plan.png");
+    let out = sb.command().args(["plan", "--target-deg", "0.55", "--plot"]).arg(&png).output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("keeps ω ≤ 0.55°"), "{text}");
+    let img = image::open(&png).unwrap().to_rgb8();
+    let curve: Vec<u32> = img.enumerate_pixels().filter(|(_, _, p)| p.0 == [0, 114, 178]).map(|(x, _, _)| x).collect();
+    let (lo, hi) = (curve.iter().min().unwrap(), curve.iter().max().unwrap());
+    assert!(hi - lo > img.width() / 2, "the curve spans {lo}..{hi} of {} px", img.width());
     let bad = sb.command().args(["plan", "--distance-m", "-3"]).output().unwrap();
     assert!(!bad.status.success());
 }

@@ -93,37 +93,15 @@ type Target = (String, Vec3, Option<(f64, f64)>);
 /// Targets from `id,x_mm,y_mm,z_mm[,u_px,v_px]`; the pixel columns are required when
 /// `need_pixels`.
 fn read_targets(path: &Path, need_pixels: bool) -> Result<Vec<Target>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
     let names: &[&str] =
         if need_pixels { &["id", "x_mm", "y_mm", "z_mm", "u_px", "v_px"] } else { &["id", "x_mm", "y_mm", "z_mm"] };
-    let cols: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            header
-                .iter()
-                .position(|h| h == n)
-                .with_context(|| format!("{}: no column {n:?} (needs {})", path.display(), names.join(",")))
+    let csv = crate::csv::Csv::read(path, names)?;
+    csv.rows()
+        .map(|r| {
+            let pixel = if need_pixels { Some((r.num(4)?, r.num(5)?)) } else { None };
+            Ok((r.str(0)?.to_string(), Vec3::new(r.num(1)?, r.num(2)?, r.num(3)?), pixel))
         })
-        .collect::<Result<_>>()?;
-    let mut out = Vec::new();
-    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let get = |c: usize| {
-            f.get(cols[c]).copied().with_context(|| format!("{}:{}: too few columns", path.display(), i + 2))
-        };
-        let num = |c: usize| -> Result<f64> {
-            let s = get(c)?;
-            s.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .with_context(|| format!("{}:{}: {s:?} is not a number", path.display(), i + 2))
-        };
-        let pixel = if need_pixels { Some((num(4)?, num(5)?)) } else { None };
-        out.push((get(0)?.to_string(), Vec3::new(num(1)?, num(2)?, num(3)?), pixel));
-    }
-    Ok(out)
+        .collect()
 }
 
 /// An image file as 8-bit gray, or why not.

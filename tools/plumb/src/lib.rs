@@ -3,11 +3,13 @@
 //! exits non-zero.
 
 pub mod calib;
+pub mod csv;
 pub mod dataset;
 pub mod eval;
 pub mod launcher;
 pub mod node;
 pub mod plan;
+pub mod plot;
 pub mod sim;
 pub mod survey;
 

@@ -2,6 +2,7 @@
 //! cameras' baseline to the pile and a range of optical-axis angles θ, the camera spacing L, the
 //! camera–pile distance D and the verticality error ω expected from the error ω0 at 90°.
 
+use crate::plot::{Chart, Series, PALETTE};
 use anyhow::{bail, Result};
 use plumb_model::error_model::{camera_distance, camera_spacing, error_at_axis_angle};
 use serde_json::json;
@@ -27,6 +28,9 @@ pub struct PlanArgs {
     /// are marked.
     #[arg(long)]
     target_deg: Option<f64>,
+    /// Write the error against the optical-axis angle as a PNG (paper Figure 10).
+    #[arg(long)]
+    plot: Option<std::path::PathBuf>,
     #[arg(long)]
     json: bool,
 }
@@ -49,6 +53,26 @@ pub fn run(a: PlanArgs) -> Result<ExitCode> {
         rows.push((theta, l, d, w));
         theta += a.step_deg;
     }
+    if let Some(path) = &a.plot {
+        let mut chart = Chart {
+            title: format!("Verticality error vs optical-axis angle (S = {} m, ω0 = {}°)", a.distance_m, a.omega0_deg),
+            x_label: "optical-axis angle θ (°)".into(),
+            y_label: "expected verticality error ω (°)".into(),
+            series: vec![Series {
+                label: "ω(θ) = ω0 / sin θ".into(),
+                points: dense_curve(&a).collect(),
+                color: PALETTE[0],
+            }],
+            ..Chart::default()
+        };
+        if let Some(g) = a.target_deg {
+            chart.h_lines.push((g, format!("target {g}°")));
+        }
+        chart.save(path)?;
+        if !a.json {
+            println!("plot: {}", path.display());
+        }
+    }
     if a.json {
         let out: Vec<_> = rows
             .iter()
@@ -58,6 +82,20 @@ pub fn run(a: PlanArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     println!("S = {} m from the baseline to the pile, ω0 = {}° at 90°", a.distance_m, a.omega0_deg);
+    if let Some(g) = a.target_deg {
+        let within: Vec<&(f64, f64, f64, f64)> = rows.iter().filter(|r| r.3 <= g).collect();
+        let span = |f: fn(&(f64, f64, f64, f64)) -> f64| {
+            within.iter().map(|r| f(r)).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+        };
+        if within.is_empty() {
+            println!("no angle in the range keeps ω ≤ {g}°: the extraction error ω0 must come down");
+        } else {
+            let ((t0, t1), (l0, l1), (d0, d1)) = (span(|r| r.0), span(|r| r.1), span(|r| r.2));
+            println!(
+                "θ from {t0:.1}° to {t1:.1}° keeps ω ≤ {g}°: cameras {l0:.2}–{l1:.2} m apart, {d0:.2}–{d1:.2} m from the pile"
+            );
+        }
+    }
     println!("{:>10} {:>12} {:>12} {:>12}", "θ (°)", "L (m)", "D (m)", "ω (°)");
     for (t, l, d, w) in &rows {
         let mark = match a.target_deg {
@@ -68,4 +106,13 @@ pub fn run(a: PlanArgs) -> Result<ExitCode> {
         println!("{t:>10.1} {l:>12.2} {d:>12.2} {w:>12.4}{mark}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// ω(θ) over the range every half degree, for the plot.
+fn dense_curve(a: &PlanArgs) -> impl Iterator<Item = (f64, f64)> + '_ {
+    let n = ((a.angle_max_deg - a.angle_min_deg) / 0.5).ceil().max(1.0) as usize;
+    (0..=n).map(move |i| {
+        let theta = a.angle_min_deg + (a.angle_max_deg - a.angle_min_deg) * i as f64 / n as f64;
+        (theta, error_at_axis_angle(a.omega0_deg.to_radians(), theta.to_radians()).to_degrees())
+    })
 }

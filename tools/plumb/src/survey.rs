@@ -42,32 +42,10 @@ fn point(s: &str) -> Result<Vec3> {
 
 /// Points by section from the CSV (columns found by name).
 fn read_points(path: &Path) -> Result<BTreeMap<String, Vec<Vec3>>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .with_context(|| format!("{}: no column {name:?} (needs section,x_mm,y_mm,z_mm)", path.display()))
-    };
-    let (cs, cx, cy, cz) = (col("section")?, col("x_mm")?, col("y_mm")?, col("z_mm")?);
+    let csv = crate::csv::Csv::read(path, &["section", "x_mm", "y_mm", "z_mm"])?;
     let mut out: BTreeMap<String, Vec<Vec3>> = BTreeMap::new();
-    for (i, line) in lines.enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let num = |c: usize| -> Result<f64> {
-            let s = f.get(c).with_context(|| format!("{}:{}: too few columns", path.display(), i + 2))?;
-            let v: f64 = s.parse().with_context(|| format!("{}:{}: {s:?} is not a number", path.display(), i + 2))?;
-            if !v.is_finite() {
-                bail!("{}:{}: {s:?} is not finite", path.display(), i + 2);
-            }
-            Ok(v)
-        };
-        let section = f.get(cs).with_context(|| format!("{}:{}: too few columns", path.display(), i + 2))?.to_string();
-        out.entry(section).or_default().push(Vec3::new(num(cx)?, num(cy)?, num(cz)?));
+    for r in csv.rows() {
+        out.entry(r.str(0)?.to_string()).or_default().push(Vec3::new(r.num(1)?, r.num(2)?, r.num(3)?));
     }
     Ok(out)
 }
