@@ -24,6 +24,75 @@ pub mod names {
     pub const ATTITUDE: &str = "plumb/attitude";
     /// Fused pile measurements: [`super::PileMeasurement`].
     pub const MEASUREMENT: &str = "plumb/measurement";
+    /// Each node's status once a second: [`super::NodeStatus`] (read by `plumb status`).
+    pub const STATUS: &str = "plumb/status";
+}
+
+/// Bytes of a name or message in a [`NodeStatus`] (UTF-8, NUL-padded, cut at a char boundary).
+pub const STATUS_NAME_LEN: usize = 48;
+pub const STATUS_TEXT_LEN: usize = 160;
+/// Services a node reports on.
+pub const STATUS_SERVICES: usize = 4;
+
+/// Fixed-size UTF-8 text: `s` cut to fit, NUL-padded.
+pub fn fixed_text<const N: usize>(s: &str) -> [u8; N] {
+    let mut out = [0u8; N];
+    let mut end = s.len().min(N);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    out[..end].copy_from_slice(&s.as_bytes()[..end]);
+    out
+}
+
+/// The text of a [`fixed_text`] field (invalid bytes are replaced, never trusted).
+pub fn text_of(bytes: &[u8]) -> String {
+    let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+/// What one service of a node has sent: its name, the count, and the rate over the last period.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct ServiceRate {
+    pub name: [u8; STATUS_NAME_LEN],
+    pub sent: u64,
+    pub rate_hz: f64,
+}
+
+impl Default for ServiceRate {
+    fn default() -> Self {
+        Self { name: [0; STATUS_NAME_LEN], sent: 0, rate_hz: 0.0 }
+    }
+}
+
+/// A node's status, published on [`names::STATUS`] once a second.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+pub struct NodeStatus {
+    /// When it was sent, run clock, ns.
+    pub t_ns: i64,
+    pub pid: u32,
+    pub services_len: u32,
+    pub node: [u8; STATUS_NAME_LEN],
+    pub services: [ServiceRate; STATUS_SERVICES],
+    /// Warnings and errors logged so far, and the last of them.
+    pub errors: u64,
+    pub last_error: [u8; STATUS_TEXT_LEN],
+}
+
+impl Default for NodeStatus {
+    fn default() -> Self {
+        Self {
+            t_ns: 0,
+            pid: 0,
+            services_len: 0,
+            node: [0; STATUS_NAME_LEN],
+            services: [ServiceRate::default(); STATUS_SERVICES],
+            errors: 0,
+            last_error: [0; STATUS_TEXT_LEN],
+        }
+    }
 }
 
 /// The stages a message passes through, as recorded in its [`Trace`].
@@ -301,6 +370,13 @@ pub struct PileMeasurement {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fixed_text_cuts_at_a_char_boundary() {
+        let t: [u8; 4] = fixed_text("aé€");
+        assert_eq!(text_of(&t), "aé");
+        assert_eq!(text_of(&fixed_text::<8>("plumb")), "plumb");
+    }
 
     #[test]
     fn trace_appends_merges_and_counts_overflow() {

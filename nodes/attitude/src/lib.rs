@@ -8,6 +8,7 @@ use iceoryx2::prelude::*;
 use nalgebra::{Rotation3, UnitQuaternion};
 use plumb_model::attitude::EulerDeg;
 use plumb_runtime::clock::{mono_ns, run_clock_ns};
+use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{names, AttitudeSample, Stage, Trace, NO_CAMERA};
 use serde::Deserialize;
@@ -43,6 +44,7 @@ struct SentenceSink<'a> {
     cfg: &'a PipelineConfig,
     name: &'a str,
     outlet: &'a plumb_runtime::Outlet<ipc::Service, AttitudeSample>,
+    viz: &'a Viz,
     reader: plumb_sensors::SentenceReader,
     plausible: Plausible,
     latency_ns: i64,
@@ -56,6 +58,7 @@ impl<'a> SentenceSink<'a> {
         cfg: &'a PipelineConfig,
         name: &'a str,
         outlet: &'a plumb_runtime::Outlet<ipc::Service, AttitudeSample>,
+        viz: &'a Viz,
     ) -> Result<Self> {
         let setup = &cfg.rig.attitude;
         let protocol: plumb_sensors::Protocol = setup.protocol.parse().map_err(|e: String| anyhow!("{e}"))?;
@@ -63,6 +66,7 @@ impl<'a> SentenceSink<'a> {
             cfg,
             name,
             outlet,
+            viz,
             reader: plumb_sensors::SentenceReader::new(protocol),
             plausible: Plausible::default(),
             latency_ns: (setup.latency_ms * 1e6).round() as i64,
@@ -101,6 +105,7 @@ impl<'a> SentenceSink<'a> {
                 let mut sample = sample_for(self.cfg, self.seq, t_ns, &euler, r.heave_m.map_or(f64::NAN, |h| h * 1e3));
                 sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
                 self.outlet.send(sample)?;
+                log_sample(self.viz, &sample);
                 self.seq += 1;
             }
             Ok(None) => {}
@@ -124,13 +129,14 @@ enum StreamEvent {
 fn run_stream(
     cfg: &PipelineConfig,
     spec: &NodeSpec,
+    viz: &Viz,
     what: &str,
     open: impl Fn() -> std::io::Result<Box<dyn std::io::Read + Send>>,
 ) -> Result<()> {
     use std::io::BufRead;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
-    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet)?;
+    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet, viz)?;
     tracing::info!(node = %spec.name, "{} sentences from {what}", cfg.rig.attitude.protocol);
     let mut connections = 0u64;
     'connect: while node.wait(Duration::ZERO).is_ok() {
@@ -237,7 +243,7 @@ impl Plausible {
 /// A live UDP stream of sentences in the rig's protocol: each datagram holds one or more lines;
 /// each reading is stamped on arrival (minus the rig's latency), or on the sensor's own time
 /// where the protocol carries it. Bad lines are counted, logged at a falling rate, and skipped.
-fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, listen: &str) -> Result<()> {
+fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, listen: &str) -> Result<()> {
     let setup = &cfg.rig.attitude;
     let socket =
         std::net::UdpSocket::bind(listen).with_context(|| format!("node {}: listening on udp {listen}", spec.name))?;
@@ -245,7 +251,7 @@ fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, listen: &str) -> Result<()> {
     socket.set_read_timeout(Some(Duration::from_millis(100)))?;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
-    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet)?;
+    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet, viz)?;
     tracing::info!(node = %spec.name, "{} sentences on udp {listen}", setup.protocol);
     let mut buf = vec![0u8; 4096];
     while node.wait(Duration::ZERO).is_ok() {
@@ -355,7 +361,7 @@ fn stamp(arrival_ns: i64, latency_ns: i64, time_of_day_s: Option<f64>) -> i64 {
 /// Replayed samples are sent this much ahead of their time, so fusion never waits for them.
 const REPLAY_LEAD_NS: i64 = 200_000_000;
 
-fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, dir: &std::path::Path, speed: f64) -> Result<()> {
+fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, dir: &std::path::Path, speed: f64) -> Result<()> {
     if !(speed.is_finite() && speed >= 0.0) {
         bail!("node {}: speed must be ≥ 0, got {speed}", spec.name);
     }
@@ -388,11 +394,34 @@ fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, dir: &std::path::Path, spe
         let mut sample = sample_for(cfg, seq as u64, r.t_ns, &r.euler, r.heave_mm);
         sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
         outlet.send(sample)?;
+        log_sample(viz, &sample);
     }
     tracing::info!(node = %spec.name, "end of {}", dir.join("attitude.csv").display());
     // Stay: the samples already sent stay valid while this node lives.
     while node.wait(Duration::from_millis(200)).is_ok() {}
     Ok(())
+}
+
+/// Logs a published sample: the angles and heave as series, the hull's pose in the global
+/// frame (which moves the cameras and the axis in the 3-D view), and the stage's latency.
+fn log_sample(viz: &Viz, s: &AttitudeSample) {
+    if !viz.enabled() {
+        return;
+    }
+    let (s, node) = (*s, viz.node().to_string());
+    let busy_ms = s.trace.iter().last().map_or(0.0, |st| (st.end_mono_ns - st.start_mono_ns) as f64 / 1e6);
+    viz.log(move |rec| {
+        rec.set_timestamp_nanos_since_epoch("exposure", s.t_ns);
+        rec.log("attitude/roll_deg", &rerun::Scalars::single(s.roll_deg))?;
+        rec.log("attitude/pitch_deg", &rerun::Scalars::single(s.pitch_deg))?;
+        rec.log("attitude/yaw_deg", &rerun::Scalars::single(s.yaw_deg))?;
+        if s.heave_mm.is_finite() {
+            rec.log("attitude/heave_m", &rerun::Scalars::single(s.heave_mm / 1e3))?;
+        }
+        let [w, x, y, z] = s.global_from_hull_wxyz;
+        rec.log("world/hull", &rerun::Transform3D::from_rotation(rerun::Quaternion::from_wxyz([w as f32, x as f32, y as f32, z as f32])))?;
+        rec.log(format!("latency/{node}_ms"), &rerun::Scalars::single(busy_ms))
+    });
 }
 
 /// An attitude sample for a sensor reading (signs and reference applied).
@@ -417,27 +446,27 @@ pub fn sample_for(cfg: &PipelineConfig, seq: u64, t_ns: i64, reading: &EulerDeg,
     }
 }
 
-pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
     match params.source.as_str() {
         "sim" => {}
         "dataset" => {
             let dir = params.dataset.as_deref().context("source = \"dataset\" needs dataset = \"DIR\"")?;
-            return run_dataset(cfg, spec, dir, params.speed);
+            return run_dataset(cfg, spec, viz, dir, params.speed);
         }
         "udp" => {
             let listen = params.listen.as_deref().context("source = \"udp\" needs listen = \"HOST:PORT\"")?;
-            return run_udp(cfg, spec, listen);
+            return run_udp(cfg, spec, viz, listen);
         }
         "tcp" => {
             let addr = params.connect.clone().context("source = \"tcp\" needs connect = \"HOST:PORT\"")?;
-            return run_stream(cfg, spec, &format!("tcp {addr}"), || {
+            return run_stream(cfg, spec, viz, &format!("tcp {addr}"), || {
                 Ok(Box::new(std::net::TcpStream::connect(&addr)?))
             });
         }
         "serial" => {
             let dev = params.device.clone().context("source = \"serial\" needs device = \"/dev/tty…\"")?;
-            return run_stream(cfg, spec, &dev.display().to_string(), || Ok(Box::new(open_device(&dev)?)));
+            return run_stream(cfg, spec, viz, &dev.display().to_string(), || Ok(Box::new(open_device(&dev)?)));
         }
         other => bail!(
             "node {}: source {other:?} is not one of \"sim\", \"dataset\", \"udp\", \"tcp\", \"serial\"",
@@ -474,6 +503,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         let mut sample = sample_for(cfg, seq, t_ns, &reading, scene.heave_at(plumb_sim::live_time_s(t_ns)));
         sample.trace.push(Stage::Attitude, NO_CAMERA, start, mono_ns());
         outlet.send(sample)?;
+        log_sample(viz, &sample);
         seq += 1;
     }
     tracing::info!(node = %spec.name, "stopped after {seq} samples");

@@ -8,6 +8,7 @@
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
+use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{axis_status, frame_flags, names, pixel_format, AxisObservation, FrameHeader, Stage};
 use plumb_vision::{EdgeParams, ExtractError, ExtractParams, Extractor, GrayView, Roi};
@@ -62,7 +63,7 @@ fn check_header(h: &FrameHeader, len: usize, width: u32, height: u32) -> Result<
     Ok(())
 }
 
-pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
     let camera = spec.camera.as_deref().context("axis node without camera")?;
     let (index, cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
@@ -155,6 +156,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
                         );
                         match view.map(|v| extractor.extract(&v, &cam)) {
                             Some(Ok(fit)) => {
+                                if viz.enabled() && viz.has_room() {
+                                    log_fit(viz, &extractor, &fit, &cam, &header, (mono_ns() - start, skipped));
+                                }
                                 obs.status = axis_status::OK;
                                 obs.plane_normal_hull = fit.normal_hull.into();
                                 obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
@@ -186,6 +190,13 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             }
             // Release the frame before publishing: the camera can reuse its memory sooner.
             drop(frame);
+            if obs.status != axis_status::OK && obs.status != axis_status::END_OF_STREAM && viz.enabled() {
+                let (node, lines) = (viz.node().to_string(), format!("{}/image/lines", viz.camera_entity()));
+                viz.log_at(header.seq, header.exposure_ns, move |rec| {
+                    rec.log(format!("drops/{node}/no_axis"), &rerun::Scalars::single(failed as f64))?;
+                    rec.log(lines, &rerun::Clear::recursive())
+                });
+            }
             obs.trace.push(Stage::Axis, index as u8, start, mono_ns());
             if let Err(e) = outlet.send(obs) {
                 error = Some(e);
@@ -199,4 +210,57 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         return Err(e);
     }
     result.map(|_| ())
+}
+
+/// Logs what the extractor saw and fitted, in the coordinates of the logged (decimated) image:
+/// a sample of the edge points, both edge lines and the axis's image between them (straight in
+/// the undistorted image, so drawn as curves through the lens), and the fit's quality.
+fn log_fit(
+    viz: &Viz,
+    extractor: &Extractor,
+    fit: &plumb_vision::AxisFit,
+    cam: &plumb_model::camera::CameraModel,
+    header: &FrameHeader,
+    (busy_ns, skipped): (i64, u64),
+) {
+    let scale = f64::from(viz.settings.image_scale.max(1));
+    let k = cam.intrinsics;
+    let per_edge = viz.settings.edge_points.max(1);
+    let points: Vec<[f32; 2]> = extractor
+        .edge_points()
+        .iter()
+        .flat_map(|side| {
+            let step = side.len().div_ceil(per_edge).max(1);
+            side.iter().step_by(step).map(|e| [(e.u / scale) as f32, (e.v / scale) as f32])
+        })
+        .collect();
+    // u on an undistorted line at undistorted row v.
+    let u_at = |l: &plumb_model::plane::ImageLine, v: f64| if l.a.abs() > 1e-12 { -(l.b * v + l.c) / l.a } else { f64::NAN };
+    let strip = |f: &dyn Fn(f64) -> f64| -> Vec<[f32; 2]> {
+        (0..=24)
+            .map(|i| f64::from(k.height) * f64::from(i) / 24.0)
+            .map(|v| k.distort_pixel(f(v), v))
+            .filter(|(u, v)| u.is_finite() && v.is_finite())
+            .map(|(u, v)| [(u / scale) as f32, (v / scale) as f32])
+            .collect()
+    };
+    let [l, r] = fit.edge_lines;
+    let strips = vec![strip(&|v| u_at(&l, v)), strip(&|v| u_at(&r, v)), strip(&|v| 0.5 * (u_at(&l, v) + u_at(&r, v)))];
+    let (image, node, camera) = (viz.camera_entity() + "/image", viz.node().to_string(), viz.camera_entity());
+    let (rms, inliers, contrast) = (fit.residual_rms_px, fit.inliers as f64, fit.contrast);
+    let camera_name = camera.rsplit('/').next().unwrap_or("camera").to_string();
+    viz.log_at(header.seq, header.exposure_ns, move |rec| {
+        rec.log(format!("{image}/edges"), &rerun::Points2D::new(points).with_radii([1.0]).with_colors([[255, 200, 0]]))?;
+        rec.log(
+            format!("{image}/lines"),
+            &rerun::LineStrips2D::new(strips)
+                .with_colors([[0, 200, 255], [0, 200, 255], [255, 60, 60]])
+                .with_labels(["left edge", "right edge", "axis"]),
+        )?;
+        rec.log(format!("quality/{camera_name}/residual_px"), &rerun::Scalars::single(rms))?;
+        rec.log(format!("quality/{camera_name}/inliers"), &rerun::Scalars::single(inliers))?;
+        rec.log(format!("quality/{camera_name}/contrast"), &rerun::Scalars::single(contrast))?;
+        rec.log(format!("drops/{node}/skipped_frames"), &rerun::Scalars::single(skipped as f64))?;
+        rec.log(format!("latency/{node}_ms"), &rerun::Scalars::single(busy_ns as f64 / 1e6))
+    });
 }

@@ -14,6 +14,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::{mono_ns, run_clock_ns};
 use plumb_runtime::dataset::{read_frames, FrameRow};
+use plumb_runtime::viz::{decimate_gray, log_gray, rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{frame_flags, names, pixel_format, FrameHeader, Stage, Trace};
 use serde::Deserialize;
@@ -42,21 +43,42 @@ fn default_speed() -> f64 {
 
 type FrameOutlet = plumb_runtime::Outlet<ipc::Service, [u8], FrameHeader>;
 
-/// Sends one frame: `fill` writes the pixels in place and returns the header's flags.
+/// Sends one frame: `fill` writes the pixels in place and returns the header's flags. Every
+/// `image_every`-th frame is also decimated for Rerun (when the logger has room) and logged
+/// with the stage's latency, after the frame has left.
 fn send_frame(
     outlet: &FrameOutlet,
     header: FrameHeader,
     len: usize,
+    viz: &Viz,
     fill: impl FnOnce(&mut [u8]) -> u32,
 ) -> Result<()> {
     let start = mono_ns();
     let mut sample = outlet.publisher.loan_slice(len).map_err(|e| anyhow!("{}: loan: {e:?}", outlet.name()))?;
     let flags = fill(sample.payload_mut());
+    let r = &viz.settings;
+    let image = (flags == 0 && len > 0 && r.image_every > 0 && header.seq % r.image_every == 0 && viz.has_room())
+        .then(|| {
+            let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
+            decimate_gray(sample.payload(), w, h, stride, r.image_scale as usize)
+        });
+    let end = mono_ns();
     let mut trace = Trace::default();
-    trace.push(Stage::Camera, header.camera as u8, start, mono_ns());
+    trace.push(Stage::Camera, header.camera as u8, start, end);
     *sample.user_header_mut() = FrameHeader { flags, trace, ..header };
     sample.send().map_err(|e| anyhow!("{}: send: {e:?}", outlet.name()))?;
-    outlet.notify()
+    outlet.notify()?;
+    if viz.enabled() && flags & frame_flags::END_OF_STREAM == 0 {
+        let (camera, node, quality) = (viz.camera_entity(), viz.node().to_string(), r.jpeg_quality);
+        viz.log_at(header.seq, header.exposure_ns, move |rec| {
+            rec.log(format!("latency/{node}_ms"), &rerun::Scalars::single((end - start) as f64 / 1e6))?;
+            match image {
+                Some((px, w, h)) => log_gray(rec, &format!("{camera}/image"), px, (w, h), quality),
+                None => Ok(()),
+            }
+        });
+    }
+    Ok(())
 }
 
 /// Decodes a PNG into `out` (8-bit grey, `w × h`): straight into it when the file is grey of
@@ -83,7 +105,7 @@ fn idle(node: &Node<ipc::Service>) {
     while node.wait(Duration::from_millis(200)).is_ok() {}
 }
 
-pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
     let camera = spec.camera.as_deref().context("camera node without camera")?;
     let (index, rig_cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
@@ -98,7 +120,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
         ..FrameHeader::default()
     };
     match params.source.as_str() {
-        "sim" => run_sim(cfg, spec, &params, camera, index, header),
+        "sim" => run_sim(cfg, spec, &params, (camera, index), header, viz),
         "dataset" => {
             let dir = params.dataset.as_deref().context("source = \"dataset\" needs dataset = \"DIR\"")?;
             if !(params.speed.is_finite() && params.speed >= 0.0) {
@@ -127,7 +149,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
                     return Ok(());
                 }
                 let hdr = FrameHeader { seq: seq as u64, exposure_ns: f.t_ns, ..header };
-                send_frame(&outlet, hdr, len, |buf| match decode_png(&f.file, w, h, buf) {
+                send_frame(&outlet, hdr, len, viz, |buf| match decode_png(&f.file, w, h, buf) {
                     Ok(()) => 0,
                     Err(e) => {
                         bad += 1;
@@ -142,7 +164,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             }
             let eos =
                 FrameHeader { seq: frames.len() as u64, exposure_ns: frames.last().map_or(0, |f| f.t_ns), ..header };
-            send_frame(&outlet, eos, 0, |_| frame_flags::END_OF_STREAM)?;
+            send_frame(&outlet, eos, 0, viz, |_| frame_flags::END_OF_STREAM)?;
             tracing::info!(node = %spec.name, "end of {}: {sent} frames sent, {bad} unreadable", dir.display());
             idle(&node);
             Ok(())
@@ -155,9 +177,9 @@ fn run_sim(
     cfg: &PipelineConfig,
     spec: &NodeSpec,
     params: &Params,
-    camera: &str,
-    index: usize,
+    (camera, index): (&str, usize),
     header: FrameHeader,
+    viz: &Viz,
 ) -> Result<()> {
     let scene = cfg.scene.as_ref().context("source = \"sim\" needs a [scene] in the pipeline")?;
     // The simulator renders with the scene's true camera; the rig may hold a calibration of it.
@@ -203,7 +225,7 @@ fn run_sim(
         let w = header.width as usize;
         let global_from_hull = scene.vessel_at(plumb_sim::live_time_s(hdr.exposure_ns)).global_from_hull();
         let mut visible = true;
-        send_frame(&outlet, hdr, len, |buf| {
+        send_frame(&outlet, hdr, len, viz, |buf| {
             visible = renderer.render(scene, &true_cam, index, &global_from_hull, slot as u64, buf, w);
             0
         })?;
@@ -213,7 +235,7 @@ fn run_sim(
         sent += 1;
         if params.max_frames > 0 && sent >= params.max_frames {
             let eos = FrameHeader { seq: slot as u64 + 1, exposure_ns: slot * period_ns, ..header };
-            send_frame(&outlet, eos, 0, |_| frame_flags::END_OF_STREAM)?;
+            send_frame(&outlet, eos, 0, viz, |_| frame_flags::END_OF_STREAM)?;
             idle(&node);
             break;
         }

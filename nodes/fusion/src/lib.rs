@@ -7,6 +7,7 @@
 //! nearly parallel planes (`degenerate_geometry`).
 
 pub mod solve;
+pub mod viz;
 
 use anyhow::{anyhow, Result};
 use iceoryx2::prelude::*;
@@ -53,7 +54,7 @@ fn default_min_angle() -> f64 {
 /// How far past the newest exposure the attitude buffer reads ahead.
 const ATTITUDE_LOOKAHEAD_NS: i64 = 2_000_000_000;
 
-pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz) -> Result<()> {
     let p: Params = spec.params().map_err(|e| anyhow!(e))?;
     for (name, v) in [
         ("pair_tolerance_ms", p.pair_tolerance_ms),
@@ -66,6 +67,8 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
     }
     let ms = |v: f64| (v * 1e6).round() as i64;
     let cameras: Vec<_> = cfg.rig.cameras.iter().map(|(_, m)| *m).collect();
+    let camera_names: Vec<String> = cfg.rig.cameras.iter().map(|(n, _)| n.clone()).collect();
+    viz::log_rig(viz, &camera_names, &cameras);
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let axis_in: Vec<_> = cfg
         .rig
@@ -184,7 +187,14 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec) -> Result<()> {
             if let Some(t) = interp.trace {
                 m.trace.extend(&t);
             }
-            m.trace.push(Stage::Fusion, NO_CAMERA, start, mono_ns());
+            let end = mono_ns();
+            m.trace.push(Stage::Fusion, NO_CAMERA, start, end);
+            let normals: Vec<Option<plumb_model::Vec3>> = pair
+                .obs
+                .iter()
+                .map(|o| o.filter(|o| o.status == axis_status::OK).map(|o| o.plane_normal_hull.into()))
+                .collect();
+            viz::log_measurement(viz, &m, (&normals, &cameras, &camera_names), (end - start, pairing.late, rejected_attitude));
             counts[(m.status as usize).min(5)] += 1;
             if m.status == measurement_status::ATTITUDE_EXTRAPOLATED || m.status == measurement_status::ATTITUDE_STALE {
                 tracing::debug!(node = %spec.name, exposure_ns = pair.exposure_ns, newest_attitude_ns = ?attitude.newest_t_ns(), at_end, "attitude not bracketing the exposure");

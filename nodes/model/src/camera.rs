@@ -115,6 +115,12 @@ impl Intrinsics {
         ((fx - xd).abs() < 1e-12 && (fy - yd).abs() < 1e-12).then_some((x, y))
     }
 
+    /// The distorted pixel of an undistorted one (the inverse of [`Self::undistort_pixel`]).
+    pub fn distort_pixel(&self, u: f64, v: f64) -> (f64, f64) {
+        let (x, y) = self.distort_normalized((u - self.cx) / self.fx, (v - self.cy) / self.fy);
+        (self.fx * x + self.cx, self.fy * y + self.cy)
+    }
+
     /// The undistorted pixel (in the ideal pinhole image with the same K) of a distorted pixel.
     pub fn undistort_pixel(&self, u: f64, v: f64) -> Option<(f64, f64)> {
         let (x, y) = self.undistort_pixel_normalized(u, v)?;

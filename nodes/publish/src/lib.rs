@@ -13,7 +13,55 @@ use plumb_shm_types::{measurement_status, names, PileMeasurement, Stage, NO_CAME
 use serde::Deserialize;
 use std::io::Write;
 use std::path::Path;
+use plumb_runtime::viz::{rerun, Viz};
 use summary::Summary;
+
+/// What the operator was last told: the status, and whether the tilt was over tolerance.
+#[derive(Debug, Default)]
+struct Alarms {
+    status: Option<u32>,
+    over: bool,
+}
+
+/// Logs a status change or a tolerance alarm as text (once per change, not per frame), and the
+/// end-to-end latency of every measurement.
+fn log_measurement(viz: &Viz, m: &PileMeasurement, cameras: &[String], alarms: &mut Alarms) {
+    if !viz.enabled() {
+        return;
+    }
+    let tol = viz.settings.tolerance_deg;
+    let mut texts: Vec<(String, &'static str)> = Vec::new();
+    if alarms.status != Some(m.status) {
+        let camera = cameras.get(m.status_camera as usize).map(String::as_str);
+        let level = if m.status == measurement_status::OK { "INFO" } else { "WARN" };
+        texts.push((format!("status: {}", measurement_status::name(m.status, camera)), level));
+        alarms.status = Some(m.status);
+    }
+    if m.status == measurement_status::OK {
+        let over = m.inclination_deg > tol;
+        if over != alarms.over {
+            texts.push(if over {
+                (format!("ALARM: inclination {:.3}° is over the {tol}° tolerance (leaning to {:.1}°)", m.inclination_deg, m.azimuth_deg), "ERROR")
+            } else {
+                (format!("inclination {:.3}° is back within the {tol}° tolerance", m.inclination_deg), "INFO")
+            });
+            alarms.over = over;
+        }
+    }
+    let node = viz.node().to_string();
+    let (seq, t_ns) = (m.seq, m.t_ns);
+    // End to end, as the summary counts it: from the first camera's start to the publish stamp.
+    let e2e_ms = summary::latencies_us(m, cameras).get("total").map(|us| us / 1e3);
+    viz.log_at(seq, t_ns, move |rec| {
+        for (text, level) in texts {
+            rec.log("log/status", &rerun::TextLog::new(text).with_level(level))?;
+        }
+        match e2e_ms {
+            Some(ms) => rec.log(format!("latency/{node}_end_to_end_ms"), &rerun::Scalars::single(ms)),
+            None => Ok(()),
+        }
+    });
+}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -39,7 +87,7 @@ pub fn simulated_truth(cfg: &PipelineConfig) -> Option<plumb_model::PileAngles> 
     cfg.scene.as_ref().filter(|_| all_sim).map(|s| s.truth())
 }
 
-pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path) -> Result<()> {
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let jsonl_path = out_dir.join("measurements.jsonl");
@@ -61,6 +109,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path) -> Result<()> 
     let mut last_print = mono_ns();
     let mut since_print = 0u32;
     let mut error: Option<anyhow::Error> = None;
+    let mut alarms = Alarms::default();
     tracing::info!(node = %spec.name, "writing {}", jsonl_path.display());
 
     let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
@@ -84,6 +133,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path) -> Result<()> 
                 last.end_mono_ns = mono_ns();
             }
             summary.add(&m);
+            log_measurement(viz, &m, &camera_names, &mut alarms);
             since_print += 1;
             latest = Some(m);
         });

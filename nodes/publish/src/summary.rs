@@ -108,6 +108,39 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[rank - 1]
 }
 
+/// Latency statistics of one stage: count, p50, p90, p99, max (µs).
+pub fn latency_json(v: &[f64]) -> Value {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    json!({
+        "count": s.len(),
+        "p50_us": quantile(&s, 0.50),
+        "p90_us": quantile(&s, 0.90),
+        "p99_us": quantile(&s, 0.99),
+        "max_us": s.last().copied().unwrap_or(f64::NAN),
+    })
+}
+
+/// Stage names in graph order, then the end-to-end total (for tables and plots).
+pub fn stage_order(k: &str) -> (Option<usize>, String) {
+    (["camera", "attitude", "axis", "fusion", "publish", "total"].iter().position(|p| k.starts_with(p)), k.to_string())
+}
+
+/// The per-stage latency table (ms) for a person: count, p50, p90, p99, max.
+pub fn latency_table(latencies: &BTreeMap<String, Vec<f64>>) -> String {
+    let mut s = format!("{:<16} {:>6} {:>9} {:>9} {:>9} {:>9}", "latency (ms)", "count", "p50", "p90", "p99", "max");
+    let mut keys: Vec<&String> = latencies.keys().collect();
+    keys.sort_by_key(|k| stage_order(k));
+    for k in keys {
+        let mut v = latencies[k].clone();
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| quantile(&v, p) / 1e3;
+        let max = v.last().copied().unwrap_or(f64::NAN) / 1e3;
+        s.push_str(&format!("\n{k:<16} {:>6} {:>9.3} {:>9.3} {:>9.3} {max:>9.3}", v.len(), q(0.5), q(0.9), q(0.99)));
+    }
+    s
+}
+
 /// Accumulates a run's measurements into its summary.
 #[derive(Debug)]
 pub struct Summary {
@@ -176,27 +209,13 @@ impl Summary {
         self.by_status.get("ok").copied().unwrap_or(0)
     }
 
-    /// Latency statistics of one stage: count, p50, p90, p99, max (µs).
-    fn latency_json(v: &[f64]) -> Value {
-        let mut s = v.to_vec();
-        s.sort_by(f64::total_cmp);
-        json!({
-            "count": s.len(),
-            "p50_us": quantile(&s, 0.50),
-            "p90_us": quantile(&s, 0.90),
-            "p99_us": quantile(&s, 0.99),
-            "max_us": s.last().copied().unwrap_or(f64::NAN),
-        })
-    }
-
     pub fn to_json(&self) -> Value {
         let mut frames = Map::new();
         for (name, (seen, first, last)) in self.cameras.iter().zip(&self.frames) {
             let span = if *seen > 0 { last - first + 1 } else { 0 };
             frames.insert(name.clone(), json!({ "in_measurements": seen, "dropped": span.saturating_sub(*seen) }));
         }
-        let latency: Map<String, Value> =
-            self.latencies.iter().map(|(k, v)| (k.clone(), Self::latency_json(v))).collect();
+        let latency: Map<String, Value> = self.latencies.iter().map(|(k, v)| (k.clone(), latency_json(v))).collect();
         let mut out = json!({
             "measurements": self.total,
             "by_status": self.by_status,
@@ -220,29 +239,8 @@ impl Summary {
             }
         }
         if !self.latencies.is_empty() {
-            s.push_str(&format!(
-                "\n{:<16} {:>6} {:>9} {:>9} {:>9} {:>9}",
-                "latency (ms)", "count", "p50", "p90", "p99", "max"
-            ));
-            // Stages in graph order, then the end-to-end total.
-            let order = |k: &str| {
-                ["camera", "attitude", "axis", "fusion", "publish", "total"].iter().position(|p| k.starts_with(p))
-            };
-            let mut keys: Vec<&String> = self.latencies.keys().collect();
-            keys.sort_by_key(|k| (order(k), (*k).clone()));
-            for k in keys {
-                let mut v = self.latencies[k].clone();
-                v.sort_by(f64::total_cmp);
-                let q = |p: f64| quantile(&v, p) / 1e3;
-                let max = v.last().copied().unwrap_or(f64::NAN) / 1e3;
-                s.push_str(&format!(
-                    "\n{k:<16} {:>6} {:>9.3} {:>9.3} {:>9.3} {max:>9.3}",
-                    v.len(),
-                    q(0.5),
-                    q(0.9),
-                    q(0.99)
-                ));
-            }
+            s.push('\n');
+            s.push_str(&latency_table(&self.latencies));
         }
         if let Some(t) = &self.truth {
             s.push_str(&format!(

@@ -55,6 +55,49 @@ impl Default for Qos {
     }
 }
 
+/// What the stages log to Rerun (`[rerun]`), and where. Logging runs on a thread of its own
+/// behind a bounded queue: when the queue is full, a log call is dropped and counted, never
+/// waited for.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RerunSettings {
+    /// Log at all.
+    pub enabled: bool,
+    /// One `.rrd` per node under `OUT/rerun/`.
+    pub files: bool,
+    /// A live viewer, `rerun+http://HOST:PORT/proxy` (`plumb run --viewer` sets it too).
+    pub viewer: Option<String>,
+    /// Log every Nth frame's image (0 = no images).
+    pub image_every: u64,
+    /// Shrink logged images by this factor per side (1 = full size).
+    pub image_scale: u32,
+    /// JPEG-encode logged images at this quality (1–100) on the logging thread; 0 = raw grey.
+    pub jpeg_quality: u8,
+    /// Edge points logged per edge and frame, at most (spread over the edge).
+    pub edge_points: usize,
+    /// Log calls a node's queue holds before it drops them.
+    pub queue: usize,
+    /// The installation tolerance on inclination, degrees: the band on the time series and the
+    /// alarm of the publish node.
+    pub tolerance_deg: f64,
+}
+
+impl Default for RerunSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            files: true,
+            viewer: None,
+            image_every: 5,
+            image_scale: 4,
+            jpeg_quality: 0,
+            edge_points: 64,
+            queue: 64,
+            tolerance_deg: 0.25,
+        }
+    }
+}
+
 /// The built-in node kinds; `exec` runs an integrator's own executable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -157,6 +200,8 @@ struct PipelineToml {
     /// `[attitude]` of a rig that comes from the scene.
     #[serde(default)]
     attitude: Option<crate::rig::AttitudeToml>,
+    #[serde(default)]
+    rerun: RerunSettings,
     node: Vec<NodeToml>,
 }
 
@@ -171,6 +216,7 @@ pub struct PipelineConfig {
     pub qos: Qos,
     pub rig: Rig,
     pub scene: Option<Scene>,
+    pub rerun: RerunSettings,
     pub nodes: Vec<NodeSpec>,
 }
 
@@ -202,6 +248,15 @@ impl PipelineConfig {
         let q = &raw.services;
         if q.frames_buffer == 0 || q.messages_buffer == 0 || q.max_publishers == 0 || q.max_nodes < 2 {
             return Err(invalid("services: buffers and publishers must be ≥ 1, max_nodes ≥ 2".into()));
+        }
+        let r = &raw.rerun;
+        if r.image_scale == 0 || r.jpeg_quality > 100 || r.queue == 0 || !(r.tolerance_deg.is_finite() && r.tolerance_deg > 0.0) {
+            return Err(invalid("rerun: image_scale and queue must be ≥ 1, jpeg_quality 0–100, tolerance_deg > 0".into()));
+        }
+        if let Some(v) = &r.viewer {
+            if !(v.starts_with("rerun+http://") || v.starts_with("rerun+https://") || v.starts_with("rerun://")) {
+                return Err(invalid(format!("rerun.viewer {v:?}: expected rerun+http://HOST:PORT/proxy")));
+            }
         }
         let scene = match &raw.scene {
             Some(t) => Some(Scene::from_toml(t).map_err(|source| ConfigError::Scene { path: name.clone(), source })?),
@@ -255,6 +310,7 @@ impl PipelineConfig {
             qos: raw.services,
             rig,
             scene,
+            rerun: raw.rerun,
             nodes,
         })
     }

@@ -1,5 +1,6 @@
 //! The node runtime: the pipeline config (parsed once into checked types), the rig, one factory
-//! for every iceoryx2 service so that all processes agree on its QoS, clocks, and logging.
+//! for every iceoryx2 service so that all processes agree on its QoS, clocks, logging (to stderr
+//! and to Rerun, `viz`), and each node's live status (`status`).
 //!
 //! Node crates build on this; it knows nothing of the nodes' algorithms.
 
@@ -8,6 +9,8 @@ pub mod config;
 pub mod dataset;
 pub mod ports;
 pub mod rig;
+pub mod status;
+pub mod viz;
 
 pub use config::{NodeKind, NodeSpec, PipelineConfig, Qos};
 pub use ports::{Inlet, Outlet};
@@ -17,12 +20,11 @@ pub use rig::{AttitudeSetup, Rig};
 pub fn init_logging(node_name: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_env("PLUMB_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .with_ansi(false)
-        .try_init();
+    use tracing_subscriber::prelude::*;
+    let lines =
+        tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_target(false).with_ansi(false).with_filter(filter);
+    // Warnings and errors also go to the node's status (`plumb status`).
+    let _ = tracing_subscriber::registry().with(lines).with(status::ErrorCapture).try_init();
     tracing::debug!(node = node_name, "logging ready");
     // iceoryx2 logs through its own logger; keep it to warnings so node output stays readable.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Warn);

@@ -23,6 +23,8 @@ pub struct Outlet<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debu
     /// Lossless: after the first sample, readers get a moment to connect (see `notify`).
     lossless: bool,
     greeted: std::cell::Cell<bool>,
+    /// Samples sent, for the node's status (`plumb status`).
+    sent: std::sync::Arc<std::sync::atomic::AtomicU64>,
 }
 
 /// How long a lossless publisher pauses after its first sample. iceoryx2 connects a subscriber
@@ -35,6 +37,7 @@ impl<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopyS
     /// Wakes the readers after a `send`.
     pub fn notify(&self) -> Result<()> {
         self.notifier.notify().map_err(|e| anyhow!("{}: notify: {e:?}", self.name))?;
+        self.sent.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         if self.lossless && !self.greeted.replace(true) {
             std::thread::sleep(LOSSLESS_GREETING);
         }
@@ -188,6 +191,7 @@ impl<S: Service, T: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopyS
             name: name.into(),
             lossless: qos.lossless,
             greeted: std::cell::Cell::new(false),
+            sent: crate::status::counter(name),
         })
     }
 }

@@ -241,6 +241,11 @@ impl Extractor {
         Self { params, track: None, s: Scratch::default() }
     }
 
+    /// The edge points of the last frame (left, right), distorted pixels: what the fits saw.
+    pub fn edge_points(&self) -> [&[crate::edges::EdgePoint]; 2] {
+        [&self.s.left, &self.s.right]
+    }
+
     /// Forgets the tracked pile: the next frame gets a full search.
     pub fn reset(&mut self) {
         self.track = None;

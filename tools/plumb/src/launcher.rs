@@ -131,7 +131,7 @@ fn sweep_prefix(iox: &iceoryx2::config::Config) {
     }
 }
 
-fn spawn(spec: &NodeSpec, cfg_path: &Path, out: &Path, prefix: &str) -> Result<Running> {
+fn spawn(spec: &NodeSpec, cfg_path: &Path, out: &Path, prefix: &str, recording: Option<&str>) -> Result<Running> {
     let mut cmd = match (spec.kind, &spec.exec) {
         (NodeKind::Exec, Some(exec)) => {
             let mut c = Command::new(exec);
@@ -151,6 +151,10 @@ fn spawn(spec: &NodeSpec, cfg_path: &Path, out: &Path, prefix: &str) -> Result<R
                 .arg(out);
             c
         }
+    };
+    match recording {
+        Some(id) => cmd.env(plumb_runtime::viz::RECORDING_ID_ENV, id),
+        None => cmd.env(plumb_runtime::viz::ENABLED_ENV, "0"),
     };
     cmd.env(PREFIX_ENV, prefix).stdin(Stdio::null()).stdout(Stdio::inherit()).stderr(Stdio::piped()).process_group(0);
     let mut child = cmd.spawn().with_context(|| format!("starting node {}", spec.name))?;
@@ -282,8 +286,10 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
         out.display(),
         seconds.map_or(String::new(), |s| format!(" for {s} s"))
     );
+    // One Rerun recording across the processes: the nodes inherit its id.
+    let recording = crate::blueprint::prepare(&cfg, &out);
     let mut children: Vec<Running> = Vec::new();
-    let failure = start_and_watch(&cfg, &cfg_path, &out, seconds, &node, &mut children);
+    let failure = start_and_watch(&cfg, &cfg_path, &out, seconds, recording.as_deref(), &node, &mut children);
 
     // Stop: sources first, let the graph drain, then the rest in graph order.
     stop(&mut children, NodeKind::is_source);
@@ -343,6 +349,7 @@ fn start_and_watch(
     cfg_path: &Path,
     out: &Path,
     seconds: Option<f64>,
+    recording: Option<&str>,
     node: &Node<ipc::Service>,
     children: &mut Vec<Running>,
 ) -> Option<String> {
@@ -359,7 +366,7 @@ fn start_and_watch(
     // Readers first; wait until they are up, then the sources.
     for sources in [false, true] {
         for spec in cfg.nodes.iter().filter(|n| n.kind.is_source() == sources) {
-            match spawn(spec, cfg_path, out, &cfg.iceoryx_prefix) {
+            match spawn(spec, cfg_path, out, &cfg.iceoryx_prefix, recording) {
                 Ok(r) => children.push(r),
                 Err(e) => return Some(crate::error_chain(&e)),
             }

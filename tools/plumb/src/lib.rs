@@ -2,6 +2,7 @@
 //! by the launcher), and the tools. Every failure prints one line naming the input at fault and
 //! exits non-zero.
 
+pub mod blueprint;
 pub mod calib;
 pub mod csv;
 pub mod dataset;
@@ -10,7 +11,9 @@ pub mod launcher;
 pub mod node;
 pub mod plan;
 pub mod plot;
+pub mod report;
 pub mod sim;
+pub mod status;
 pub mod survey;
 
 use clap::{Parser, Subcommand};
@@ -25,6 +28,33 @@ pub const DEFAULT_PIPELINE: &str = include_str!("../../../pipeline.toml");
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// Where a run's Rerun recording goes, beyond `[rerun]` of the pipeline.
+#[derive(Debug, clap::Args)]
+struct RerunArgs {
+    /// Stream to a live Rerun viewer too, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long)]
+    viewer: Option<String>,
+    /// No Rerun logging in this run.
+    #[arg(long)]
+    no_rerun: bool,
+}
+
+impl RerunArgs {
+    /// Hands the choice to the launcher and, through it, to every node.
+    fn apply(&self) -> anyhow::Result<()> {
+        if let Some(v) = &self.viewer {
+            if !(v.starts_with("rerun+http://") || v.starts_with("rerun+https://")) {
+                anyhow::bail!("--viewer {v:?}: expected rerun+http://HOST:PORT/proxy");
+            }
+            std::env::set_var(plumb_runtime::viz::VIEWER_ENV, v);
+        }
+        if self.no_rerun {
+            std::env::set_var(plumb_runtime::viz::ENABLED_ENV, "0");
+        }
+        Ok(())
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -43,6 +73,8 @@ enum Command {
         /// Simulate this scene file instead of the pipeline's [scene] (the rig follows it).
         #[arg(long)]
         scene: Option<PathBuf>,
+        #[command(flatten)]
+        rerun: RerunArgs,
     },
     /// Accuracy of plumb and of the naive baseline on simulated scenes.
     Eval {
@@ -59,7 +91,7 @@ enum Command {
         #[arg(long)]
         verbose: bool,
     },
-    /// The built-in simulator: preview a scene, record a dataset.
+    /// The built-in simulator: preview a scene, record a dataset, render calibration views.
     Sim {
         #[command(subcommand)]
         command: sim::SimCommand,
@@ -76,8 +108,27 @@ enum Command {
         /// `plumb calib rig`).
         #[arg(long)]
         rig: Option<PathBuf>,
+        #[command(flatten)]
+        rerun: RerunArgs,
     },
-    /// Calibration: a camera's pose from surveyed targets.
+    /// The live graph of a running pipeline: nodes with their rate and last error, services.
+    Status {
+        /// The pipeline whose run to look at (its iceoryx2 prefix; PLUMB_IOX_PREFIX overrides).
+        pipeline: Option<PathBuf>,
+        /// How long to listen to the nodes' status, seconds (each sends one a second).
+        #[arg(long, default_value_t = 1.5)]
+        listen_s: f64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Per-stage latency (count, p50, p90, p99, max) and drops of a finished run, from the
+    /// stages' own timestamps; also into DIR/summary.json and DIR/latency_cdf.png.
+    Report {
+        dir: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Calibration: a camera's intrinsics from chessboards, its pose from surveyed targets, a rig.
     Calib {
         #[command(subcommand)]
         command: calib::CalibCommand,
@@ -112,16 +163,20 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Command::Run { pipeline, seconds, out, scene } => match scene {
+        Command::Run { pipeline, seconds, out, scene, rerun } => rerun.apply().and_then(|()| match scene {
             Some(scene) => launcher::run_with_scene(pipeline, &scene, seconds, out),
             None => launcher::run(pipeline, seconds, out),
-        },
+        }),
         Command::Node { kind, pipeline, name, out } => node::run(&kind, &pipeline, &name, &out),
         Command::Sim { command } => sim::run(command),
         Command::Survey { command } => survey::run(command),
         Command::Plan(args) => plan::run(args),
         Command::Calib { command } => calib::run(command),
-        Command::Replay { dataset: d, out, speed, rig } => dataset::replay(&d, out, speed, rig.as_deref()),
+        Command::Replay { dataset: d, out, speed, rig, rerun } => {
+            rerun.apply().and_then(|()| dataset::replay(&d, out, speed, rig.as_deref()))
+        }
+        Command::Report { dir, json } => report::run(&dir, json),
+        Command::Status { pipeline, listen_s, json } => status::run(pipeline, listen_s, json),
         Command::Eval { scenes, frames, json, verbose } => eval::run(scenes, frames, json, verbose),
     };
     match result {

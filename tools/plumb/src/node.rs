@@ -1,6 +1,7 @@
 //! `plumb node KIND`: one node of the graph in this process.
 
 use anyhow::{bail, Context, Result};
+use plumb_runtime::viz::Viz;
 use plumb_runtime::{NodeKind, PipelineConfig};
 use std::path::Path;
 use std::process::ExitCode;
@@ -14,14 +15,21 @@ pub fn run(kind: &str, pipeline: &Path, name: &str, out: &Path) -> Result<ExitCo
     if spec.kind.as_str() != kind {
         bail!("node {name} is a {} node, not {kind}", spec.kind.as_str());
     }
+    if spec.kind == NodeKind::Exec {
+        bail!("node {name}: exec nodes are started by the launcher, not by plumb node");
+    }
+    // The node's Rerun logger: its own thread, so logging never waits on the stage.
+    let viz = Viz::start(&cfg, spec, out);
+    let _status = plumb_runtime::status::Reporter::start(&cfg, name);
     let result = match spec.kind {
-        NodeKind::Camera => plumb_camera::run(&cfg, spec),
-        NodeKind::Attitude => plumb_attitude::run(&cfg, spec),
-        NodeKind::Axis => plumb_axis::run(&cfg, spec),
-        NodeKind::Fusion => plumb_fusion::run(&cfg, spec),
-        NodeKind::Publish => plumb_publish::run(&cfg, spec, out),
-        NodeKind::Exec => bail!("node {name}: exec nodes are started by the launcher, not by plumb node"),
+        NodeKind::Camera => plumb_camera::run(&cfg, spec, &viz),
+        NodeKind::Attitude => plumb_attitude::run(&cfg, spec, &viz),
+        NodeKind::Axis => plumb_axis::run(&cfg, spec, &viz),
+        NodeKind::Fusion => plumb_fusion::run(&cfg, spec, &viz),
+        NodeKind::Publish => plumb_publish::run(&cfg, spec, out, &viz),
+        NodeKind::Exec => Ok(()),
     };
+    viz.finish();
     result.with_context(|| format!("node {name}"))?;
     Ok(ExitCode::SUCCESS)
 }

@@ -25,11 +25,23 @@ pub struct Chart {
     pub h_lines: Vec<(f64, String)>,
     /// Start the y axis at zero.
     pub y_from_zero: bool,
+    /// A logarithmic x axis (decades); points with x ≤ 0 are left out.
+    pub x_log: bool,
 }
 
 /// Colours that stay apart when printed or seen by the colour-blind (Okabe–Ito).
-pub const PALETTE: [[u8; 3]; 7] =
-    [[0, 114, 178], [213, 94, 0], [0, 158, 115], [204, 121, 167], [230, 159, 0], [86, 180, 233], [0, 0, 0]];
+/// Black is last: `PALETTE[..PALETTE.len() - 1]` cycles through the colours.
+pub const PALETTE: [[u8; 3]; 9] = [
+    [0, 114, 178],
+    [213, 94, 0],
+    [0, 158, 115],
+    [204, 121, 167],
+    [230, 159, 0],
+    [86, 180, 233],
+    [120, 120, 120],
+    [140, 40, 40],
+    [0, 0, 0],
+];
 
 const W: u32 = 960;
 const H: u32 = 600;
@@ -121,7 +133,20 @@ impl Chart {
 
     pub fn render(&self) -> RgbImage {
         let mut img = RgbImage::from_pixel(W, H, Rgb([255, 255, 255]));
-        let pts = self.series.iter().flat_map(|s| s.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
+        let fx = |x: f64| {
+            if self.x_log {
+                if x > 0.0 {
+                    x.log10()
+                } else {
+                    f64::NAN
+                }
+            } else {
+                x
+            }
+        };
+        let series: Vec<Vec<(f64, f64)>> =
+            self.series.iter().map(|s| s.points.iter().map(|(x, y)| (fx(*x), *y)).collect()).collect();
+        let pts = series.iter().flatten().filter(|(x, y)| x.is_finite() && y.is_finite());
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
         for (x, y) in pts {
             (x0, x1, y0, y1) = (x0.min(*x), x1.max(*x), y0.min(*y), y1.max(*y));
@@ -138,17 +163,20 @@ impl Chart {
         if x1 - x0 < 1e-12 {
             (x0, x1) = (x0 - 0.5, x1 + 0.5);
         }
+        if self.x_log {
+            (x0, x1) = (x0.floor(), x1.ceil().max(x0.floor() + 1.0));
+        }
         let pad = (y1 - y0).max(1e-12) * 0.06;
         (y0, y1) = (if self.y_from_zero && y0 >= 0.0 { y0 } else { y0 - pad }, y1 + pad);
         let (pw, ph) = ((i64::from(W) - LEFT - RIGHT) as f64, (i64::from(H) - TOP - BOTTOM) as f64);
         let sx = |x: f64| LEFT as f64 + (x - x0) / (x1 - x0) * pw;
         let sy = |y: f64| TOP as f64 + (1.0 - (y - y0) / (y1 - y0)) * ph;
-        let xt = ticks(x0, x1, 8);
+        let xt = if self.x_log { (x0 as i64..=x1 as i64).map(|d| d as f64).collect() } else { ticks(x0, x1, 8) };
         let yt = ticks(y0, y1, 6);
         let step = |t: &[f64]| if t.len() > 1 { t[1] - t[0] } else { 1.0 };
         for x in &xt {
             line(&mut img, (sx(*x), TOP as f64), (sx(*x), TOP as f64 + ph), GRID, 1, false);
-            let l = tick_label(*x, step(&xt));
+            let l = if self.x_log { tick_label(10f64.powf(*x), 10f64.powf(*x)) } else { tick_label(*x, step(&xt)) };
             text(&mut img, &l, sx(*x) as i64 - text_width(&l, 1) / 2, TOP + ph as i64 + 8, 1, INK, false);
         }
         for y in &yt {
@@ -166,10 +194,9 @@ impl Chart {
             line(&mut img, (l, sy(*y)), (r, sy(*y)), c, 1, true);
             text(&mut img, label, r as i64 - text_width(label, 1) - 4, sy(*y) as i64 - 12, 1, c, false);
         }
-        for s in &self.series {
+        for (s, points) in self.series.iter().zip(&series) {
             let c = Rgb(s.color);
-            let ok: Vec<(f64, f64)> = s
-                .points
+            let ok: Vec<(f64, f64)> = points
                 .iter()
                 .filter(|(x, y)| x.is_finite() && y.is_finite())
                 .map(|(x, y)| (sx(*x), sy(*y)))

@@ -1,0 +1,141 @@
+//! What fusion logs to Rerun: the rig as pinholes at the cameras' poses (once), and per
+//! measurement the axis planes, the pile's axis in the hull and global frames, and the angles
+//! as series beside their tolerance band.
+
+use plumb_model::camera::CameraModel;
+use plumb_model::{Mat3, Vec3};
+use plumb_runtime::viz::{camera_entity, rerun, Viz};
+use plumb_shm_types::{measurement_status, PileMeasurement};
+
+/// Half the length of the drawn axis, mm.
+const AXIS_HALF_MM: f64 = 20_000.0;
+
+fn v3(v: &Vec3) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// The rig, logged once as static data: Z up, and each camera's pose and pinhole (its
+/// intrinsics scaled to the logged images, so the images and 2-D overlays sit on it).
+pub fn log_rig(viz: &Viz, names: &[String], cameras: &[CameraModel]) {
+    if !viz.enabled() {
+        return;
+    }
+    let scale = f64::from(viz.settings.image_scale.max(1));
+    let rig: Vec<(String, CameraModel)> = names.iter().cloned().zip(cameras.iter().copied()).collect();
+    viz.log(move |rec| {
+        rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        for (name, cam) in &rig {
+            let hull_from_cam: Mat3 = cam.cam_from_hull.transpose();
+            let m = hull_from_cam.transpose(); // column-major for Rerun = row-major of the transpose
+            let cols = [[m[(0, 0)], m[(0, 1)], m[(0, 2)]], [m[(1, 0)], m[(1, 1)], m[(1, 2)]], [m[(2, 0)], m[(2, 1)], m[(2, 2)]]];
+            let cols = cols.map(|c| c.map(|x| x as f32));
+            rec.log_static(
+                camera_entity(name),
+                &rerun::Transform3D::from_translation_mat3x3(v3(&cam.centre_in_hull_mm()), rerun::Mat3x3::from(cols)),
+            )?;
+            let k = &cam.intrinsics;
+            rec.log_static(
+                camera_entity(name),
+                &rerun::Pinhole::from_focal_length_and_resolution(
+                    [(k.fx / scale) as f32, (k.fy / scale) as f32],
+                    [(f64::from(k.width) / scale) as f32, (f64::from(k.height) / scale) as f32],
+                )
+                .with_principal_point([(k.cx / scale) as f32, (k.cy / scale) as f32])
+                .with_image_plane_distance(3000.0),
+            )?;
+        }
+        Ok(())
+    });
+}
+
+/// The point of the axis nearest the cameras' midpoint: the crossing line of the two planes
+/// through the camera centres `c` with normals `n`.
+fn point_on_axis(c: [Vec3; 2], n: [Vec3; 2]) -> Option<Vec3> {
+    let m = (c[0] + c[1]) / 2.0;
+    let a = nalgebra::Matrix2::new(n[0].dot(&n[0]), n[0].dot(&n[1]), n[1].dot(&n[0]), n[1].dot(&n[1]));
+    let rhs = nalgebra::Vector2::new(n[0].dot(&(c[0] - m)), n[1].dot(&(c[1] - m)));
+    let ab = a.try_inverse()? * rhs;
+    Some(m + n[0] * ab.x + n[1] * ab.y)
+}
+
+/// One measurement: series always; the 3-D axis and planes when it is ok.
+///
+/// `counts` are fusion's own drop counters: observations that came too late to pair, and
+/// attitude samples rejected as implausible.
+pub fn log_measurement(
+    viz: &Viz,
+    m: &PileMeasurement,
+    (normals_hull, cameras, names): (&[Option<Vec3>], &[CameraModel], &[String]),
+    (busy_ns, late, rejected): (i64, u64, u64),
+) {
+    if !viz.enabled() {
+        return;
+    }
+    let tol = viz.settings.tolerance_deg;
+    let (m, node) = (*m, viz.node().to_string());
+    let centres: Vec<Vec3> = cameras.iter().map(CameraModel::centre_in_hull_mm).collect();
+    let geometry = match (normals_hull, centres.as_slice()) {
+        ([Some(n0), Some(n1), ..], [c0, c1, ..]) if m.status == measurement_status::OK => {
+            point_on_axis([*c0, *c1], [*n0, *n1]).map(|p| (p, centres.clone()))
+        }
+        _ => None,
+    };
+    let names = names.to_vec();
+    viz.log_at(m.seq, m.t_ns, move |rec| {
+        rec.log(format!("latency/{node}_ms"), &rerun::Scalars::single(busy_ns as f64 / 1e6))?;
+        rec.log(format!("drops/{node}/late_observations"), &rerun::Scalars::single(late as f64))?;
+        rec.log(format!("drops/{node}/attitude_rejected"), &rerun::Scalars::single(rejected as f64))?;
+        rec.log("series/verticality/tolerance_min_deg", &rerun::Scalars::single(90.0 - tol))?;
+        rec.log("series/inclination/tolerance_deg", &rerun::Scalars::single(tol))?;
+        if m.status != measurement_status::OK {
+            return Ok(());
+        }
+        rec.log("series/verticality/verticality_deg", &rerun::Scalars::single(m.verticality_deg))?;
+        rec.log("series/inclination/inclination_deg", &rerun::Scalars::single(m.inclination_deg))?;
+        rec.log("series/inclination/sigma_deg", &rerun::Scalars::single(m.sigma_deg))?;
+        rec.log("series/roll_pitch/roll_deg", &rerun::Scalars::single(m.roll_deg))?;
+        rec.log("series/roll_pitch/pitch_deg", &rerun::Scalars::single(m.pitch_deg))?;
+        rec.log("series/azimuth/azimuth_deg", &rerun::Scalars::single(m.azimuth_deg))?;
+        let Some((p, centres)) = geometry else { return Ok(()) };
+        let axis = Vec3::from(m.axis_hull);
+        let (lo, hi) = (p - axis * AXIS_HALF_MM, p + axis * AXIS_HALF_MM);
+        rec.log(
+            "world/hull/axis",
+            &rerun::Arrows3D::from_vectors([v3(&(hi - lo))]).with_origins([v3(&lo)]).with_colors([[255, 140, 0]]),
+        )?;
+        for (name, c) in names.iter().zip(&centres) {
+            rec.log(
+                format!("world/hull/planes/{name}"),
+                &rerun::LineStrips3D::new([[v3(c), v3(&lo), v3(&hi), v3(c)]]).with_colors([[0, 200, 255]]),
+            )?;
+        }
+        // The global frame's axis, drawn from the same base point turned into the global frame.
+        let g = Vec3::from(m.axis_global);
+        let [r, pch, y] = m.attitude_deg;
+        let global_from_hull = plumb_model::attitude::EulerDeg::new(r, pch, y).global_from_hull();
+        let base = global_from_hull * lo;
+        rec.log(
+            "world/axis",
+            &rerun::Arrows3D::from_vectors([v3(&(g * 2.0 * AXIS_HALF_MM))]).with_origins([v3(&base)]).with_colors([[40, 220, 40]]),
+        )
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_point_lies_on_both_planes() {
+        let c = [Vec3::new(-30_000.0, 0.0, 20_000.0), Vec3::new(30_000.0, 0.0, 20_000.0)];
+        let p_true = Vec3::new(1_000.0, 30_000.0, 5_000.0);
+        let axis = Vec3::new(0.01, 0.02, 1.0).normalize();
+        let n = c.map(|ci| (p_true - ci).cross(&axis).normalize());
+        let p = point_on_axis(c, n).unwrap();
+        for i in 0..2 {
+            assert!(n[i].dot(&(p - c[i])).abs() < 1e-6);
+        }
+        // On the axis line: p − p_true is along the axis.
+        assert!((p - p_true).cross(&axis).norm() < 1e-6);
+    }
+}

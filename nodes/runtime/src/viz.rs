@@ -1,0 +1,352 @@
+//! Rerun logging off the hot path: a node hands closures to its own logging thread through a
+//! bounded queue; when the queue is full the call is dropped and counted, never waited for.
+//! Every node of a run logs with the same application and recording id (the launcher chooses
+//! it), to `OUT/rerun/<node>.rrd` and/or a live viewer, so the files open as one recording.
+//!
+//! Entity layout (one tree across processes):
+//! - `world` (global frame, Z up, mm) · `world/hull` (the hull's pose, from attitude) ·
+//!   `world/hull/<camera>` (pinhole at the camera's pose, images shrunk by `image_scale`) ·
+//!   `world/hull/<camera>/image` (frames) · `…/image/edges`, `…/image/lines` (axis extraction)
+//! - `world/hull/axis`, `world/axis` (the pile's axis in hull and global frames),
+//!   `world/hull/planes/<camera>` (the axis planes)
+//! - `series/*` (angles and their tolerance band), `attitude/*`, `quality/<camera>/*`,
+//!   `latency/<node>_ms`, `drops/<node>/*`, `log/status`.
+
+use crate::config::{NodeSpec, PipelineConfig, RerunSettings};
+use crossbeam::channel::{bounded, Sender, TrySendError};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+pub use rerun;
+use rerun::RecordingStream;
+
+/// The application id of every plumb recording.
+pub const APP_ID: &str = "plumb";
+/// The recording id the launcher hands to its nodes.
+pub const RECORDING_ID_ENV: &str = "PLUMB_RERUN_RECORDING_ID";
+/// A live viewer's URL the launcher hands to its nodes (`plumb run --viewer`).
+pub const VIEWER_ENV: &str = "PLUMB_RERUN_VIEWER";
+/// Set to `0` to switch logging off for a run (`plumb run --no-rerun`).
+pub const ENABLED_ENV: &str = "PLUMB_RERUN";
+
+type Job = Box<dyn FnOnce(&RecordingStream) -> Result<(), rerun::RecordingStreamError> + Send>;
+
+/// A node's Rerun logger. Cheap to call: a disabled logger does nothing, an enabled one queues
+/// the closure for its thread.
+pub struct Viz {
+    tx: Option<Sender<Job>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    dropped: Arc<AtomicU64>,
+    queued: Arc<AtomicU64>,
+    stats_path: Option<PathBuf>,
+    node: String,
+    camera: Option<String>,
+    /// What to log, from `[rerun]`.
+    pub settings: RerunSettings,
+}
+
+impl std::fmt::Debug for Viz {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Viz").field("node", &self.node).field("enabled", &self.enabled()).finish()
+    }
+}
+
+/// The sinks of a run: where a node's (or the launcher's) stream goes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sinks {
+    pub file: Option<PathBuf>,
+    pub viewer: Option<String>,
+}
+
+impl Sinks {
+    /// The sinks of `node` in this run (the environment of the launcher overrides the file).
+    pub fn of(cfg: &PipelineConfig, node: &str, out: &Path) -> Option<Self> {
+        let r = &cfg.rerun;
+        if !r.enabled || std::env::var(ENABLED_ENV).is_ok_and(|v| v == "0") {
+            return None;
+        }
+        let viewer = std::env::var(VIEWER_ENV).ok().filter(|v| !v.is_empty()).or_else(|| r.viewer.clone());
+        let file = r.files.then(|| out.join("rerun").join(format!("{node}.rrd")));
+        (file.is_some() || viewer.is_some()).then_some(Self { file, viewer })
+    }
+
+    /// A recording stream to these sinks, with the run's recording id.
+    pub fn open(&self, recording_id: &str) -> Result<RecordingStream, String> {
+        let builder = rerun::RecordingStreamBuilder::new(APP_ID).recording_id(recording_id.to_string());
+        if let Some(dir) = self.file.as_ref().and_then(|f| f.parent()) {
+            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        }
+        let rec = match (&self.file, &self.viewer) {
+            (Some(file), Some(url)) => {
+                let file_sink = rerun::sink::FileSink::new(file).map_err(|e| format!("{}: {e}", file.display()))?;
+                let uri = url.parse().map_err(|e| format!("viewer {url}: {e}"))?;
+                builder.set_sinks((rerun::sink::GrpcSink::new(uri), file_sink))
+            }
+            (Some(file), None) => builder.save(file),
+            (None, Some(url)) => builder.connect_grpc_opts(url.clone()),
+            (None, None) => return Err("no sink".into()),
+        };
+        rec.map_err(|e| format!("rerun: {e}"))
+    }
+}
+
+/// The entity of a camera: its pinhole at its pose in the hull, the parent of its images.
+pub fn camera_entity(camera: &str) -> String {
+    format!("world/hull/{camera}")
+}
+
+/// The recording id of this run: the launcher's, or a fresh one for a node run alone.
+pub fn recording_id() -> String {
+    std::env::var(RECORDING_ID_ENV).ok().filter(|v| !v.is_empty()).unwrap_or_else(new_recording_id)
+}
+
+/// A recording id unique to this host and moment.
+pub fn new_recording_id() -> String {
+    format!("plumb-{}-{}", crate::clock::run_clock_ns(), std::process::id())
+}
+
+impl Viz {
+    /// A logger that does nothing.
+    pub fn disabled(node: &str) -> Self {
+        Self::off(node, None, RerunSettings::default())
+    }
+
+    fn off(node: &str, camera: Option<String>, settings: RerunSettings) -> Self {
+        Self {
+            tx: None,
+            thread: None,
+            dropped: Arc::default(),
+            queued: Arc::default(),
+            stats_path: None,
+            node: node.to_string(),
+            camera,
+            settings,
+        }
+    }
+
+    /// The logger of a node: its thread, stream and sinks. Logging is an aid, never a reason
+    /// to stop: a sink that cannot be opened is warned about and logging is off.
+    pub fn start(cfg: &PipelineConfig, spec: &NodeSpec, out: &Path) -> Self {
+        let node = spec.name.as_str();
+        let disabled = || Self::off(node, spec.camera.clone(), cfg.rerun.clone());
+        let Some(sinks) = Sinks::of(cfg, node, out) else { return disabled() };
+        let rec = match sinks.open(&recording_id()) {
+            Ok(rec) => rec,
+            Err(e) => {
+                tracing::warn!(node, "Rerun logging is off: {e}");
+                return disabled();
+            }
+        };
+        let (tx, rx) = bounded::<Job>(cfg.rerun.queue);
+        let dropped = Arc::new(AtomicU64::new(0));
+        let queued = Arc::new(AtomicU64::new(0));
+        let (d, name) = (dropped.clone(), node.to_string());
+        let thread = std::thread::Builder::new().name(format!("{node}-rerun")).spawn(move || {
+            let mut failed = 0u64;
+            let mut last_dropped = u64::MAX;
+            for job in rx {
+                if let Err(e) = job(&rec) {
+                    failed += 1;
+                    if failed.is_power_of_two() {
+                        tracing::warn!(node = %name, "rerun: {e} ({failed} log calls failed)");
+                    }
+                }
+                // The logger's own drops, as a series beside the stage's.
+                let now = d.load(Ordering::Relaxed);
+                if now != last_dropped {
+                    last_dropped = now;
+                    let _ = rec.log(format!("drops/{name}/rerun"), &rerun::Scalars::single(now as f64));
+                }
+            }
+            rec.flush_blocking().ok();
+        });
+        match thread {
+            Ok(handle) => Self {
+                tx: Some(tx),
+                thread: Some(handle),
+                dropped,
+                queued,
+                stats_path: sinks.file.as_ref().map(|f| f.with_extension("stats.json")),
+                node: node.to_string(),
+                camera: spec.camera.clone(),
+                settings: cfg.rerun.clone(),
+            },
+            Err(e) => {
+                tracing::warn!(node, "Rerun logging is off: no thread: {e}");
+                disabled()
+            }
+        }
+    }
+
+    pub fn enabled(&self) -> bool {
+        self.tx.is_some()
+    }
+
+    pub fn node(&self) -> &str {
+        &self.node
+    }
+
+    /// The entity of this node's camera (per-camera nodes): `world/hull/<camera>`.
+    pub fn camera_entity(&self) -> String {
+        camera_entity(self.camera.as_deref().unwrap_or("camera"))
+    }
+
+    /// Whether a log call now would be queued (lets a caller skip preparing data that would
+    /// be dropped, such as a shrunk image).
+    pub fn has_room(&self) -> bool {
+        self.tx.as_ref().is_some_and(|tx| !tx.is_full())
+    }
+
+    /// Queues `job` for the logging thread; a full queue drops it (counted).
+    pub fn log(&self, job: impl FnOnce(&RecordingStream) -> Result<(), rerun::RecordingStreamError> + Send + 'static) {
+        let Some(tx) = &self.tx else { return };
+        match tx.try_send(Box::new(job)) {
+            Ok(()) => {
+                self.queued.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Like [`Viz::log`], on the `frame` (sequence) and `exposure` (time) timelines.
+    pub fn log_at(
+        &self,
+        seq: u64,
+        exposure_ns: i64,
+        job: impl FnOnce(&RecordingStream) -> Result<(), rerun::RecordingStreamError> + Send + 'static,
+    ) {
+        self.log(move |rec| {
+            set_time(rec, seq, exposure_ns);
+            job(rec)
+        });
+    }
+
+    /// Log calls dropped so far because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Drains the queue, flushes the sinks and writes `OUT/rerun/<node>.stats.json`.
+    pub fn finish(mut self) {
+        self.tx = None;
+        if let Some(t) = self.thread.take() {
+            if t.join().is_err() {
+                tracing::warn!(node = %self.node, "the Rerun logging thread failed");
+            }
+        }
+        if let Some(path) = &self.stats_path {
+            let stats = serde_json::json!({
+                "node": self.node,
+                "logged": self.queued.load(Ordering::Relaxed),
+                "dropped": self.dropped.load(Ordering::Relaxed),
+            });
+            if let Err(e) = std::fs::write(path, stats.to_string()) {
+                tracing::warn!(node = %self.node, "{}: {e}", path.display());
+            }
+        }
+    }
+}
+
+impl Drop for Viz {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Sets the `frame` and `exposure` timelines of the calling thread's log calls.
+pub fn set_time(rec: &RecordingStream, seq: u64, exposure_ns: i64) {
+    rec.set_time_sequence("frame", seq as i64);
+    rec.set_timestamp_nanos_since_epoch("exposure", exposure_ns);
+}
+
+/// A grey image decimated by `scale` per side (the centre pixel of each block), for logging:
+/// `(pixels, w, h)`. It reads one pixel in `scale²`, so it is cheap enough to run beside the
+/// frame's own work; the smoothing a box filter would add is not worth reading every pixel.
+pub fn decimate_gray(src: &[u8], width: usize, height: usize, stride: usize, scale: usize) -> (Vec<u8>, usize, usize) {
+    let s = scale.max(1);
+    let (w, h) = (width / s, height / s);
+    let mut out = Vec::with_capacity(w * h);
+    for y in 0..h {
+        let row = (y * s + s / 2) * stride;
+        out.extend((0..w).map(|x| src.get(row + x * s + s / 2).copied().unwrap_or(0)));
+    }
+    (out, w, h)
+}
+
+/// Logs a grey image: raw, or JPEG at `quality` (1–100), encoded here, on the logging thread.
+pub fn log_gray(
+    rec: &RecordingStream,
+    entity: &str,
+    pixels: Vec<u8>,
+    (w, h): (usize, usize),
+    quality: u8,
+) -> Result<(), rerun::RecordingStreamError> {
+    if quality > 0 {
+        let mut jpeg = Vec::new();
+        let encoded = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality).encode(
+            &pixels,
+            w as u32,
+            h as u32,
+            image::ExtendedColorType::L8,
+        );
+        if encoded.is_ok() {
+            return rec.log(
+                entity,
+                &rerun::EncodedImage::from_file_contents(jpeg).with_media_type(rerun::MediaType::JPEG),
+            );
+        }
+    }
+    rec.log(
+        entity,
+        &rerun::Image::from_color_model_and_bytes(
+            pixels,
+            [w as u32, h as u32],
+            rerun::ColorModel::L,
+            rerun::ChannelDatatype::U8,
+        ),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimating_takes_each_blocks_centre() {
+        let src: Vec<u8> = (0..16).map(|i| (i * 10) as u8).collect();
+        let (out, w, h) = decimate_gray(&src, 4, 4, 4, 2);
+        assert_eq!((w, h), (2, 2));
+        // Block (0,0)'s centre pixel is (1,1) = index 5; block (1,1)'s is (3,3) = 15.
+        assert_eq!(out, vec![50, 70, 130, 150]);
+    }
+
+    #[test]
+    fn a_disabled_logger_does_nothing_and_a_full_queue_counts_drops() {
+        let v = Viz::disabled("x");
+        v.log(|_| Ok(()));
+        assert_eq!(v.dropped(), 0);
+        assert!(!v.has_room());
+        // A queue nobody drains: the second call is dropped and counted.
+        let (tx, rx) = bounded::<Job>(1);
+        let v = Viz {
+            tx: Some(tx),
+            thread: None,
+            dropped: Arc::default(),
+            queued: Arc::default(),
+            stats_path: None,
+            node: "y".into(),
+            camera: None,
+            settings: RerunSettings::default(),
+        };
+        v.log(|_| Ok(()));
+        v.log(|_| Ok(()));
+        assert_eq!(v.dropped(), 1);
+        drop(rx);
+    }
+}
