@@ -107,7 +107,8 @@ fn default_pipeline_runs_seven_processes_and_measures_the_tilt() {
     }
     let rate = |n: &str| nodes.iter().find(|x| x["name"] == n).and_then(|x| x["rate_hz"].as_f64()).unwrap_or(0.0);
     assert!(rate("camera-left") > 0.0 && rate("fusion") > 0.0 && rate("attitude") > 0.0, "{live}");
-    let services: Vec<&str> = live["services"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect();
+    let services: Vec<&str> =
+        live["services"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect();
     for s in ["plumb/left/frames", "plumb/right/axis", "plumb/attitude", "plumb/measurement"] {
         assert!(services.contains(&s), "{s} not in {services:?}");
     }

@@ -419,7 +419,10 @@ fn log_sample(viz: &Viz, s: &AttitudeSample) {
             rec.log("attitude/heave_m", &rerun::Scalars::single(s.heave_mm / 1e3))?;
         }
         let [w, x, y, z] = s.global_from_hull_wxyz;
-        rec.log("world/hull", &rerun::Transform3D::from_rotation(rerun::Quaternion::from_wxyz([w as f32, x as f32, y as f32, z as f32])))?;
+        rec.log(
+            "world/hull",
+            &rerun::Transform3D::from_rotation(rerun::Quaternion::from_wxyz([w as f32, x as f32, y as f32, z as f32])),
+        )?;
         rec.log(format!("latency/{node}_ms"), &rerun::Scalars::single(busy_ms))
     });
 }

@@ -235,7 +235,8 @@ fn log_fit(
         })
         .collect();
     // u on an undistorted line at undistorted row v.
-    let u_at = |l: &plumb_model::plane::ImageLine, v: f64| if l.a.abs() > 1e-12 { -(l.b * v + l.c) / l.a } else { f64::NAN };
+    let u_at =
+        |l: &plumb_model::plane::ImageLine, v: f64| if l.a.abs() > 1e-12 { -(l.b * v + l.c) / l.a } else { f64::NAN };
     let strip = |f: &dyn Fn(f64) -> f64| -> Vec<[f32; 2]> {
         (0..=24)
             .map(|i| f64::from(k.height) * f64::from(i) / 24.0)
@@ -250,12 +251,17 @@ fn log_fit(
     let (rms, inliers, contrast) = (fit.residual_rms_px, fit.inliers as f64, fit.contrast);
     let camera_name = camera.rsplit('/').next().unwrap_or("camera").to_string();
     viz.log_at(header.seq, header.exposure_ns, move |rec| {
-        rec.log(format!("{image}/edges"), &rerun::Points2D::new(points).with_radii([1.0]).with_colors([[255, 200, 0]]))?;
+        rec.log(
+            format!("{image}/edges"),
+            &rerun::Points2D::new(points).with_radii([1.0]).with_colors([[255, 200, 0]]),
+        )?;
         rec.log(
             format!("{image}/lines"),
-            &rerun::LineStrips2D::new(strips)
-                .with_colors([[0, 200, 255], [0, 200, 255], [255, 60, 60]])
-                .with_labels(["left edge", "right edge", "axis"]),
+            &rerun::LineStrips2D::new(strips).with_colors([[0, 200, 255], [0, 200, 255], [255, 60, 60]]).with_labels([
+                "left edge",
+                "right edge",
+                "axis",
+            ]),
         )?;
         rec.log(format!("quality/{camera_name}/residual_px"), &rerun::Scalars::single(rms))?;
         rec.log(format!("quality/{camera_name}/inliers"), &rerun::Scalars::single(inliers))?;

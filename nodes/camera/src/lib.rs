@@ -57,11 +57,12 @@ fn send_frame(
     let mut sample = outlet.publisher.loan_slice(len).map_err(|e| anyhow!("{}: loan: {e:?}", outlet.name()))?;
     let flags = fill(sample.payload_mut());
     let r = &viz.settings;
-    let image = (flags == 0 && len > 0 && r.image_every > 0 && header.seq % r.image_every == 0 && viz.has_room())
-        .then(|| {
-            let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
-            decimate_gray(sample.payload(), w, h, stride, r.image_scale as usize)
-        });
+    let image =
+        (flags == 0 && len > 0 && r.image_every > 0 && header.seq.is_multiple_of(r.image_every) && viz.has_room())
+            .then(|| {
+                let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
+                decimate_gray(sample.payload(), w, h, stride, r.image_scale as usize)
+            });
     let end = mono_ns();
     let mut trace = Trace::default();
     trace.push(Stage::Camera, header.camera as u8, start, end);

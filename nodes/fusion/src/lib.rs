@@ -194,7 +194,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
                 .iter()
                 .map(|o| o.filter(|o| o.status == axis_status::OK).map(|o| o.plane_normal_hull.into()))
                 .collect();
-            viz::log_measurement(viz, &m, (&normals, &cameras, &camera_names), (end - start, pairing.late, rejected_attitude));
+            viz::log_measurement(
+                viz,
+                &m,
+                (&normals, &cameras, &camera_names),
+                (end - start, pairing.late, rejected_attitude),
+            );
             counts[(m.status as usize).min(5)] += 1;
             if m.status == measurement_status::ATTITUDE_EXTRAPOLATED || m.status == measurement_status::ATTITUDE_STALE {
                 tracing::debug!(node = %spec.name, exposure_ns = pair.exposure_ns, newest_attitude_ns = ?attitude.newest_t_ns(), at_end, "attitude not bracketing the exposure");

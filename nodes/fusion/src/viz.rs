@@ -27,7 +27,11 @@ pub fn log_rig(viz: &Viz, names: &[String], cameras: &[CameraModel]) {
         for (name, cam) in &rig {
             let hull_from_cam: Mat3 = cam.cam_from_hull.transpose();
             let m = hull_from_cam.transpose(); // column-major for Rerun = row-major of the transpose
-            let cols = [[m[(0, 0)], m[(0, 1)], m[(0, 2)]], [m[(1, 0)], m[(1, 1)], m[(1, 2)]], [m[(2, 0)], m[(2, 1)], m[(2, 2)]]];
+            let cols = [
+                [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+            ];
             let cols = cols.map(|c| c.map(|x| x as f32));
             rec.log_static(
                 camera_entity(name),
@@ -116,7 +120,9 @@ pub fn log_measurement(
         let base = global_from_hull * lo;
         rec.log(
             "world/axis",
-            &rerun::Arrows3D::from_vectors([v3(&(g * 2.0 * AXIS_HALF_MM))]).with_origins([v3(&base)]).with_colors([[40, 220, 40]]),
+            &rerun::Arrows3D::from_vectors([v3(&(g * 2.0 * AXIS_HALF_MM))])
+                .with_origins([v3(&base)])
+                .with_colors([[40, 220, 40]]),
         )
     });
 }

@@ -8,12 +8,12 @@ pub mod summary;
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
+use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, NodeKind, NodeSpec, PipelineConfig};
 use plumb_shm_types::{measurement_status, names, PileMeasurement, Stage, NO_CAMERA};
 use serde::Deserialize;
 use std::io::Write;
 use std::path::Path;
-use plumb_runtime::viz::{rerun, Viz};
 use summary::Summary;
 
 /// What the operator was last told: the status, and whether the tilt was over tolerance.
@@ -41,7 +41,13 @@ fn log_measurement(viz: &Viz, m: &PileMeasurement, cameras: &[String], alarms: &
         let over = m.inclination_deg > tol;
         if over != alarms.over {
             texts.push(if over {
-                (format!("ALARM: inclination {:.3}° is over the {tol}° tolerance (leaning to {:.1}°)", m.inclination_deg, m.azimuth_deg), "ERROR")
+                (
+                    format!(
+                        "ALARM: inclination {:.3}° is over the {tol}° tolerance (leaning to {:.1}°)",
+                        m.inclination_deg, m.azimuth_deg
+                    ),
+                    "ERROR",
+                )
             } else {
                 (format!("inclination {:.3}° is back within the {tol}° tolerance", m.inclination_deg), "INFO")
             });

@@ -250,8 +250,14 @@ impl PipelineConfig {
             return Err(invalid("services: buffers and publishers must be ≥ 1, max_nodes ≥ 2".into()));
         }
         let r = &raw.rerun;
-        if r.image_scale == 0 || r.jpeg_quality > 100 || r.queue == 0 || !(r.tolerance_deg.is_finite() && r.tolerance_deg > 0.0) {
-            return Err(invalid("rerun: image_scale and queue must be ≥ 1, jpeg_quality 0–100, tolerance_deg > 0".into()));
+        if r.image_scale == 0
+            || r.jpeg_quality > 100
+            || r.queue == 0
+            || !(r.tolerance_deg.is_finite() && r.tolerance_deg > 0.0)
+        {
+            return Err(invalid(
+                "rerun: image_scale and queue must be ≥ 1, jpeg_quality 0–100, tolerance_deg > 0".into(),
+            ));
         }
         if let Some(v) = &r.viewer {
             if !(v.starts_with("rerun+http://") || v.starts_with("rerun+https://") || v.starts_with("rerun://")) {

@@ -21,8 +21,11 @@ pub fn init_logging(node_name: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_env("PLUMB_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     use tracing_subscriber::prelude::*;
-    let lines =
-        tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_target(false).with_ansi(false).with_filter(filter);
+    let lines = tracing_subscriber::fmt::layer()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(false)
+        .with_filter(filter);
     // Warnings and errors also go to the node's status (`plumb status`).
     let _ = tracing_subscriber::registry().with(lines).with(status::ErrorCapture).try_init();
     tracing::debug!(node = node_name, "logging ready");

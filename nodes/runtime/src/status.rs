@@ -120,7 +120,8 @@ impl Drop for Reporter {
 fn publish_loop(cfg: &PipelineConfig, name: &str, stop: &AtomicBool) -> Result<(), String> {
     let iox = cfg.iceoryx_config()?;
     let node_name: NodeName = format!("{name}.status").as_str().try_into().map_err(|e| format!("{e:?}"))?;
-    let node = NodeBuilder::new().name(&node_name).config(&iox).create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
+    let node =
+        NodeBuilder::new().name(&node_name).config(&iox).create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
     let publisher = status_service(&node, cfg)?.publisher_builder().create().map_err(|e| format!("{e:?}"))?;
     let mut last: Vec<(String, u64, i64)> = Vec::new();
     while !stop.load(Ordering::Relaxed) {

@@ -296,10 +296,8 @@ pub fn log_gray(
             image::ExtendedColorType::L8,
         );
         if encoded.is_ok() {
-            return rec.log(
-                entity,
-                &rerun::EncodedImage::from_file_contents(jpeg).with_media_type(rerun::MediaType::JPEG),
-            );
+            return rec
+                .log(entity, &rerun::EncodedImage::from_file_contents(jpeg).with_media_type(rerun::MediaType::JPEG));
         }
     }
     rec.log(

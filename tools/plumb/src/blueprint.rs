@@ -3,7 +3,9 @@
 
 use plumb_runtime::viz::{self, rerun, Sinks};
 use plumb_runtime::PipelineConfig;
-use rerun::blueprint::{Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, TimeSeriesView, Vertical};
+use rerun::blueprint::{
+    Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, TimeSeriesView, Vertical,
+};
 use std::path::Path;
 
 /// Chooses the run's recording id (the one in the environment, if a caller set it), clears

@@ -196,11 +196,8 @@ impl Chart {
         }
         for (s, points) in self.series.iter().zip(&series) {
             let c = Rgb(s.color);
-            let ok: Vec<(f64, f64)> = points
-                .iter()
-                .filter(|(x, y)| x.is_finite() && y.is_finite())
-                .map(|(x, y)| (sx(*x), sy(*y)))
-                .collect();
+            let ok: Vec<(f64, f64)> =
+                points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(x, y)| (sx(*x), sy(*y))).collect();
             for w in ok.windows(2) {
                 line(&mut img, w[0], w[1], c, 2, false);
             }

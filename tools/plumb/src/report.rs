@@ -155,8 +155,13 @@ pub fn run(dir: &Path, json_out: bool) -> Result<ExitCode> {
             let idl: Vec<&str> = ids.iter().map(|s| s.as_str()).collect();
             println!("rerun: {} files, recording id {}", rerun.len(), idl.join(", "));
             for r in &rerun {
-                let short: Vec<String> =
-                    r.archetypes.iter().map(|a| a.trim_start_matches("rerun.archetypes.").trim_start_matches("rerun.blueprint.").to_string()).collect();
+                let short: Vec<String> = r
+                    .archetypes
+                    .iter()
+                    .map(|a| {
+                        a.trim_start_matches("rerun.archetypes.").trim_start_matches("rerun.blueprint.").to_string()
+                    })
+                    .collect();
                 println!(
                     "  {:<22} {:>6} rows  {}",
                     Path::new(&r.file).file_name().map_or_else(String::new, |f| f.to_string_lossy().into_owned()),

@@ -41,12 +41,20 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
         match state {
             NodeState::Alive(view) => {
                 if let Some(d) = view.details() {
-                    nodes.push(NodeRow { name: d.name().as_str().into(), pid: d.process_id().value() as u32, alive: true });
+                    nodes.push(NodeRow {
+                        name: d.name().as_str().into(),
+                        pid: d.process_id().value() as u32,
+                        alive: true,
+                    });
                 }
             }
             NodeState::Dead(view) => {
                 if let Some(d) = view.details() {
-                    nodes.push(NodeRow { name: d.name().as_str().into(), pid: d.process_id().value() as u32, alive: false });
+                    nodes.push(NodeRow {
+                        name: d.name().as_str().into(),
+                        pid: d.process_id().value() as u32,
+                        alive: false,
+                    });
                 }
             }
             _ => {}
@@ -104,7 +112,8 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
             *rates.entry(text_of(&r.name)).or_default() += r.rate_hz;
         }
     }
-    let graph: Vec<&NodeRow> = nodes.iter().filter(|n| !n.name.ends_with(".status") && n.name != "plumb-status").collect();
+    let graph: Vec<&NodeRow> =
+        nodes.iter().filter(|n| !n.name.ends_with(".status") && n.name != "plumb-status").collect();
     if json_out {
         let nodes_json: Vec<_> = graph
             .iter()
@@ -123,7 +132,12 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
             .filter(|(_, (p, _))| *p == "publish-subscribe")
             .map(|(name, (_, attached))| json!({ "name": name, "nodes": attached, "rate_hz": rates.get(name) }))
             .collect();
-        println!("{}", serde_json::to_string_pretty(&json!({ "prefix": cfg.iceoryx_prefix, "nodes": nodes_json, "services": services_json }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({ "prefix": cfg.iceoryx_prefix, "nodes": nodes_json, "services": services_json })
+            )?
+        );
         return Ok(ExitCode::SUCCESS);
     }
     println!("run under iceoryx2 prefix {:?}", cfg.iceoryx_prefix);
