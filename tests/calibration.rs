@@ -68,17 +68,19 @@ fn calib_intrinsics_recovers_a_known_lens_and_names_what_it_skips() {
     assert!(!r.status.success());
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(stderr.contains("only 3 of 3 views are usable") && stderr.contains("at least 5"), "{stderr}");
-    // A board whose sides are equal is ambiguous; a malformed one is named.
-    for board in ["8x8", "11-8"] {
+    // The squares counted instead of the inner corners: refused, with the size the views show.
+    // A malformed size is named.
+    for (board, says) in [("12x9", "shows 11x8 inner corners"), ("11-8", "--board")] {
         let r = sb
             .command()
             .args(["calib", "intrinsics", "--square-mm", "30", "--board", board, "--images"])
-            .arg(&views)
+            .arg(&few)
             .arg("--out")
             .arg(sb.dir.path().join("x.toml"))
             .output()
             .unwrap();
-        assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("--board"));
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success() && stderr.contains(says), "{board}: {stderr}");
     }
 }
 

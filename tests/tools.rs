@@ -36,13 +36,43 @@ fn survey_axis_from_partial_arcs_and_from_two_points() {
         }
     }
     let path = sb.dir.path().join("points.csv");
-    std::fs::write(&path, csv).unwrap();
+    std::fs::write(&path, &csv).unwrap();
     let out = sb.command().args(["survey", "axis", "--json", "--points"]).arg(&path).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let v = j["verticality_deg"].as_f64().unwrap();
     assert!((v - 89.4).abs() < 0.05, "verticality {v}");
     assert_eq!(j["sections"].as_array().unwrap().len(), 4);
+
+    // The field's mess: a shot that hit a shackle 40 mm proud (line 5 of the file) and a
+    // section of two points. The shot is dropped and named, the section skipped and named, and
+    // the axis is as before.
+    let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+    let f: Vec<f64> = lines[4].split(',').skip(1).map(|x| x.parse().unwrap()).collect();
+    let c = [10_000.0 + axis[0] * 2000.0 / axis[2], 20_000.0 + axis[1] * 2000.0 / axis[2]];
+    let (dx, dy) = (f[0] - c[0], f[1] - c[1]);
+    let k = (2540.0 / dx.hypot(dy), f[2]);
+    lines[4] = format!("s0,{},{},{}", c[0] + dx * k.0, c[1] + dy * k.0, k.1);
+    lines.push("stub,0,0,5000".into());
+    lines.push("stub,10,0,5000".into());
+    let messy = sb.dir.path().join("messy.csv");
+    std::fs::write(&messy, lines.join("\n")).unwrap();
+    let out = sb.command().args(["survey", "axis", "--json", "--points"]).arg(&messy).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("messy.csv:5") && err.contains("section stub"), "{err}");
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!((j["verticality_deg"].as_f64().unwrap() - 89.4).abs() < 0.05, "{j}");
+    assert_eq!(j["sections"].as_array().unwrap().len(), 4);
+
+    // The paper's two static axis points as a total station's export: semicolons, its own
+    // capitals, one point per section.
+    let two = sb.dir.path().join("two.csv");
+    std::fs::write(&two, "Section;X_mm;Y_mm;Z_mm\nbottom;4185;5456;24\ntop;4194;5475;1393\n").unwrap();
+    let out = sb.command().args(["survey", "axis", "--json", "--points"]).arg(&two).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!((j["verticality_deg"].as_f64().unwrap() - 89.1).abs() < 0.05, "{j}");
 
     let out = sb
         .command()

@@ -75,6 +75,66 @@ pub fn fit_circle(name: &str, pts: &[(f64, f64)]) -> Result<(f64, f64, f64, f64)
     Ok((cx + mx, cy + my, r, rms))
 }
 
+/// A point is an outlier (a weld bead, a shackle, a reflection) when it lies further from the
+/// circle fitted to the others than this many times their RMS residual. The circle is fitted
+/// without the point under test, because a free-radius fit on a short arc bends towards an
+/// outlier and hides it from its own residual.
+const OUTLIER_SIGMAS: f64 = 5.0;
+
+/// Residuals below this are never outliers, however tight the rest: a total station's own noise
+/// is about a millimetre at a pile's range.
+const OUTLIER_FLOOR_MM: f64 = 1.0;
+
+/// How many of the worst-fitting points are tested each round (each test is one fit).
+const OUTLIER_CANDIDATES: usize = 16;
+
+/// A section's circle after outliers are dropped: centre (x, y), radius and RMS residual (mm),
+/// and the indices (into the points given) of the points dropped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CircleFit {
+    pub x_mm: f64,
+    pub y_mm: f64,
+    pub radius_mm: f64,
+    pub rms_mm: f64,
+    pub dropped: Vec<usize>,
+}
+
+/// [`fit_circle`], dropping outliers one at a time, worst first, while more than 4 points remain.
+pub fn fit_circle_robust(name: &str, pts: &[(f64, f64)]) -> Result<CircleFit, SurveyError> {
+    let mut keep: Vec<usize> = (0..pts.len()).collect();
+    let mut dropped = Vec::new();
+    loop {
+        let kept: Vec<(f64, f64)> = keep.iter().map(|&i| pts[i]).collect();
+        let circle = fit_circle(name, &kept)?;
+        match worst_outlier(name, &kept, circle) {
+            Some(i) if kept.len() > 4 => dropped.push(keep.remove(i)),
+            _ => {
+                dropped.sort_unstable();
+                let (x_mm, y_mm, radius_mm, rms_mm) = circle;
+                return Ok(CircleFit { x_mm, y_mm, radius_mm, rms_mm, dropped });
+            }
+        }
+    }
+}
+
+/// The index of the point furthest from the circle through the others, in units of their RMS,
+/// if it is an outlier; only the points furthest from `circle` are tested.
+fn worst_outlier(name: &str, pts: &[(f64, f64)], (x, y, r, _): (f64, f64, f64, f64)) -> Option<usize> {
+    let mut order: Vec<(usize, f64)> =
+        pts.iter().enumerate().map(|(i, p)| (i, ((p.0 - x).hypot(p.1 - y) - r).abs())).collect();
+    order.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut worst: Option<(usize, f64)> = None;
+    for &(i, _) in order.iter().take(OUTLIER_CANDIDATES) {
+        let others: Vec<(f64, f64)> = pts.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, p)| *p).collect();
+        let Ok((ox, oy, or, orms)) = fit_circle(name, &others) else { continue };
+        let off = ((pts[i].0 - ox).hypot(pts[i].1 - oy) - or).abs();
+        if off > (OUTLIER_SIGMAS * orms).max(OUTLIER_FLOOR_MM) && worst.is_none_or(|(_, w)| off > w) {
+            worst = Some((i, off));
+        }
+    }
+    worst.map(|(i, _)| i)
+}
+
 /// The pile axis through section centres: the least-squares 3-D line (its direction is the
 /// principal axis of the centres), oriented upward. Returns the direction and a point on it.
 pub fn axis_through(centres: &[Vec3]) -> Result<(Vec3, Vec3), SurveyError> {
@@ -133,6 +193,31 @@ mod tests {
         let got = PileAngles::from_axis_global(&d).unwrap();
         assert!((got.inclination_deg - 0.7).abs() < 0.05, "{got:?}");
         assert!(fit_circle("flat", &[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)]).is_err());
+        assert!(fit_circle_robust("flat", &[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0), (3.0, 3.0), (4.0, 4.0)]).is_err());
         assert!(fit_circle("two", &[(0.0, 0.0), (1.0, 1.0)]).is_err());
+    }
+
+    #[test]
+    fn an_outlier_on_the_arc_is_dropped_and_the_centre_kept() {
+        let (cx, cy, r) = (1000.0, -2000.0, 2500.0);
+        let mut pts: Vec<(f64, f64)> = (0..12)
+            .map(|i| {
+                let a = f64::to_radians(30.0 + 8.0 * i as f64);
+                // ±0.1 mm of deterministic ripple, as an instrument's noise.
+                let e = 0.1 * (i as f64 * 2.3).sin();
+                (cx + (r + e) * a.cos(), cy + (r + e) * a.sin())
+            })
+            .collect();
+        let clean = fit_circle_robust("clean", &pts).unwrap();
+        assert!(clean.dropped.is_empty(), "{clean:?}");
+        // A weld bead 8 mm proud of the surface.
+        let a = f64::to_radians(30.0 + 8.0 * 5.0);
+        pts[5] = (cx + (r + 8.0) * a.cos(), cy + (r + 8.0) * a.sin());
+        let naive = fit_circle("bead", &pts).unwrap();
+        let fit = fit_circle_robust("bead", &pts).unwrap();
+        assert_eq!(fit.dropped, vec![5]);
+        let off = |x: f64, y: f64| (x - cx).hypot(y - cy);
+        assert!(off(fit.x_mm, fit.y_mm) < 0.5, "{fit:?}");
+        assert!(off(naive.0, naive.1) > off(fit.x_mm, fit.y_mm));
     }
 }

@@ -7,17 +7,34 @@ use opencv::prelude::*;
 use plumb_model::camera::Intrinsics;
 
 /// The dictionaries a user can name (`--dictionary`), as OpenCV names them without `DICT_`.
-pub const DICTIONARIES: [(&str, i32); 6] = [
+pub const DICTIONARIES: [(&str, i32); 21] = [
     ("4x4_50", opencv::aruco::DICT_4X4_50),
     ("4x4_100", opencv::aruco::DICT_4X4_100),
+    ("4x4_250", opencv::aruco::DICT_4X4_250),
+    ("4x4_1000", opencv::aruco::DICT_4X4_1000),
+    ("5x5_50", opencv::aruco::DICT_5X5_50),
     ("5x5_100", opencv::aruco::DICT_5X5_100),
+    ("5x5_250", opencv::aruco::DICT_5X5_250),
+    ("5x5_1000", opencv::aruco::DICT_5X5_1000),
+    ("6x6_50", opencv::aruco::DICT_6X6_50),
+    ("6x6_100", opencv::aruco::DICT_6X6_100),
     ("6x6_250", opencv::aruco::DICT_6X6_250),
+    ("6x6_1000", opencv::aruco::DICT_6X6_1000),
+    ("7x7_50", opencv::aruco::DICT_7X7_50),
+    ("7x7_100", opencv::aruco::DICT_7X7_100),
+    ("7x7_250", opencv::aruco::DICT_7X7_250),
     ("7x7_1000", opencv::aruco::DICT_7X7_1000),
     ("aruco_original", opencv::aruco::DICT_ARUCO_ORIGINAL),
+    ("apriltag_16h5", opencv::aruco::DICT_APRILTAG_16h5),
+    ("apriltag_25h9", opencv::aruco::DICT_APRILTAG_25h9),
+    ("apriltag_36h10", opencv::aruco::DICT_APRILTAG_36h10),
+    ("apriltag_36h11", opencv::aruco::DICT_APRILTAG_36h11),
 ];
 
 fn dictionary(name: &str) -> Result<opencv::core::Ptr<opencv::aruco::Dictionary>, CalibError> {
-    let id = DICTIONARIES.iter().find(|(n, _)| n.eq_ignore_ascii_case(name)).map(|(_, id)| *id).ok_or_else(|| {
+    // OpenCV's own spelling (`DICT_4X4_50`) is accepted too.
+    let short = name.get(..5).filter(|p| p.eq_ignore_ascii_case("dict_")).map_or(name, |_| &name[5..]);
+    let id = DICTIONARIES.iter().find(|(n, _)| n.eq_ignore_ascii_case(short)).map(|(_, id)| *id).ok_or_else(|| {
         let names: Vec<&str> = DICTIONARIES.iter().map(|(n, _)| *n).collect();
         CalibError::Input(format!("unknown ArUco dictionary {name:?} (one of {})", names.join(", ")))
     })?;
@@ -103,4 +120,18 @@ fn intersect(p0: (f64, f64), p1: (f64, f64), q0: (f64, f64), q1: (f64, f64)) -> 
     }
     let s = ((q0.0 - p0.0) * dy2 - (q0.1 - p0.1) * dx2) / den;
     Some((p0.0 + s * dx1, p0.1 + s * dy1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dictionaries_by_our_name_or_opencvs() {
+        for name in ["4x4_50", "DICT_6X6_250", "dict_apriltag_36h11", "ARUCO_ORIGINAL"] {
+            assert!(dictionary(name).is_ok(), "{name}");
+        }
+        let e = dictionary("4x4_51").err().unwrap().to_string();
+        assert!(e.contains("4x4_51") && e.contains("apriltag_36h11"), "{e}");
+    }
 }

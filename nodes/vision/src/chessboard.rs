@@ -1,6 +1,6 @@
-//! Camera intrinsics from chessboard views (paper §4.1): OpenCV's corner detection, sub-pixel
-//! refinement, `calibrateCamera`, then per-view reprojection errors so bad views can be named
-//! and dropped.
+//! Camera intrinsics from chessboard views (paper §4.1): OpenCV's sector-based corner
+//! detection, sub-pixel refinement, `calibrateCamera`, then per-view reprojection errors so bad
+//! views can be named and dropped.
 
 use crate::calib::CalibError;
 use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, Vector};
@@ -27,27 +27,41 @@ pub fn find_chessboard(
     let full = Mat::new_rows_cols_with_data(h, w, &gray[..(width as usize) * (height as usize)])?;
     let pattern = Size::new(cols as i32, rows as i32);
     let scale = f64::from(SEARCH_SIDE_PX) / f64::from(w.max(h));
-    let mut corners: Vector<Point2f> = Vector::new();
-    let flags = opencv::calib3d::CALIB_CB_ADAPTIVE_THRESH | opencv::calib3d::CALIB_CB_NORMALIZE_IMAGE;
-    let found = if scale < 1.0 {
+    let small = if scale < 1.0 {
         let mut small = Mat::default();
         let size = Size::new((f64::from(w) * scale).round() as i32, (f64::from(h) * scale).round() as i32);
         opencv::imgproc::resize(&full, &mut small, size, 0.0, 0.0, opencv::imgproc::INTER_AREA)?;
-        let found = opencv::calib3d::find_chessboard_corners(&small, pattern, &mut corners, flags)?;
+        Some(small)
+    } else {
+        None
+    };
+    // OpenCV's sector-based detector, downscaled, then at full resolution when the squares were
+    // too small to survive the downscale. Not the classic detector: shown a board of another
+    // size than asked for, it spends minutes failing (measured: > 2 min on one 1600 px view),
+    // where this one fails in 0.2 s (1 s at 8 Mpx); it also copes better with blur and glare.
+    let sector = opencv::calib3d::CALIB_CB_NORMALIZE_IMAGE;
+    let mut corners: Vector<Point2f> = Vector::new();
+    let mut on_small = small.is_some();
+    let mut found = match &small {
+        Some(s) => opencv::calib3d::find_chessboard_corners_sb(s, pattern, &mut corners, sector)?,
+        None => opencv::calib3d::find_chessboard_corners_sb(&full, pattern, &mut corners, sector)?,
+    };
+    if !found && on_small {
+        found = opencv::calib3d::find_chessboard_corners_sb(&full, pattern, &mut corners, sector)?;
+        on_small = false;
+    }
+    if !found || corners.len() != (cols * rows) as usize {
+        return Ok(None);
+    }
+    if let (true, Some(s)) = (on_small, &small) {
         // Back to full-resolution pixels (pixel centres at integers in both).
-        let (sx, sy) = (f64::from(w) / f64::from(size.width), f64::from(h) / f64::from(size.height));
+        let (sx, sy) = (f64::from(w) / f64::from(s.cols()), f64::from(h) / f64::from(s.rows()));
         corners = corners
             .iter()
             .map(|p| {
                 Point2f::new(((f64::from(p.x) + 0.5) * sx - 0.5) as f32, ((f64::from(p.y) + 0.5) * sy - 0.5) as f32)
             })
             .collect();
-        found
-    } else {
-        opencv::calib3d::find_chessboard_corners(&full, pattern, &mut corners, flags)?
-    };
-    if !found || corners.len() != (cols * rows) as usize {
-        return Ok(None);
     }
     // The refinement window: a third of the smallest corner spacing, so it never reaches the
     // next corner, and at least 5 px.

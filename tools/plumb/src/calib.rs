@@ -16,9 +16,10 @@ use std::process::ExitCode;
 pub enum CalibCommand {
     /// A camera's intrinsics and distortion from chessboard views (every image in a folder).
     Intrinsics {
-        /// A folder of views (png, jpg, bmp, tif) of one chessboard through one camera.
-        #[arg(long)]
-        images: PathBuf,
+        /// Views (png, jpg, bmp, tif) of one chessboard through one camera: folders (every
+        /// image in them) or files.
+        #[arg(long, num_args = 1.., required = true)]
+        images: Vec<PathBuf>,
         /// Inner corners, COLSxROWS (OpenCV's pattern size), e.g. 11x8.
         #[arg(long)]
         board: String,
@@ -69,8 +70,8 @@ pub enum CalibCommand {
         /// ArUco markers (their centres are averaged over the views).
         #[arg(long, num_args = 1..)]
         images: Vec<PathBuf>,
-        /// The markers' ArUco dictionary (4x4_50, 4x4_100, 5x5_100, 6x6_250, 7x7_1000,
-        /// aruco_original).
+        /// The markers' dictionary: NxN_M for N in 4–7 and M in 50, 100, 250, 1000;
+        /// aruco_original; apriltag_16h5, _25h9, _36h10, _36h11 (OpenCV's DICT_… names too).
         #[arg(long, default_value = "4x4_50")]
         dictionary: String,
         /// Where the camera's rig table goes.
@@ -115,18 +116,29 @@ fn read_gray(path: &Path) -> Result<image::GrayImage> {
     Ok(img.to_luma8())
 }
 
-/// The image files of a folder, in name order.
-fn image_files(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("--images {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                ["png", "jpg", "jpeg", "bmp", "tif", "tiff"].contains(&e.to_ascii_lowercase().as_str())
+/// The image files given: files as they are, folders as their image files in name order.
+fn image_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for path in paths {
+        if !path.is_dir() {
+            if !path.exists() {
+                bail!("--images {}: no such file or folder", path.display());
+            }
+            files.push(path.clone());
+            continue;
+        }
+        let mut found: Vec<PathBuf> = std::fs::read_dir(path)
+            .with_context(|| format!("--images {}", path.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                    ["png", "jpg", "jpeg", "bmp", "tif", "tiff"].contains(&e.to_ascii_lowercase().as_str())
+                })
             })
-        })
-        .collect();
-    files.sort();
+            .collect();
+        found.sort();
+        files.extend(found);
+    }
     Ok(files)
 }
 
@@ -138,7 +150,7 @@ enum View {
 }
 
 fn intrinsics(
-    images: &Path,
+    images: &[PathBuf],
     board: &str,
     square_mm: f64,
     out: &Path,
@@ -150,8 +162,12 @@ fn intrinsics(
         bail!("--square-mm must be a positive length, got {square_mm}");
     }
     let files = image_files(images)?;
+    let label = match images {
+        [one] => one.display().to_string(),
+        _ => format!("{} paths given with --images", images.len()),
+    };
     if files.is_empty() {
-        bail!("{}: no images (png, jpg, bmp, tif)", images.display());
+        bail!("{label}: no images (png, jpg, bmp, tif)");
     }
     // Corners are searched on every core; a view is a few hundred ms.
     let bar = crate::progress(files.len() as u64, "finding corners");
@@ -209,13 +225,13 @@ fn intrinsics(
         eprintln!("skipped {name}: {why}");
     }
     let Some((width, height)) = size else {
-        bail!("{}: no view shows the {cols}x{rows} chessboard whole ({} images)", images.display(), files.len());
+        let hint = board_hint(&files, (cols, rows)).unwrap_or_default();
+        bail!("{label}: no view shows the {cols}x{rows} chessboard whole ({} images){hint}", files.len());
     };
     const MIN_VIEWS: usize = 5;
     if found.len() < MIN_VIEWS {
         bail!(
-            "{}: only {} of {} views are usable; a calibration needs at least {MIN_VIEWS} (10–20 is usual), the board tilted and moved over the whole image",
-            images.display(),
+            "{label}: only {} of {} views are usable; a calibration needs at least {MIN_VIEWS} (10–20 is usual), the board tilted and moved over the whole image",
             found.len(),
             files.len()
         );
@@ -242,8 +258,7 @@ fn intrinsics(
             found.into_iter().zip(&keep).filter(|(_, k)| **k).map(|(v, _)| v).collect();
         if kept.len() < MIN_VIEWS {
             bail!(
-                "{}: only {} views are left after rejecting {} outliers; a calibration needs at least {MIN_VIEWS}",
-                images.display(),
+                "{label}: only {} views are left after rejecting {} outliers; a calibration needs at least {MIN_VIEWS}",
                 kept.len(),
                 rejected.len()
             );
@@ -267,9 +282,8 @@ fn intrinsics(
     }
     let k = fit.intrinsics;
     let text = format!(
-        "# plumb calib intrinsics: {} views of {cols}x{rows} corners, {square_mm} mm squares, from {}; RMS {:.4} px\n{}",
+        "# plumb calib intrinsics: {} views of {cols}x{rows} corners, {square_mm} mm squares, from {label}; RMS {:.4} px\n{}",
         found.len(),
-        images.display(),
         fit.rms_px,
         crate::sim::intrinsics_toml(&k)
     );
@@ -307,6 +321,27 @@ fn intrinsics(
         println!("wrote {}", out.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// When no view shows the board asked for: the size a few views do show, as a hint (the usual
+/// slip is counting squares, one more than the inner corners each way).
+fn board_hint(files: &[PathBuf], (cols, rows): (u32, u32)) -> Option<String> {
+    let mut sizes = vec![(cols.checked_sub(1)?, rows.checked_sub(1)?), (cols + 1, rows + 1)];
+    sizes.retain(|(c, r)| *c >= 2 && *r >= 2);
+    for file in files.iter().take(3) {
+        let Ok(img) = read_gray(file) else { continue };
+        for &(c, r) in &sizes {
+            if let Ok(Some(_)) =
+                plumb_vision::chessboard::find_chessboard(img.as_raw(), img.width(), img.height(), c, r)
+            {
+                return Some(format!(
+                    "; {} shows {c}x{r} inner corners: --board counts the inner corners (where four squares meet), not the squares",
+                    file.display()
+                ));
+            }
+        }
+    }
+    None
 }
 
 /// Pixel centres of the targets from ArUco markers in `images`, averaged over the views;
@@ -445,9 +480,19 @@ pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
         warnings
             .push(format!("the targets are nearly coplanar (off-plane spread {:.3} of their extent)", fit.planarity));
     }
-    let worst = fit.residuals_px.iter().copied().fold(0.0, f64::max);
-    if worst > 2.0 {
-        warnings.push(format!("a target reprojects {worst:.2} px off: check its survey or its pixel centre"));
+    let off: Vec<String> = targets
+        .iter()
+        .zip(&fit.residuals_px)
+        .filter(|(_, r)| **r > 2.0)
+        .map(|((id, _, _), r)| format!("{id} ({r:.2} px)"))
+        .collect();
+    if !off.is_empty() {
+        warnings.push(format!(
+            "target{} {} reproject{} more than 2 px off: check the survey and the pixel centre",
+            if off.len() == 1 { "" } else { "s" },
+            off.join(", "),
+            if off.len() == 1 { "s" } else { "" }
+        ));
     }
     let r: Vec<String> = (0..9).map(|i| format!("{:.9}", cam.cam_from_hull[(i / 3, i % 3)])).collect();
     let t = &cam.t_cam_from_hull_mm;

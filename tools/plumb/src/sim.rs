@@ -94,10 +94,9 @@ pub fn parse_board(s: &str) -> Result<(u32, u32)> {
         .split_once(['x', 'X', '×'])
         .and_then(|(c, r)| Some((c.trim().parse::<u32>().ok()?, r.trim().parse::<u32>().ok()?)));
     match parsed {
-        Some((c, r)) if c >= 2 && r >= 2 && c != r => Ok((c, r)),
-        Some((c, r)) if c == r => {
-            bail!("--board {s}: use a board with unequal sides (e.g. 11x8), so its orientation is unambiguous")
-        }
+        // A square board is fine for intrinsics: a view's corner order may turn by 90°, which
+        // is only another pose of the same plane.
+        Some((c, r)) if c >= 2 && r >= 2 => Ok((c, r)),
         _ => bail!("--board {s:?}: expected COLSxROWS inner corners, e.g. 11x8"),
     }
 }

@@ -1,9 +1,10 @@
 //! `plumb survey axis`: the pile's axis and its angles from total-station points
-//! (`section,x_mm,y_mm,z_mm`, a circle fit per section), or from two axis points.
+//! (`section,x_mm,y_mm,z_mm`, a circle fit per section, outliers dropped), or from points on the
+//! axis itself (`--from`/`--to`, or a CSV whose every section is one point).
 
 use anyhow::{bail, Context, Result};
 use clap::Subcommand;
-use plumb_model::survey::{axis_through, fit_circle};
+use plumb_model::survey::{axis_through, fit_circle_robust};
 use plumb_model::{PileAngles, Vec3};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -14,7 +15,8 @@ use std::process::ExitCode;
 pub enum SurveyCommand {
     /// The axis through the centres of the surveyed sections, or through two given points.
     Axis {
-        /// Total-station points: `section,x_mm,y_mm,z_mm` (≥ 3 points per section, ≥ 2 sections).
+        /// Total-station points: `section,x_mm,y_mm,z_mm` (≥ 3 points per section, ≥ 2 sections; or one
+        /// point per section, each on the axis).
         #[arg(long, conflicts_with_all = ["from", "to"])]
         points: Option<PathBuf>,
         /// A point on the axis, `x,y,z` in mm (with --to).
@@ -40,14 +42,57 @@ fn point(s: &str) -> Result<Vec3> {
     }
 }
 
+/// A surveyed point and the CSV line it came from.
+type Point = (usize, Vec3);
+
 /// Points by section from the CSV (columns found by name).
-fn read_points(path: &Path) -> Result<BTreeMap<String, Vec<Vec3>>> {
+fn read_points(path: &Path) -> Result<BTreeMap<String, Vec<Point>>> {
     let csv = crate::csv::Csv::read(path, &["section", "x_mm", "y_mm", "z_mm"])?;
-    let mut out: BTreeMap<String, Vec<Vec3>> = BTreeMap::new();
+    let mut out: BTreeMap<String, Vec<Point>> = BTreeMap::new();
     for r in csv.rows() {
-        out.entry(r.str(0)?.to_string()).or_default().push(Vec3::new(r.num(1)?, r.num(2)?, r.num(3)?));
+        out.entry(r.str(0)?.to_string()).or_default().push((r.line(), Vec3::new(r.num(1)?, r.num(2)?, r.num(3)?)));
     }
     Ok(out)
+}
+
+/// The centre of each section that gives one (a circle through its points, outliers dropped and
+/// named), with its report; sections that give none are named and skipped. When every section
+/// is a single point, the points are taken as points on the axis itself.
+fn section_centres(path: &Path, by_section: &BTreeMap<String, Vec<Point>>) -> (Vec<Vec3>, Vec<serde_json::Value>) {
+    let file = path.display();
+    let (mut centres, mut sections) = (Vec::new(), Vec::new());
+    if by_section.values().all(|p| p.len() == 1) {
+        for (name, pts) in by_section {
+            let c = pts[0].1;
+            centres.push(c);
+            sections.push(json!({ "section": name, "centre_mm": [c.x, c.y, c.z], "points": 1, "axis_point": true }));
+        }
+        return (centres, sections);
+    }
+    for (name, pts) in by_section {
+        let xy: Vec<(f64, f64)> = pts.iter().map(|(_, p)| (p.x, p.y)).collect();
+        let fit = match fit_circle_robust(name, &xy) {
+            Ok(fit) => fit,
+            Err(e) => {
+                eprintln!("skipped {file}: {e}");
+                continue;
+            }
+        };
+        let lines: Vec<usize> = fit.dropped.iter().map(|&i| pts[i].0).collect();
+        if !lines.is_empty() {
+            let list: Vec<String> = lines.iter().map(|l| format!("{file}:{l}")).collect();
+            eprintln!("section {name}: dropped {} off the circle", list.join(", "));
+        }
+        let kept: Vec<Vec3> =
+            pts.iter().enumerate().filter(|(i, _)| !fit.dropped.contains(i)).map(|(_, (_, p))| *p).collect();
+        let z = kept.iter().map(|p| p.z).sum::<f64>() / kept.len() as f64;
+        centres.push(Vec3::new(fit.x_mm, fit.y_mm, z));
+        sections.push(json!({
+            "section": name, "centre_mm": [fit.x_mm, fit.y_mm, z], "radius_mm": fit.radius_mm,
+            "rms_mm": fit.rms_mm, "points": kept.len(), "dropped_lines": lines,
+        }));
+    }
+    (centres, sections)
 }
 
 pub fn run(cmd: SurveyCommand) -> Result<ExitCode> {
@@ -56,15 +101,9 @@ pub fn run(cmd: SurveyCommand) -> Result<ExitCode> {
     let (direction, through) = match (points, from, to) {
         (Some(path), _, _) => {
             let by_section = read_points(&path)?;
-            let mut centres = Vec::new();
-            for (name, pts) in &by_section {
-                let xy: Vec<(f64, f64)> = pts.iter().map(|p| (p.x, p.y)).collect();
-                let (x, y, r, rms) = fit_circle(name, &xy)?;
-                let z = pts.iter().map(|p| p.z).sum::<f64>() / pts.len() as f64;
-                centres.push(Vec3::new(x, y, z));
-                sections.push(json!({ "section": name, "centre_mm": [x, y, z], "radius_mm": r, "rms_mm": rms, "points": pts.len() }));
-            }
-            let (d, p) = axis_through(&centres)?;
+            let centres;
+            (centres, sections) = section_centres(&path, &by_section);
+            let (d, p) = axis_through(&centres).with_context(|| format!("{}", path.display()))?;
             // How far each centre lies from the fitted axis.
             for (s, c) in sections.iter_mut().zip(&centres) {
                 let off = (c - p) - d * d.dot(&(c - p));
@@ -88,6 +127,19 @@ pub fn run(cmd: SurveyCommand) -> Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         for s in &sections {
+            if s["axis_point"] == json!(true) {
+                let c = &s["centre_mm"];
+                let (x, y, z) = (c[0].as_f64(), c[1].as_f64(), c[2].as_f64());
+                let f = |v: Option<f64>| v.unwrap_or(f64::NAN);
+                println!(
+                    "axis point {:>6}: ({:.1}, {:.1}, {:.1}) mm",
+                    s["section"].as_str().unwrap_or("?"),
+                    f(x),
+                    f(y),
+                    f(z)
+                );
+                continue;
+            }
             println!(
                 "section {:>6}: centre ({:.1}, {:.1}, {:.1}) mm, radius {:.1} mm, fit RMS {:.2} mm, {} points, {:.2} mm off the axis",
                 s["section"].as_str().unwrap_or("?"),
