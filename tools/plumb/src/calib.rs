@@ -14,7 +14,7 @@ use std::process::ExitCode;
 
 #[derive(Debug, Subcommand)]
 pub enum CalibCommand {
-    /// A camera's intrinsics and distortion from chessboard views (every image in a folder).
+    /// A camera's intrinsics and distortion from chessboard views (image files, or folders of them).
     Intrinsics {
         /// Views (png, jpg, bmp, tif) of one chessboard through one camera: folders (every
         /// image in them) or files.
