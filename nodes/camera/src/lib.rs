@@ -207,7 +207,10 @@ fn run_sim(
     // noise-free image is kept while the pose stays).
     let start_pose = scene.vessel_at(plumb_sim::live_time_s(run_clock_ns())).global_from_hull();
     renderer.render(scene, &true_cam, index, &start_pose, 0, &mut vec![0u8; len], header.width as usize);
-    let mut last_slot = run_clock_ns() / period_ns;
+    // The first exposure is the first slot at or after the run's start (when the launcher set
+    // one and this camera is ready by then), so all cameras of a run begin on the same slot.
+    let first_slot = plumb_runtime::clock::run_start_ns().map_or(0, |t| (t + period_ns - 1).div_euclid(period_ns));
+    let mut last_slot = (run_clock_ns() / period_ns).max(first_slot - 1);
     let mut sent = 0u64;
     loop {
         // Sleep to the next slot of the frame grid; iceoryx2's wait returns an error on

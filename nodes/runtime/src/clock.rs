@@ -17,3 +17,14 @@ pub fn mono_ns() -> i64 {
 pub fn run_clock_ns() -> i64 {
     ns(ClockId::Realtime)
 }
+
+/// The environment variable that carries the run-clock instant at which a run's sources begin
+/// (set by the launcher for the sources it starts).
+pub const RUN_START_ENV: &str = "PLUMB_RUN_START_NS";
+
+/// The run-clock instant at which this run's sources begin, if the launcher set one: live
+/// cameras take their first exposure on the first slot at or after it, so every camera starts
+/// on the same slot however long its own start-up took.
+pub fn run_start_ns() -> Option<i64> {
+    std::env::var(RUN_START_ENV).ok()?.parse().ok()
+}

@@ -131,7 +131,17 @@ fn sweep_prefix(iox: &iceoryx2::config::Config) {
     }
 }
 
-fn spawn(spec: &NodeSpec, cfg_path: &Path, out: &Path, prefix: &str, recording: Option<&str>) -> Result<Running> {
+/// How far ahead of their start the sources are told to begin: more than a live camera's
+/// start-up (its first render of a 2048×4096 scene), so all cameras begin on one slot.
+const SOURCE_LEAD: Duration = Duration::from_millis(700);
+
+fn spawn(
+    spec: &NodeSpec,
+    cfg_path: &Path,
+    out: &Path,
+    (prefix, recording): (&str, Option<&str>),
+    run_start_ns: Option<i64>,
+) -> Result<Running> {
     let mut cmd = match (spec.kind, &spec.exec) {
         (NodeKind::Exec, Some(exec)) => {
             let mut c = Command::new(exec);
@@ -156,6 +166,9 @@ fn spawn(spec: &NodeSpec, cfg_path: &Path, out: &Path, prefix: &str, recording: 
         Some(id) => cmd.env(plumb_runtime::viz::RECORDING_ID_ENV, id),
         None => cmd.env(plumb_runtime::viz::ENABLED_ENV, "0"),
     };
+    if let Some(t) = run_start_ns {
+        cmd.env(plumb_runtime::clock::RUN_START_ENV, t.to_string());
+    }
     cmd.env(PREFIX_ENV, prefix).stdin(Stdio::null()).stdout(Stdio::inherit()).stderr(Stdio::piped()).process_group(0);
     let mut child = cmd.spawn().with_context(|| format!("starting node {}", spec.name))?;
     let tail = Arc::new(Mutex::new(VecDeque::new()));
@@ -364,9 +377,14 @@ fn start_and_watch(
         )
     };
     // Readers first; wait until they are up, then the sources.
+    let mut sources_begin_ns = plumb_runtime::clock::run_clock_ns();
     for sources in [false, true] {
+        if sources {
+            sources_begin_ns = plumb_runtime::clock::run_clock_ns() + SOURCE_LEAD.as_nanos() as i64;
+        }
+        let run_start_ns = sources.then_some(sources_begin_ns);
         for spec in cfg.nodes.iter().filter(|n| n.kind.is_source() == sources) {
-            match spawn(spec, cfg_path, out, &cfg.iceoryx_prefix, recording) {
+            match spawn(spec, cfg_path, out, (&cfg.iceoryx_prefix, recording), run_start_ns) {
                 Ok(r) => children.push(r),
                 Err(e) => return Some(crate::error_chain(&e)),
             }
@@ -393,7 +411,9 @@ fn start_and_watch(
             }
         }
     }
-    let started = Instant::now();
+    // `--seconds` counts from the sources' first slot.
+    let lead_ns = (sources_begin_ns - plumb_runtime::clock::run_clock_ns()).max(0);
+    let started = Instant::now() + Duration::from_nanos(lead_ns as u64);
     loop {
         // iceoryx2's wait returns an error on SIGINT/SIGTERM: the user asked us to stop.
         if node.wait(Duration::from_millis(100)).is_err() {
@@ -411,7 +431,7 @@ fn start_and_watch(
                 return Some(fail_of(c));
             }
         }
-        if seconds.is_some_and(|s| started.elapsed().as_secs_f64() >= s) {
+        if seconds.is_some_and(|s| Instant::now().saturating_duration_since(started).as_secs_f64() >= s) {
             return None;
         }
     }
