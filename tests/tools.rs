@@ -64,6 +64,8 @@ fn survey_axis_from_partial_arcs_and_from_two_points() {
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!((j["verticality_deg"].as_f64().unwrap() - 89.4).abs() < 0.05, "{j}");
     assert_eq!(j["sections"].as_array().unwrap().len(), 4);
+    assert_eq!(j["sections"][0]["dropped_lines"], serde_json::json!([5]), "{j}");
+    assert_eq!(j["skipped_sections"][0]["section"], "stub", "{j}");
 
     // The paper's two static axis points as a total station's export: semicolons, its own
     // capitals, one point per section.

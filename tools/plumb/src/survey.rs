@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::Subcommand;
 use plumb_model::survey::{axis_through, fit_circle_robust};
 use plumb_model::{PileAngles, Vec3};
-use serde_json::json;
+use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -58,16 +58,17 @@ fn read_points(path: &Path) -> Result<BTreeMap<String, Vec<Point>>> {
 /// The centre of each section that gives one (a circle through its points, outliers dropped and
 /// named), with its report; sections that give none are named and skipped. When every section
 /// is a single point, the points are taken as points on the axis itself.
-fn section_centres(path: &Path, by_section: &BTreeMap<String, Vec<Point>>) -> (Vec<Vec3>, Vec<serde_json::Value>) {
+/// Returns the centres, their reports, and the reports of the sections skipped.
+fn section_centres(path: &Path, by_section: &BTreeMap<String, Vec<Point>>) -> (Vec<Vec3>, Vec<Value>, Vec<Value>) {
     let file = path.display();
-    let (mut centres, mut sections) = (Vec::new(), Vec::new());
+    let (mut centres, mut sections, mut skipped) = (Vec::new(), Vec::new(), Vec::new());
     if by_section.values().all(|p| p.len() == 1) {
         for (name, pts) in by_section {
             let c = pts[0].1;
             centres.push(c);
             sections.push(json!({ "section": name, "centre_mm": [c.x, c.y, c.z], "points": 1, "axis_point": true }));
         }
-        return (centres, sections);
+        return (centres, sections, skipped);
     }
     for (name, pts) in by_section {
         let xy: Vec<(f64, f64)> = pts.iter().map(|(_, p)| (p.x, p.y)).collect();
@@ -75,6 +76,7 @@ fn section_centres(path: &Path, by_section: &BTreeMap<String, Vec<Point>>) -> (V
             Ok(fit) => fit,
             Err(e) => {
                 eprintln!("skipped {file}: {e}");
+                skipped.push(json!({ "section": name, "points": pts.len(), "why": e.to_string() }));
                 continue;
             }
         };
@@ -92,17 +94,17 @@ fn section_centres(path: &Path, by_section: &BTreeMap<String, Vec<Point>>) -> (V
             "rms_mm": fit.rms_mm, "points": kept.len(), "dropped_lines": lines,
         }));
     }
-    (centres, sections)
+    (centres, sections, skipped)
 }
 
 pub fn run(cmd: SurveyCommand) -> Result<ExitCode> {
     let SurveyCommand::Axis { points, from, to, json } = cmd;
-    let mut sections = Vec::new();
+    let (mut sections, mut skipped) = (Vec::new(), Vec::new());
     let (direction, through) = match (points, from, to) {
         (Some(path), _, _) => {
             let by_section = read_points(&path)?;
             let centres;
-            (centres, sections) = section_centres(&path, &by_section);
+            (centres, sections, skipped) = section_centres(&path, &by_section);
             let (d, p) = axis_through(&centres).with_context(|| format!("{}", path.display()))?;
             // How far each centre lies from the fitted axis.
             for (s, c) in sections.iter_mut().zip(&centres) {
@@ -124,6 +126,7 @@ pub fn run(cmd: SurveyCommand) -> Result<ExitCode> {
         out["axis_global"] = json!([direction.x, direction.y, direction.z]);
         out["point_on_axis_mm"] = json!([through.x, through.y, through.z]);
         out["sections"] = json!(sections);
+        out["skipped_sections"] = json!(skipped);
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         for s in &sections {
