@@ -1,5 +1,5 @@
-//! Camera intrinsics from chessboard views (paper §4.1): OpenCV's sector-based corner
-//! detection, sub-pixel refinement, `calibrateCamera`, then per-view reprojection errors so bad
+//! Camera intrinsics from chessboard views (paper §4.1): OpenCV's corner detection (either
+//! detector), sub-pixel refinement, `calibrateCamera`, then per-view reprojection errors so bad
 //! views can be named and dropped.
 
 use crate::calib::CalibError;
@@ -11,14 +11,27 @@ use plumb_model::camera::Intrinsics;
 /// refined at full resolution (the search is slow and no better on 8 Mpx).
 const SEARCH_SIDE_PX: i32 = 1600;
 
+/// Which of OpenCV's chessboard detectors to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Detector {
+    /// `findChessboardCornersSB`: fails fast (0.2 s at 1600 px) whatever the view shows; copes
+    /// with blur and glare. The default.
+    SectorBased,
+    /// `findChessboardCorners`: finds steeply tilted boards the sector-based one misses, but
+    /// shown a board of another size than asked for it spends minutes failing (measured: > 2 min
+    /// on one 1600 px view), and a board cut by the image edge takes it ~5 s. Use it only once
+    /// the size is known to be right (another view's board was found).
+    Classic,
+}
+
 /// A chessboard's inner corners (`cols × rows`, OpenCV's `patternSize`) in one 8-bit gray view,
 /// refined to sub-pixel, in OpenCV's order; `None` when the board is not found whole.
 pub fn find_chessboard(
     gray: &[u8],
     width: u32,
     height: u32,
-    cols: u32,
-    rows: u32,
+    (cols, rows): (u32, u32),
+    detector: Detector,
 ) -> Result<Option<Vec<(f64, f64)>>, CalibError> {
     let (w, h) = (width as i32, height as i32);
     if gray.len() < (width as usize) * (height as usize) {
@@ -35,19 +48,16 @@ pub fn find_chessboard(
     } else {
         None
     };
-    // OpenCV's sector-based detector, downscaled, then at full resolution when the squares were
-    // too small to survive the downscale. Not the classic detector: shown a board of another
-    // size than asked for, it spends minutes failing (measured: > 2 min on one 1600 px view),
-    // where this one fails in 0.2 s (1 s at 8 Mpx); it also copes better with blur and glare.
-    let sector = opencv::calib3d::CALIB_CB_NORMALIZE_IMAGE;
+    // Searched downscaled, then (sector-based only: it fails fast) at full resolution when the
+    // squares were too small to survive the downscale.
     let mut corners: Vector<Point2f> = Vector::new();
     let mut on_small = small.is_some();
     let mut found = match &small {
-        Some(s) => opencv::calib3d::find_chessboard_corners_sb(s, pattern, &mut corners, sector)?,
-        None => opencv::calib3d::find_chessboard_corners_sb(&full, pattern, &mut corners, sector)?,
+        Some(s) => detect(s, pattern, &mut corners, detector)?,
+        None => detect(&full, pattern, &mut corners, detector)?,
     };
-    if !found && on_small {
-        found = opencv::calib3d::find_chessboard_corners_sb(&full, pattern, &mut corners, sector)?;
+    if !found && on_small && detector == Detector::SectorBased {
+        found = detect(&full, pattern, &mut corners, detector)?;
         on_small = false;
     }
     if !found || corners.len() != (cols * rows) as usize {
@@ -70,6 +80,29 @@ pub fn find_chessboard(
     let criteria = TermCriteria::new(opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS, 100, 1e-4)?;
     opencv::imgproc::corner_sub_pix(&full, &mut corners, Size::new(half, half), Size::new(-1, -1), criteria)?;
     Ok(Some(corners.iter().map(|p| (f64::from(p.x), f64::from(p.y))).collect()))
+}
+
+/// One run of the chosen detector.
+fn detect(
+    img: &impl opencv::core::ToInputArray,
+    pattern: Size,
+    corners: &mut Vector<Point2f>,
+    detector: Detector,
+) -> opencv::Result<bool> {
+    match detector {
+        Detector::SectorBased => opencv::calib3d::find_chessboard_corners_sb(
+            img,
+            pattern,
+            corners,
+            opencv::calib3d::CALIB_CB_NORMALIZE_IMAGE,
+        ),
+        Detector::Classic => opencv::calib3d::find_chessboard_corners(
+            img,
+            pattern,
+            corners,
+            opencv::calib3d::CALIB_CB_ADAPTIVE_THRESH | opencv::calib3d::CALIB_CB_NORMALIZE_IMAGE,
+        ),
+    }
 }
 
 /// The smallest distance between neighbouring corners, px.

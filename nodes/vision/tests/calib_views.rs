@@ -5,7 +5,7 @@
 use plumb_model::camera::{CameraModel, Intrinsics};
 use plumb_model::{Mat3, Vec3};
 use plumb_sim::calib::{chessboard_views, render_planes, Imaging, LensRays, Pattern};
-use plumb_vision::chessboard::{calibrate_intrinsics, find_chessboard, LensModel};
+use plumb_vision::chessboard::{calibrate_intrinsics, find_chessboard, Detector, LensModel};
 
 fn lens() -> Intrinsics {
     Intrinsics {
@@ -31,7 +31,8 @@ fn corners_are_within_a_tenth_of_a_pixel_and_the_lens_is_recovered() {
     for (i, plane) in planes.iter().enumerate() {
         let img =
             render_planes(&rays, &cam, std::slice::from_ref(plane), &Imaging { seed: i as u64, ..Imaging::default() });
-        let corners = find_chessboard(&img, k.width, k.height, 11, 8).unwrap().expect("board found");
+        let corners =
+            find_chessboard(&img, k.width, k.height, (11, 8), Detector::SectorBased).unwrap().expect("board found");
         let Pattern::Checker { square_mm, .. } = plane.pattern else { unreachable!() };
         // OpenCV may order the corners from either end; compare with the nearer ordering.
         let truth: Vec<(f64, f64)> = (0..8)

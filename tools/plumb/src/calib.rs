@@ -8,7 +8,7 @@ use clap::Subcommand;
 use plumb_model::camera::Intrinsics;
 use plumb_model::Vec3;
 use plumb_vision::calib::pose_from_targets;
-use plumb_vision::chessboard::LensModel;
+use plumb_vision::chessboard::{find_chessboard, Detector, LensModel};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -169,44 +169,28 @@ fn intrinsics(
     if files.is_empty() {
         bail!("{label}: no images (png, jpg, bmp, tif)");
     }
-    // Corners are searched on every core; a view is a few hundred ms.
+    // The sector-based detector on every view; then, once it has shown the board's size to be
+    // right, the classic one on the views it missed (steeply tilted boards), where it is safe.
     let bar = crate::progress(files.len() as u64, "finding corners");
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<std::sync::Mutex<Option<View>>> = files.iter().map(|_| std::sync::Mutex::new(None)).collect();
-    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(files.len());
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(file) = files.get(i) else { break };
-                let view = match read_gray(file) {
-                    Err(e) => View::Unreadable(crate::error_chain(&e)),
-                    Ok(img) => match plumb_vision::chessboard::find_chessboard(
-                        img.as_raw(),
-                        img.width(),
-                        img.height(),
-                        cols,
-                        rows,
-                    ) {
-                        Ok(Some(corners)) => View::Corners { size: img.dimensions(), corners },
-                        Ok(None) => View::NotFound,
-                        Err(e) => View::Unreadable(format!("{}: {e}", file.display())),
-                    },
-                };
-                if let Ok(mut slot) = results[i].lock() {
-                    *slot = Some(view);
-                }
-                bar.inc(1);
-            });
-        }
-    });
+    let all: Vec<usize> = (0..files.len()).collect();
+    let mut results = detect_views(&files, &all, (cols, rows), Detector::SectorBased, &bar);
     bar.finish_and_clear();
+    let missed: Vec<usize> = all.into_iter().filter(|i| matches!(results[*i], Some(View::NotFound))).collect();
+    if results.iter().any(|v| matches!(v, Some(View::Corners { .. }))) && !missed.is_empty() {
+        let bar = crate::progress(missed.len() as u64, "views missed, with the classic detector");
+        for (i, view) in missed.iter().zip(detect_views(&files, &missed, (cols, rows), Detector::Classic, &bar)) {
+            if matches!(view, Some(View::Corners { .. })) {
+                results[*i] = view;
+            }
+        }
+        bar.finish_and_clear();
+    }
     let mut skipped: Vec<(String, String)> = Vec::new();
     let mut found: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     let mut size: Option<(u32, u32)> = None;
-    for (file, slot) in files.iter().zip(results) {
+    for (file, view) in files.iter().zip(results) {
         let name = file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into_owned());
-        match slot.into_inner().ok().flatten() {
+        match view {
             Some(View::Corners { size: s, corners }) => match size {
                 Some(first) if first != s => {
                     skipped.push((name, format!("{}×{}, unlike the first view's {}×{}", s.0, s.1, first.0, first.1)))
@@ -323,6 +307,41 @@ fn intrinsics(
     Ok(ExitCode::SUCCESS)
 }
 
+/// The corners of `which` of `files`, searched on every core (a view is a few hundred ms), in
+/// the order of `which`.
+fn detect_views(
+    files: &[PathBuf],
+    which: &[usize],
+    board: (u32, u32),
+    detector: Detector,
+    bar: &indicatif::ProgressBar,
+) -> Vec<Option<View>> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<std::sync::Mutex<Option<View>>> = which.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(which.len());
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(file) = which.get(k).and_then(|i| files.get(*i)) else { break };
+                let view = match read_gray(file) {
+                    Err(e) => View::Unreadable(crate::error_chain(&e)),
+                    Ok(img) => match find_chessboard(img.as_raw(), img.width(), img.height(), board, detector) {
+                        Ok(Some(corners)) => View::Corners { size: img.dimensions(), corners },
+                        Ok(None) => View::NotFound,
+                        Err(e) => View::Unreadable(format!("{}: {e}", file.display())),
+                    },
+                };
+                if let Ok(mut slot) = results[k].lock() {
+                    *slot = Some(view);
+                }
+                bar.inc(1);
+            });
+        }
+    });
+    results.into_iter().map(|slot| slot.into_inner().ok().flatten()).collect()
+}
+
 /// When no view shows the board asked for: the size a few views do show, as a hint (the usual
 /// slip is counting squares, one more than the inner corners each way).
 fn board_hint(files: &[PathBuf], (cols, rows): (u32, u32)) -> Option<String> {
@@ -331,8 +350,7 @@ fn board_hint(files: &[PathBuf], (cols, rows): (u32, u32)) -> Option<String> {
     for file in files.iter().take(3) {
         let Ok(img) = read_gray(file) else { continue };
         for &(c, r) in &sizes {
-            if let Ok(Some(_)) =
-                plumb_vision::chessboard::find_chessboard(img.as_raw(), img.width(), img.height(), c, r)
+            if let Ok(Some(_)) = find_chessboard(img.as_raw(), img.width(), img.height(), (c, r), Detector::SectorBased)
             {
                 return Some(format!(
                     "; {} shows {c}x{r} inner corners: --board counts the inner corners (where four squares meet), not the squares",
