@@ -72,7 +72,8 @@ fn a_broken_frame_is_a_flagged_line_and_nothing_else_is_lost() {
     assert!(err.contains("left_000002.png"), "the bad file is named: {err}");
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
     assert_eq!(lines.len(), 5);
-    assert_eq!(lines[2]["status"], "camera_lost:left");
+    assert_eq!(lines[2]["status"], "bad_frame:left");
+    assert!(lines[2]["cameras"]["left"]["detail"].as_str().is_some_and(|d| d.contains("bad")), "{}", lines[2]);
     assert!(lines[2]["verticality_deg"].is_null());
     assert_eq!(lines.iter().filter(|l| l["status"] == "ok").count(), 4);
 }

@@ -191,10 +191,46 @@ impl Trace {
     }
 }
 
-/// Pixel layouts of frame payloads.
+/// Pixel layouts of frame payloads (GenICam names), row-major, `stride` bytes per row.
 pub mod pixel_format {
-    /// 8-bit grey, row-major, `stride` bytes per row.
+    /// 8-bit grey (`Mono8`).
     pub const GRAY8: u32 = 1;
+    /// 8-bit R, G, B per pixel (`RGB8`).
+    pub const RGB8: u32 = 2;
+    /// 8-bit Bayer mosaics, named by the colours of the first row (`BayerRG8`: R G / G B).
+    pub const BAYER_RG8: u32 = 3;
+    pub const BAYER_BG8: u32 = 4;
+    pub const BAYER_GR8: u32 = 5;
+    pub const BAYER_GB8: u32 = 6;
+
+    /// Bytes per pixel, or `None` for an unknown format.
+    pub fn bytes_per_pixel(format: u32) -> Option<usize> {
+        match format {
+            GRAY8 | BAYER_RG8 | BAYER_BG8 | BAYER_GR8 | BAYER_GB8 => Some(1),
+            RGB8 => Some(3),
+            _ => None,
+        }
+    }
+
+    /// The format's name ("Mono8", "BayerRG8", ...).
+    pub fn name(format: u32) -> &'static str {
+        match format {
+            GRAY8 => "Mono8",
+            RGB8 => "RGB8",
+            BAYER_RG8 => "BayerRG8",
+            BAYER_BG8 => "BayerBG8",
+            BAYER_GR8 => "BayerGR8",
+            BAYER_GB8 => "BayerGB8",
+            _ => "unknown",
+        }
+    }
+
+    /// A format by its name, as in a rig file (`pixel_format = "BayerRG8"`), any case.
+    pub fn from_name(name: &str) -> Option<u32> {
+        [GRAY8, RGB8, BAYER_RG8, BAYER_BG8, BAYER_GR8, BAYER_GB8]
+            .into_iter()
+            .find(|f| self::name(*f).eq_ignore_ascii_case(name))
+    }
 }
 
 /// The user header of a frame sample; the payload is the `[u8]` image itself.
@@ -243,18 +279,29 @@ pub struct AttitudeSample {
     pub yaw_deg: f64,
     /// Heave, mm, positive up (NaN when the source has none).
     pub heave_mm: f64,
-    /// Source-specific status bits; 0 = good.
+    /// [`attitude_flags`] bits; 0 = a full attitude.
     pub flags: u32,
     pub _pad: u32,
     pub trace: Trace,
 }
 
-/// Status of a per-camera axis observation.
+/// Bits of [`AttitudeSample::flags`].
+pub mod attitude_flags {
+    /// The sensor gave no heading (TSS1 without a gyro compass): yaw is 0, so the global frame's
+    /// X axis is the hull's heading, not a geographic direction.
+    pub const NO_HEADING: u32 = 1;
+}
+
+/// Bytes of a status detail text (UTF-8, NUL-padded).
+pub const DETAIL_LEN: usize = 64;
+
+/// Status of a per-camera axis observation; `detail` says what failed.
 pub mod axis_status {
     pub const OK: u32 = 0;
-    /// Too few edge points on one or both sides of the pile.
-    pub const EDGES_NOT_FOUND: u32 = 1;
-    /// The edge fits are too poor to trust (residuals, or edges crossing).
+    /// No pile in the frame: no two edges that bound one cylinder, or too few edge points.
+    pub const PILE_NOT_FOUND: u32 = 1;
+    /// Edges were found but fail a check: residuals, coverage of the height, straightness, one
+    /// cylinder over the whole height, agreement with the recent frames.
     pub const POOR_FIT: u32 = 2;
     /// The frame could not be read (bad header, truncated payload, source error).
     pub const BAD_FRAME: u32 = 3;
@@ -265,7 +312,7 @@ pub mod axis_status {
 /// The axis plane seen by one camera: the plane through its optical centre that contains the
 /// pile's axis, in the hull frame, with the quality of the fit that produced it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("plumb::AxisObservation")]
 pub struct AxisObservation {
     pub seq: u64,
@@ -286,42 +333,122 @@ pub struct AxisObservation {
     pub candidates: u32,
     /// RMS residual of the edge fits, px.
     pub residual_rms_px: f64,
-    /// Median grey-level step across the edges.
+    /// Median grey-level (or colour-distance) step across the edges.
     pub edge_contrast: f64,
+    /// Apparent half-width of the pile, radians: half the angle between the two tangent planes
+    /// (with the distance to the axis, it gives the pile's radius).
+    pub half_angle_rad: f64,
+    /// Fraction of the silhouette's rows with edge points on both sides (0–1).
+    pub coverage: f64,
+    /// What failed when `status` is not OK (fixed text, see [`text_of`]).
+    pub detail: [u8; DETAIL_LEN],
     pub trace: Trace,
 }
 
-/// Status of a pile measurement (INTERFACES.md §5 names these strings).
+/// Status of a pile measurement (INTERFACES.md §5 names these strings; `docs/STATUS.md` says
+/// what each means and what the crew should do). Only `OK` carries angles.
 pub mod measurement_status {
     pub const OK: u32 = 0;
+    /// Attitude samples exist, but none within `attitude_stale_ms` of the exposure.
     pub const ATTITUDE_STALE: u32 = 1;
+    /// The attitude is from one side of the exposure only (the sample after it did not come).
     pub const ATTITUDE_EXTRAPOLATED: u32 = 2;
+    /// The two axis planes meet at too small an angle to intersect reliably.
     pub const DEGENERATE_GEOMETRY: u32 = 3;
-    /// A camera's observation is missing or not ok; `status_camera` names which.
+    /// No frame of camera `status_camera` was paired with the other's.
     pub const CAMERA_LOST: u32 = 4;
+    /// No attitude sample at all.
     pub const NO_ATTITUDE: u32 = 5;
+    /// Camera `status_camera` saw no pile.
+    pub const PILE_NOT_FOUND: u32 = 6;
+    /// Camera `status_camera` found edges that fail a check.
+    pub const POOR_FIT: u32 = 7;
+    /// Camera `status_camera`'s frame could not be read.
+    pub const BAD_FRAME: u32 = 8;
+    /// The cameras disagree: the pile's radius implied by each camera differs (or differs from
+    /// the configured diameter), or an axis plane misses the other camera's view of the pile.
+    pub const INCONSISTENT_CAMERAS: u32 = 9;
+    /// The pile's implied radius jumped against the recent measurements.
+    pub const INCONSISTENT_FRAMES: u32 = 10;
     /// Not a measurement: every camera's source has ended and fusion has flushed; nothing
     /// follows. The sink finishes the run on it.
     pub const END_OF_STREAM: u32 = 100;
 
+    /// Every status a measurement can carry, for docs and tests.
+    pub const ALL: [u32; 11] = [
+        OK,
+        ATTITUDE_STALE,
+        ATTITUDE_EXTRAPOLATED,
+        DEGENERATE_GEOMETRY,
+        CAMERA_LOST,
+        NO_ATTITUDE,
+        PILE_NOT_FOUND,
+        POOR_FIT,
+        BAD_FRAME,
+        INCONSISTENT_CAMERAS,
+        INCONSISTENT_FRAMES,
+    ];
+
     /// The status as written in `measurements.jsonl` (INTERFACES.md §5); `camera` names the
-    /// camera at fault for [`CAMERA_LOST`].
+    /// camera at fault for the per-camera statuses (`pile_not_found:left`).
     pub fn name(status: u32, camera: Option<&str>) -> String {
+        let cam = camera.unwrap_or("?");
         match status {
             OK => "ok".into(),
-            ATTITUDE_STALE | NO_ATTITUDE => "attitude_stale".into(),
+            ATTITUDE_STALE => "attitude_stale".into(),
+            NO_ATTITUDE => "no_attitude".into(),
             ATTITUDE_EXTRAPOLATED => "attitude_extrapolated".into(),
             DEGENERATE_GEOMETRY => "degenerate_geometry".into(),
-            CAMERA_LOST => format!("camera_lost:{}", camera.unwrap_or("?")),
+            CAMERA_LOST => format!("camera_lost:{cam}"),
+            PILE_NOT_FOUND => format!("pile_not_found:{cam}"),
+            POOR_FIT => format!("poor_fit:{cam}"),
+            BAD_FRAME => format!("bad_frame:{cam}"),
+            INCONSISTENT_CAMERAS => "inconsistent_cameras".into(),
+            INCONSISTENT_FRAMES => "inconsistent_frames".into(),
             END_OF_STREAM => "end_of_stream".into(),
             other => format!("unknown_status_{other}"),
+        }
+    }
+
+    /// Whether the status names a camera.
+    pub fn per_camera(status: u32) -> bool {
+        matches!(status, CAMERA_LOST | PILE_NOT_FOUND | POOR_FIT | BAD_FRAME)
+    }
+}
+
+/// Bits of [`PileMeasurement::flags`].
+pub mod measurement_flags {
+    /// The attitude had no heading: azimuth, roll and pitch are relative to the hull's heading
+    /// (`"azimuth_reference": "hull"` in JSON), not to the global frame; verticality and
+    /// inclination do not depend on it.
+    pub const NO_HEADING: u32 = 1;
+}
+
+impl Default for AxisObservation {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            exposure_ns: 0,
+            camera: 0,
+            status: axis_status::OK,
+            plane_normal_hull: [0.0; 3],
+            plane_normal_cov: [0.0; 9],
+            edge_lines: [[0.0; 3]; 2],
+            inliers: 0,
+            candidates: 0,
+            residual_rms_px: 0.0,
+            edge_contrast: 0.0,
+            half_angle_rad: 0.0,
+            coverage: 0.0,
+            detail: [0; DETAIL_LEN],
+            trace: Trace::default(),
         }
     }
 }
 
 /// Per-camera quality carried into the measurement.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 pub struct CameraQuality {
     pub residual_rms_px: f64,
     pub inliers: u32,
@@ -329,6 +456,26 @@ pub struct CameraQuality {
     pub status: u32,
     /// Sequence number of the camera's frame (`u64::MAX` when none was paired).
     pub frame_seq: u64,
+    /// The observation's coverage of the silhouette's height (0–1).
+    pub coverage: f64,
+    /// The pile's radius this camera implies, mm (NaN when not computed).
+    pub radius_mm: f64,
+    /// The observation's `detail`: what failed, when it is not OK.
+    pub detail: [u8; DETAIL_LEN],
+}
+
+impl Default for CameraQuality {
+    fn default() -> Self {
+        Self {
+            residual_rms_px: 0.0,
+            inliers: 0,
+            status: 0,
+            frame_seq: 0,
+            coverage: 0.0,
+            radius_mm: f64::NAN,
+            detail: [0; DETAIL_LEN],
+        }
+    }
 }
 
 /// Room for the cameras of one rig.
@@ -336,7 +483,7 @@ pub const MAX_CAMERAS: usize = 2;
 
 /// A fused pile measurement.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("plumb::PileMeasurement")]
 pub struct PileMeasurement {
     pub seq: u64,
@@ -344,8 +491,11 @@ pub struct PileMeasurement {
     pub t_ns: i64,
     /// One of [`measurement_status`].
     pub status: u32,
-    /// For `CAMERA_LOST`: the camera index at fault.
+    /// For the per-camera statuses: the camera index at fault.
     pub status_camera: u32,
+    /// [`measurement_flags`] bits.
+    pub flags: u32,
+    pub _pad: u32,
     pub verticality_deg: f64,
     pub roll_deg: f64,
     pub pitch_deg: f64,
@@ -364,7 +514,35 @@ pub struct PileMeasurement {
     /// latency correction): the comparison that shows what alignment in time is worth.
     pub latest_sample_deg: [f64; 3],
     pub cameras: [CameraQuality; MAX_CAMERAS],
+    /// What failed when `status` is not OK (fixed text, see [`text_of`]).
+    pub detail: [u8; DETAIL_LEN],
     pub trace: Trace,
+}
+
+impl Default for PileMeasurement {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            t_ns: 0,
+            status: measurement_status::OK,
+            status_camera: 0,
+            flags: 0,
+            _pad: 0,
+            verticality_deg: 0.0,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            inclination_deg: 0.0,
+            azimuth_deg: 0.0,
+            axis_global: [0.0; 3],
+            axis_hull: [0.0; 3],
+            sigma_deg: 0.0,
+            attitude_deg: [0.0; 3],
+            latest_sample_deg: [0.0; 3],
+            cameras: [CameraQuality::default(); MAX_CAMERAS],
+            detail: [0; DETAIL_LEN],
+            trace: Trace::default(),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -1,16 +1,23 @@
 //! Attitude acquisition node: publishes `R_sg` samples on `plumb/attitude`, with the rig's
-//! reference attitude applied (paper Eq. 26–27).
+//! signs, mounting and reference attitude (paper Eq. 26–27) applied once, in
+//! `AttitudeSetup::global_from_reading`, whatever the source.
 //!
-//! Sources: `sim`, the simulated vessel of the scene (static here), sampled on its own grid.
+//! Sources: `sim` (the scene's simulated sensor, on its own grid), `dataset` (`attitude.csv` or
+//! `attitude.log`), and live `udp`, `tcp` and `serial` streams of sentences. Readings without a
+//! heading (TSS1, `$PHTRO`) take it, merged by time, from `$--HDT` lines on the same stream or
+//! log, or from a second input (`heading = { source = "udp", listen = "…" }`); with none, the
+//! sample is flagged `NO_HEADING` and the measurement's azimuth is relative to the hull.
 
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
 use nalgebra::{Rotation3, UnitQuaternion};
 use plumb_model::attitude::EulerDeg;
 use plumb_runtime::clock::{mono_ns, run_clock_ns};
+use plumb_runtime::rig::AttitudeSetup;
 use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
-use plumb_shm_types::{names, AttitudeSample, Stage, Trace, NO_CAMERA};
+use plumb_sensors::Sentence;
+use plumb_shm_types::{attitude_flags, names, AttitudeSample, Stage, Trace, NO_CAMERA};
 use serde::Deserialize;
 use std::time::Duration;
 
@@ -37,15 +44,42 @@ struct Params {
     /// For `serial`: the device, e.g. "/dev/ttyUSB0" (set its baud rate with `stty` first).
     #[serde(default)]
     device: Option<std::path::PathBuf>,
+    /// A second input that carries the heading (`$--HDT` from a gyro compass).
+    #[serde(default)]
+    heading: Option<HeadingInput>,
 }
 
-/// Turns sentences into published samples: stamping, signs, plausibility, counting bad lines.
+/// `heading = { source = "udp", listen = "127.0.0.1:5603" }` (or `tcp` + `connect`, `serial` +
+/// `device`): a gyro compass beside a sensor that gives no heading.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HeadingInput {
+    source: String,
+    #[serde(default)]
+    listen: Option<String>,
+    #[serde(default)]
+    connect: Option<String>,
+    #[serde(default)]
+    device: Option<std::path::PathBuf>,
+}
+
+/// A heading older than this (or a gap between two longer than twice this) is not used.
+const HEADING_MAX_AGE_NS: i64 = 2_000_000_000;
+
+type Headings = std::sync::Arc<std::sync::Mutex<plumb_sensors::HeadingTrack>>;
+
+fn new_headings() -> Headings {
+    std::sync::Arc::new(std::sync::Mutex::new(plumb_sensors::HeadingTrack::new(HEADING_MAX_AGE_NS)))
+}
+/// Turns sentences into published samples: stamping, heading merge, plausibility, counting
+/// bad lines.
 struct SentenceSink<'a> {
     cfg: &'a PipelineConfig,
     name: &'a str,
     outlet: &'a plumb_runtime::Outlet<ipc::Service, AttitudeSample>,
     viz: &'a Viz,
     reader: plumb_sensors::SentenceReader,
+    headings: Headings,
     plausible: Plausible,
     latency_ns: i64,
     seq: u64,
@@ -59,6 +93,7 @@ impl<'a> SentenceSink<'a> {
         name: &'a str,
         outlet: &'a plumb_runtime::Outlet<ipc::Service, AttitudeSample>,
         viz: &'a Viz,
+        headings: Headings,
     ) -> Result<Self> {
         let setup = &cfg.rig.attitude;
         let protocol: plumb_sensors::Protocol = setup.protocol.parse().map_err(|e: String| anyhow!("{e}"))?;
@@ -68,6 +103,7 @@ impl<'a> SentenceSink<'a> {
             outlet,
             viz,
             reader: plumb_sensors::SentenceReader::new(protocol),
+            headings,
             plausible: Plausible::default(),
             latency_ns: (setup.latency_ms * 1e6).round() as i64,
             seq: 0,
@@ -90,29 +126,132 @@ impl<'a> SentenceSink<'a> {
         }
         let begin = mono_ns();
         match self.reader.feed(line) {
-            Ok(Some(r)) => {
-                let setup = &self.cfg.rig.attitude;
+            Ok(Sentence::Heading(h)) => {
+                lock(&self.headings).add(arrival_ns - self.latency_ns, h);
+            }
+            Ok(Sentence::Attitude(r)) => {
                 let t_ns = stamp(arrival_ns, self.latency_ns, r.time_of_day_s);
                 if t_ns <= self.last_t {
                     return Ok(());
                 }
-                let euler = setup.signed(&r.euler);
-                if let Err(why) = self.plausible.check(t_ns, &euler) {
+                let timed = with_heading(t_ns, &r, &lock(&self.headings));
+                if let Err(why) = self.plausible.check(t_ns, &timed.raw) {
                     self.skip(&why);
                     return Ok(());
                 }
                 self.last_t = t_ns;
-                let mut sample = sample_for(self.cfg, self.seq, t_ns, &euler, r.heave_m.map_or(f64::NAN, |h| h * 1e3));
+                let mut sample = sample_for(&self.cfg.rig.attitude, self.seq, &timed);
                 sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
                 self.outlet.send(sample)?;
                 log_sample(self.viz, &sample);
                 self.seq += 1;
             }
-            Ok(None) => {}
             Err(e) => self.skip(&e),
         }
         Ok(())
     }
+}
+
+/// The heading track, even if a reader thread panicked while holding it (it only adds samples).
+fn lock(h: &Headings) -> std::sync::MutexGuard<'_, plumb_sensors::HeadingTrack> {
+    h.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// A reading at `t_ns` with its heading: its own, or the one merged by time from `$--HDT`.
+fn with_heading(t_ns: i64, r: &plumb_sensors::Reading, headings: &plumb_sensors::HeadingTrack) -> Timed {
+    let mut raw = r.euler;
+    let heading = if r.has_heading {
+        true
+    } else if let Some(h) = headings.at(t_ns) {
+        raw.yaw_deg = h;
+        true
+    } else {
+        raw.yaw_deg = 0.0;
+        false
+    };
+    Timed { t_ns, raw, heading, heave_mm: r.heave_m.map_or(f64::NAN, |h| h * 1e3) }
+}
+
+/// A second input of headings (`$--HDT` lines) from a gyro compass, read on its own thread into
+/// the shared track, reconnecting by itself; bad lines are counted and logged at a falling rate.
+fn spawn_heading_input(node: &str, input: &HeadingInput, latency_ns: i64, headings: Headings) -> Result<()> {
+    let what = match input.source.as_str() {
+        "udp" => format!("udp {}", input.listen.as_deref().context("heading source \"udp\" needs listen")?),
+        "tcp" => format!("tcp {}", input.connect.as_deref().context("heading source \"tcp\" needs connect")?),
+        "serial" => input.device.as_ref().context("heading source \"serial\" needs device")?.display().to_string(),
+        other => bail!("node {node}: heading source {other:?} is not one of \"udp\", \"tcp\", \"serial\""),
+    };
+    let udp = match input.source.as_str() {
+        "udp" => {
+            let addr = input.listen.clone().unwrap_or_default();
+            let s = std::net::UdpSocket::bind(&addr).with_context(|| format!("node {node}: heading on udp {addr}"))?;
+            Some(s)
+        }
+        _ => None,
+    };
+    let (node, input) = (node.to_string(), input.clone());
+    tracing::info!(node = %node, "headings ($--HDT) from {what}");
+    std::thread::spawn(move || {
+        let mut bad = 0u64;
+        let mut take = |line: &str| {
+            if line.trim().is_empty() {
+                return;
+            }
+            match plumb_sensors::parse_hdt(line.trim()) {
+                Ok(Some(h)) => {
+                    lock(&headings).add(run_clock_ns() - latency_ns, h);
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    bad += 1;
+                    if bad.is_power_of_two() {
+                        tracing::warn!(node = %node, "skipping a bad heading line ({bad} so far): {e}");
+                    }
+                }
+            }
+        };
+        if let Some(socket) = udp {
+            let mut buf = vec![0u8; 4096];
+            loop {
+                match socket.recv(&mut buf) {
+                    Ok(n) => String::from_utf8_lossy(&buf[..n]).lines().for_each(&mut take),
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                    Err(e) => {
+                        tracing::warn!(node = %node, "heading udp: {e}");
+                        std::thread::sleep(Duration::from_secs(1));
+                    }
+                }
+            }
+        }
+        loop {
+            use std::io::BufRead;
+            let opened: std::io::Result<Box<dyn std::io::Read>> = match input.source.as_str() {
+                "tcp" => std::net::TcpStream::connect(input.connect.as_deref().unwrap_or_default())
+                    .map(|s| Box::new(s) as Box<dyn std::io::Read>),
+                _ => open_device(input.device.as_deref().unwrap_or(std::path::Path::new("")))
+                    .map(|f| Box::new(f) as Box<dyn std::io::Read>),
+            };
+            match opened {
+                Ok(stream) => {
+                    let mut lines = std::io::BufReader::new(stream);
+                    let mut buf = Vec::new();
+                    loop {
+                        buf.clear();
+                        match lines.read_until(b'\n', &mut buf) {
+                            Ok(0) => break,
+                            Ok(_) => take(&String::from_utf8_lossy(&buf)),
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                            Err(_) => break,
+                        }
+                    }
+                    tracing::warn!(node = %node, "heading {what}: the stream ended; reconnecting");
+                }
+                Err(e) => tracing::warn!(node = %node, "heading {what}: {e}; retrying in 1 s"),
+            }
+            std::thread::sleep(Duration::from_secs(1));
+        }
+    });
+    Ok(())
 }
 
 /// What a stream's reader thread hands over.
@@ -130,13 +269,13 @@ fn run_stream(
     cfg: &PipelineConfig,
     spec: &NodeSpec,
     viz: &Viz,
-    what: &str,
+    (what, headings): (&str, Headings),
     open: impl Fn() -> std::io::Result<Box<dyn std::io::Read + Send>>,
 ) -> Result<()> {
     use std::io::BufRead;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
-    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet, viz)?;
+    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet, viz, headings)?;
     tracing::info!(node = %spec.name, "{} sentences from {what}", cfg.rig.attitude.protocol);
     let mut connections = 0u64;
     'connect: while node.wait(Duration::ZERO).is_ok() {
@@ -243,7 +382,7 @@ impl Plausible {
 /// A live UDP stream of sentences in the rig's protocol: each datagram holds one or more lines;
 /// each reading is stamped on arrival (minus the rig's latency), or on the sensor's own time
 /// where the protocol carries it. Bad lines are counted, logged at a falling rate, and skipped.
-fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, listen: &str) -> Result<()> {
+fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, listen: &str, headings: Headings) -> Result<()> {
     let setup = &cfg.rig.attitude;
     let socket =
         std::net::UdpSocket::bind(listen).with_context(|| format!("node {}: listening on udp {listen}", spec.name))?;
@@ -251,7 +390,7 @@ fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, listen: &str) -> Re
     socket.set_read_timeout(Some(Duration::from_millis(100)))?;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
-    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet, viz)?;
+    let mut sink = SentenceSink::new(cfg, &spec.name, &outlet, viz, headings)?;
     tracing::info!(node = %spec.name, "{} sentences on udp {listen}", setup.protocol);
     let mut buf = vec![0u8; 4096];
     while node.wait(Duration::ZERO).is_ok() {
@@ -285,21 +424,26 @@ fn default_speed() -> f64 {
     1.0
 }
 
-/// One sample to publish: its time on the run clock and the reading in plumb's signs.
+/// One reading to publish: its time on the run clock and the reading as the sensor gave it
+/// (device signs; `sample_for` applies the rig's setup).
 #[derive(Debug, Clone, Copy)]
 struct Timed {
     t_ns: i64,
-    euler: EulerDeg,
+    raw: EulerDeg,
+    /// Whether `raw.yaw_deg` is a heading (its own, or merged from `$--HDT`).
+    heading: bool,
     heave_mm: f64,
 }
 
-/// The samples of a dataset: `attitude.csv` when there is one (already in plumb's conventions),
-/// else `attitude.log` read with the rig's protocol, signs and latency. Lines that cannot be
-/// used come back as messages beside the good samples.
+/// The samples of a dataset: `attitude.csv` when there is one (the sensor's roll, pitch and
+/// yaw, in its signs), else `attitude.log` read with the rig's protocol and latency, its
+/// `$--HDT` lines merged by time into readings that have no heading. Lines that cannot be used
+/// come back as messages beside the good samples.
 fn read_samples(cfg: &PipelineConfig, dir: &std::path::Path) -> Result<(Vec<Timed>, Vec<String>)> {
     if dir.join("attitude.csv").exists() {
         let (rows, bad) = plumb_runtime::dataset::read_attitude(dir)?;
-        let rows = rows.into_iter().map(|r| Timed { t_ns: r.t_ns, euler: r.euler, heave_mm: f64::NAN }).collect();
+        let rows =
+            rows.into_iter().map(|r| Timed { t_ns: r.t_ns, raw: r.euler, heading: true, heave_mm: f64::NAN }).collect();
         return Ok((rows, bad.into_iter().map(|e| e.to_string()).collect()));
     }
     let path = dir.join("attitude.log");
@@ -309,8 +453,8 @@ fn read_samples(cfg: &PipelineConfig, dir: &std::path::Path) -> Result<(Vec<Time
         setup.protocol.parse().map_err(|e: String| anyhow!("{}: {e}", path.display()))?;
     let mut reader = plumb_sensors::SentenceReader::new(protocol);
     let latency_ns = (setup.latency_ms * 1e6).round() as i64;
-    let (mut rows, mut bad) = (Vec::new(), Vec::new());
-    let mut plausible = Plausible::default();
+    let (mut readings, mut bad) = (Vec::new(), Vec::new());
+    let mut headings = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let Some((t, sentence)) = line.split_once('\t') else {
             bad.push(format!("{}:{}: not \"t_ns<TAB>sentence\"", path.display(), i + 1));
@@ -321,19 +465,27 @@ fn read_samples(cfg: &PipelineConfig, dir: &std::path::Path) -> Result<(Vec<Time
             continue;
         };
         match reader.feed(sentence) {
-            Ok(Some(r)) => {
-                let t_ns = stamp(arrival_ns, latency_ns, r.time_of_day_s);
-                let euler = setup.signed(&r.euler);
-                match plausible.check(t_ns, &euler) {
-                    Ok(()) => rows.push(Timed { t_ns, euler, heave_mm: r.heave_m.map_or(f64::NAN, |h| h * 1e3) }),
-                    Err(why) => bad.push(format!("{}:{}: {why}", path.display(), i + 1)),
-                }
-            }
-            Ok(None) => {}
+            Ok(Sentence::Attitude(r)) => readings.push((i, stamp(arrival_ns, latency_ns, r.time_of_day_s), r)),
+            Ok(Sentence::Heading(h)) => headings.push((arrival_ns - latency_ns, h)),
             Err(e) => bad.push(format!("{}:{}: {e}", path.display(), i + 1)),
         }
     }
-    rows.sort_by_key(|r| r.t_ns);
+    // A log is read whole: every reading's heading is interpolated between the HDT lines around it.
+    headings.sort_by_key(|h| h.0);
+    let mut track = plumb_sensors::HeadingTrack::new(HEADING_MAX_AGE_NS);
+    for (t, h) in headings {
+        track.add(t, h);
+    }
+    readings.sort_by_key(|r| r.1);
+    let mut plausible = Plausible::default();
+    let mut rows = Vec::new();
+    for (i, t_ns, r) in readings {
+        let timed = with_heading(t_ns, &r, &track);
+        match plausible.check(t_ns, &timed.raw) {
+            Ok(()) => rows.push(timed),
+            Err(why) => bad.push(format!("{}:{}: {why}", path.display(), i + 1)),
+        }
+    }
     rows.dedup_by_key(|r| r.t_ns);
     Ok((rows, bad))
 }
@@ -391,7 +543,7 @@ fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, dir: &std::path
             return Ok(());
         }
         let begin = mono_ns();
-        let mut sample = sample_for(cfg, seq as u64, r.t_ns, &r.euler, r.heave_mm);
+        let mut sample = sample_for(&cfg.rig.attitude, seq as u64, &r);
         sample.trace.push(Stage::Attitude, NO_CAMERA, begin, mono_ns());
         outlet.send(sample)?;
         log_sample(viz, &sample);
@@ -427,23 +579,22 @@ fn log_sample(viz: &Viz, s: &AttitudeSample) {
     });
 }
 
-/// An attitude sample for a sensor reading (signs and reference applied).
-pub fn sample_for(cfg: &PipelineConfig, seq: u64, t_ns: i64, reading: &EulerDeg, heave_mm: f64) -> AttitudeSample {
-    let a = &cfg.rig.attitude;
-    let signed =
-        EulerDeg::new(reading.roll_deg * a.signs[0], reading.pitch_deg * a.signs[1], reading.yaw_deg * a.signs[2]);
-    let r = a.global_from_hull(&signed);
-    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    let e = EulerDeg::from_global_from_hull(&r);
+/// The sample of a reading: `R_sg` through the rig's setup (signs, mounting and reference,
+/// applied there and only there), its Euler angles for display, and `NO_HEADING` when the
+/// reading has no heading.
+fn sample_for(setup: &AttitudeSetup, seq: u64, r: &Timed) -> AttitudeSample {
+    let rot = setup.global_from_reading(&r.raw);
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
+    let e = EulerDeg::from_global_from_hull(&rot);
     AttitudeSample {
         seq,
-        t_ns,
+        t_ns: r.t_ns,
         global_from_hull_wxyz: [q.w, q.i, q.j, q.k],
         roll_deg: e.roll_deg,
         pitch_deg: e.pitch_deg,
         yaw_deg: e.yaw_deg,
-        heave_mm,
-        flags: 0,
+        heave_mm: r.heave_mm,
+        flags: if r.heading { 0 } else { attitude_flags::NO_HEADING },
         _pad: 0,
         trace: Trace::default(),
     }
@@ -451,6 +602,17 @@ pub fn sample_for(cfg: &PipelineConfig, seq: u64, t_ns: i64, reading: &EulerDeg,
 
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
+    let headings = new_headings();
+    if let Some(input) = &params.heading {
+        if !matches!(params.source.as_str(), "udp" | "tcp" | "serial") {
+            bail!(
+                "node {}: a heading input merges into a live stream (udp, tcp, serial), not {:?}",
+                spec.name,
+                params.source
+            );
+        }
+        spawn_heading_input(&spec.name, input, (cfg.rig.attitude.latency_ms * 1e6).round() as i64, headings.clone())?;
+    }
     match params.source.as_str() {
         "sim" => {}
         "dataset" => {
@@ -459,17 +621,19 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
         }
         "udp" => {
             let listen = params.listen.as_deref().context("source = \"udp\" needs listen = \"HOST:PORT\"")?;
-            return run_udp(cfg, spec, viz, listen);
+            return run_udp(cfg, spec, viz, listen, headings);
         }
         "tcp" => {
             let addr = params.connect.clone().context("source = \"tcp\" needs connect = \"HOST:PORT\"")?;
-            return run_stream(cfg, spec, viz, &format!("tcp {addr}"), || {
+            return run_stream(cfg, spec, viz, (&format!("tcp {addr}"), headings), || {
                 Ok(Box::new(std::net::TcpStream::connect(&addr)?))
             });
         }
         "serial" => {
             let dev = params.device.clone().context("source = \"serial\" needs device = \"/dev/tty…\"")?;
-            return run_stream(cfg, spec, viz, &dev.display().to_string(), || Ok(Box::new(open_device(&dev)?)));
+            return run_stream(cfg, spec, viz, (&dev.display().to_string(), headings), || {
+                Ok(Box::new(open_device(&dev)?))
+            });
         }
         other => bail!(
             "node {}: source {other:?} is not one of \"sim\", \"dataset\", \"udp\", \"tcp\", \"serial\"",
@@ -502,8 +666,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
         last_slot = now / period_ns;
         let t_ns = last_slot * period_ns;
         // The simulated sensor: the vessel's motion at the sample's time, with its noise and bias.
-        let reading = plumb_sim::sensor_reading(scene, plumb_sim::live_time_s(t_ns), &mut noise);
-        let mut sample = sample_for(cfg, seq, t_ns, &reading, scene.heave_at(plumb_sim::live_time_s(t_ns)));
+        let t_s = plumb_sim::live_time_s(t_ns);
+        let raw = plumb_sim::sensor_reading(scene, t_s, &mut noise);
+        let timed = Timed { t_ns, raw, heading: true, heave_mm: scene.heave_at(t_s) };
+        let mut sample = sample_for(&cfg.rig.attitude, seq, &timed);
         sample.trace.push(Stage::Attitude, NO_CAMERA, start, mono_ns());
         outlet.send(sample)?;
         log_sample(viz, &sample);

@@ -10,8 +10,8 @@ use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
 use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
-use plumb_shm_types::{axis_status, frame_flags, names, pixel_format, AxisObservation, FrameHeader, Stage};
-use plumb_vision::{EdgeParams, ExtractError, ExtractParams, Extractor, GrayView, Roi};
+use plumb_shm_types::{axis_status, fixed_text, frame_flags, names, pixel_format, AxisObservation, FrameHeader, Stage};
+use plumb_vision::{EdgeParams, ExtractParams, Extractor, ImageView, Layout, Roi};
 use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
@@ -45,22 +45,29 @@ fn default_min_points() -> usize {
     50
 }
 
-/// Why a frame header cannot be read as the rig's camera.
-fn check_header(h: &FrameHeader, len: usize, width: u32, height: u32) -> Result<(), String> {
+/// The layout of a frame's pixels, or why the frame header cannot be read as the rig's camera.
+fn check_header(h: &FrameHeader, len: usize, width: u32, height: u32) -> Result<Layout, String> {
     if h.flags & frame_flags::SOURCE_ERROR != 0 {
         return Err("the source marked the frame bad".into());
     }
-    if h.pixel_format != pixel_format::GRAY8 {
-        return Err(format!("pixel format {} is not GRAY8", h.pixel_format));
-    }
+    let layout = match h.pixel_format {
+        pixel_format::GRAY8 => Layout::Gray,
+        pixel_format::RGB8 => Layout::Rgb,
+        pixel_format::BAYER_RG8 => Layout::Bayer([0, 1, 1, 2]),
+        pixel_format::BAYER_BG8 => Layout::Bayer([2, 1, 1, 0]),
+        pixel_format::BAYER_GR8 => Layout::Bayer([1, 0, 2, 1]),
+        pixel_format::BAYER_GB8 => Layout::Bayer([1, 2, 0, 1]),
+        other => return Err(format!("pixel format {other} is not one plumb reads")),
+    };
     if (h.width, h.height) != (width, height) {
         return Err(format!("frame is {}×{}, the rig says {width}×{height}", h.width, h.height));
     }
-    let need = (h.stride as usize).saturating_mul(h.height.saturating_sub(1) as usize) + h.width as usize;
-    if h.stride < h.width || len < need {
+    let row = h.width as usize * layout.bytes_per_pixel();
+    let need = (h.stride as usize).saturating_mul(h.height.saturating_sub(1) as usize) + row;
+    if (h.stride as usize) < row || len < need {
         return Err(format!("payload of {len} bytes is too short for {}×{} at stride {}", h.width, h.height, h.stride));
     }
-    Ok(())
+    Ok(layout)
 }
 
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
@@ -146,13 +153,15 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                     Err(why) => {
                         tracing::warn!(node = %spec.name, seq = header.seq, "bad frame: {why}");
                         obs.status = axis_status::BAD_FRAME;
+                        obs.detail = fixed_text(&why);
                     }
-                    Ok(()) => {
-                        let view = GrayView::new(
+                    Ok(layout) => {
+                        let view = ImageView::new(
                             frame.payload(),
                             header.width as usize,
                             header.height as usize,
                             header.stride as usize,
+                            layout,
                         );
                         match view.map(|v| extractor.extract(&v, &cam)) {
                             Some(Ok(fit)) => {
@@ -169,20 +178,22 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                                 obs.candidates = fit.candidates as u32;
                                 obs.residual_rms_px = fit.residual_rms_px;
                                 obs.edge_contrast = fit.contrast;
+                                obs.half_angle_rad = fit.half_angle_rad;
+                                obs.coverage = fit.coverage;
                             }
                             Some(Err(e)) => {
                                 failed += 1;
-                                obs.status = match e {
-                                    ExtractError::PoorFit { .. } | ExtractError::Geometry | ExtractError::Undistort => {
-                                        axis_status::POOR_FIT
-                                    }
-                                    _ => axis_status::EDGES_NOT_FOUND,
-                                };
+                                obs.status =
+                                    if e.is_not_found() { axis_status::PILE_NOT_FOUND } else { axis_status::POOR_FIT };
+                                obs.detail = fixed_text(&e.to_string());
                                 if failed.is_power_of_two() {
                                     tracing::warn!(node = %spec.name, seq = header.seq, "no axis ({failed} frames so far): {e}");
                                 }
                             }
-                            None => obs.status = axis_status::BAD_FRAME,
+                            None => {
+                                obs.status = axis_status::BAD_FRAME;
+                                obs.detail = fixed_text("the payload does not hold the frame");
+                            }
                         }
                     }
                 }

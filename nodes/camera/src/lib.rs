@@ -4,17 +4,19 @@
 //! Sources:
 //! - `sim`: the built-in simulator renders the scene. Frames are triggered on the run clock's
 //!   grid `k · period`, so the two cameras' exposures coincide.
-//! - `dataset`: the frames of a dataset folder (INTERFACES.md §3), PNG decoded straight into
-//!   the loaned sample, paced at `speed` × real time (0 = as fast as the graph takes them; with
-//!   `[services] lossless` the graph applies backpressure and no frame is dropped). After the
-//!   last frame an end-of-stream frame follows, and the node idles until it is stopped, so
+//! - `dataset`: the frames of a dataset folder (INTERFACES.md §3), PNG (or JPEG) decoded
+//!   straight into the loaned sample, paced at `speed` × real time (0 = as fast as the graph
+//!   takes them; with `[services] lossless` the graph applies backpressure and no frame is
+//!   dropped). Grey files give Mono8 frames, colour files RGB8 (colour is kept: the extractor
+//!   uses it), and a rig's `pixel_format = "BayerRG8"` marks grey files as raw mosaics. After
+//!   the last frame an end-of-stream frame follows, and the node idles until it is stopped, so
 //!   frames still queued stay valid.
 
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::{mono_ns, run_clock_ns};
 use plumb_runtime::dataset::{read_frames, FrameRow};
-use plumb_runtime::viz::{decimate_gray, log_gray, rerun, Viz};
+use plumb_runtime::viz::{decimate_frame, log_image, rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{frame_flags, names, pixel_format, FrameHeader, Stage, Trace};
 use serde::Deserialize;
@@ -61,7 +63,7 @@ fn send_frame(
         (flags == 0 && len > 0 && r.image_every > 0 && header.seq.is_multiple_of(r.image_every) && viz.has_room())
             .then(|| {
                 let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
-                decimate_gray(sample.payload(), w, h, stride, r.image_scale as usize)
+                decimate_frame(sample.payload(), (w, h, stride), header.pixel_format, r.image_scale as usize)
             });
     let end = mono_ns();
     let mut trace = Trace::default();
@@ -74,7 +76,7 @@ fn send_frame(
         viz.log_at(header.seq, header.exposure_ns, move |rec| {
             rec.log(format!("latency/{node}_ms"), &rerun::Scalars::single((end - start) as f64 / 1e6))?;
             match image {
-                Some((px, w, h)) => log_gray(rec, &format!("{camera}/image"), px, (w, h), quality),
+                Some(img) => log_image(rec, &format!("{camera}/image"), img, quality),
                 None => Ok(()),
             }
         });
@@ -82,22 +84,46 @@ fn send_frame(
     Ok(())
 }
 
-/// Decodes a PNG into `out` (8-bit grey, `w × h`): straight into it when the file is grey of
-/// that size, else through a conversion. The error names the file.
-fn decode_png(path: &Path, w: u32, h: u32, out: &mut [u8]) -> Result<()> {
+/// The pixel format of a dataset's frames: the rig's word for it, else what the first
+/// readable file holds (grey → Mono8, colour → RGB8).
+fn dataset_format(frames: &[FrameRow], stated: Option<u32>) -> u32 {
+    if let Some(f) = stated {
+        return f;
+    }
+    for f in frames.iter().take(8) {
+        if let Ok(reader) = image::ImageReader::open(&f.file).and_then(|r| r.with_guessed_format()) {
+            if let Ok(colour) = reader.into_decoder().map(|d| image::ImageDecoder::color_type(&d)) {
+                return if colour.has_color() { pixel_format::RGB8 } else { pixel_format::GRAY8 };
+            }
+        }
+    }
+    pixel_format::GRAY8
+}
+
+/// Decodes a frame file (PNG, JPEG, ...) into `out` (`w × h` pixels of `format`): straight into
+/// it when the file already holds that layout, else through a conversion. The error names the
+/// file.
+fn decode_frame(path: &Path, (w, h): (u32, u32), format: u32, out: &mut [u8]) -> Result<()> {
     use image::ImageDecoder;
-    let file = std::fs::File::open(path).with_context(|| format!("{}", path.display()))?;
-    let decoder = image::codecs::png::PngDecoder::new(std::io::BufReader::new(file))
+    let reader = image::ImageReader::open(path)
+        .and_then(|r| r.with_guessed_format())
         .with_context(|| format!("{}", path.display()))?;
+    let decoder = reader.into_decoder().with_context(|| format!("{}", path.display()))?;
     if decoder.dimensions() != (w, h) {
         bail!("{}: image is {:?}, the rig says {w}×{h}", path.display(), decoder.dimensions());
     }
-    if decoder.color_type() == image::ColorType::L8 && out.len() == (w * h) as usize {
+    let bpp = pixel_format::bytes_per_pixel(format).unwrap_or(1);
+    let want = if bpp == 3 { image::ColorType::Rgb8 } else { image::ColorType::L8 };
+    if decoder.color_type() == want && out.len() == (w * h) as usize * bpp {
         decoder.read_image(out).with_context(|| format!("{}", path.display()))?;
         return Ok(());
     }
     let img = image::DynamicImage::from_decoder(decoder).with_context(|| format!("{}", path.display()))?;
-    out.copy_from_slice(img.to_luma8().as_raw());
+    if bpp == 3 {
+        out.copy_from_slice(img.to_rgb8().as_raw());
+    } else {
+        out.copy_from_slice(img.to_luma8().as_raw());
+    }
     Ok(())
 }
 
@@ -111,17 +137,23 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     let camera = spec.camera.as_deref().context("camera node without camera")?;
     let (index, rig_cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
     let (w, h) = (rig_cam.intrinsics.width, rig_cam.intrinsics.height);
-    let len = (w * h) as usize;
-    let header = FrameHeader {
-        width: w,
-        height: h,
-        stride: w,
-        pixel_format: pixel_format::GRAY8,
-        camera: index as u32,
-        ..FrameHeader::default()
+    let stated = cfg.rig.pixel_formats.get(camera).copied();
+    let header = |format: u32| {
+        let bpp = pixel_format::bytes_per_pixel(format).unwrap_or(1) as u32;
+        FrameHeader {
+            width: w,
+            height: h,
+            stride: w * bpp,
+            pixel_format: format,
+            camera: index as u32,
+            ..FrameHeader::default()
+        }
     };
     match params.source.as_str() {
-        "sim" => run_sim(cfg, spec, &params, (camera, index), header, viz),
+        "sim" => {
+            let format = stated.unwrap_or(pixel_format::GRAY8);
+            run_sim(cfg, spec, &params, (camera, index), header(format), viz)
+        }
         "dataset" => {
             let dir = params.dataset.as_deref().context("source = \"dataset\" needs dataset = \"DIR\"")?;
             if !(params.speed.is_finite() && params.speed >= 0.0) {
@@ -131,9 +163,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
             if frames.is_empty() {
                 bail!("{}: no frames of camera {camera}", dir.join("frames.csv").display());
             }
+            let format = dataset_format(&frames, stated);
+            let header = header(format);
+            let len = (header.stride * h) as usize;
             let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
             let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
-            tracing::info!(node = %spec.name, "{} frames of {camera} from {} at {}× real time", frames.len(), dir.display(), params.speed);
+            tracing::info!(node = %spec.name, "{} {} frames of {camera} from {} at {}× real time", frames.len(), pixel_format::name(format), dir.display(), params.speed);
             if !outlet.wait_for_readers(&node, 1, Duration::from_secs(30))? {
                 return Ok(());
             }
@@ -150,7 +185,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                     return Ok(());
                 }
                 let hdr = FrameHeader { seq: seq as u64, exposure_ns: f.t_ns, ..header };
-                send_frame(&outlet, hdr, len, viz, |buf| match decode_png(&f.file, w, h, buf) {
+                send_frame(&outlet, hdr, len, viz, |buf| match decode_frame(&f.file, (w, h), format, buf) {
                     Ok(()) => 0,
                     Err(e) => {
                         bad += 1;
@@ -194,7 +229,7 @@ fn run_sim(
             true_cam.intrinsics.height
         );
     }
-    let len = (header.width * header.height) as usize;
+    let len = (header.stride * header.height) as usize;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
     let period_ns = cfg.frame_period_ns();
@@ -205,8 +240,8 @@ fn run_sim(
     let mut renderer = plumb_sim::Renderer::new();
     // Render the scene once before the first slot, so the first frames are not late (the
     // noise-free image is kept while the pose stays).
-    let start_pose = scene.vessel_at(plumb_sim::live_time_s(run_clock_ns())).global_from_hull();
-    renderer.render(scene, &true_cam, index, &start_pose, 0, &mut vec![0u8; len], header.width as usize);
+    let stride = header.stride as usize;
+    renderer.render(scene, &true_cam, index, plumb_sim::live_time_s(run_clock_ns()), 0, &mut vec![0u8; len], stride);
     // The first exposure is the first slot at or after the run's start (when the launcher set
     // one and this camera is ready by then), so all cameras of a run begin on the same slot.
     let first_slot = plumb_runtime::clock::run_start_ns().map_or(0, |t| (t + period_ns - 1).div_euclid(period_ns));
@@ -226,11 +261,10 @@ fn run_sim(
         let slot = now / period_ns;
         last_slot = slot;
         let hdr = FrameHeader { seq: slot as u64, exposure_ns: slot * period_ns, ..header };
-        let w = header.width as usize;
-        let global_from_hull = scene.vessel_at(plumb_sim::live_time_s(hdr.exposure_ns)).global_from_hull();
+        let t_s = plumb_sim::live_time_s(hdr.exposure_ns);
         let mut visible = true;
         send_frame(&outlet, hdr, len, viz, |buf| {
-            visible = renderer.render(scene, &true_cam, index, &global_from_hull, slot as u64, buf, w);
+            visible = renderer.render(scene, &true_cam, index, t_s, slot as u64, buf, stride);
             0
         })?;
         if !visible {

@@ -2,9 +2,12 @@
 //! attitude to that time, intersects the planes into the pile axis (paper Eq. 5), turns it into
 //! the global frame (Eq. 7) and publishes a measurement on `plumb/measurement`.
 //!
-//! Every pair becomes a measurement, `ok` or flagged: a missing camera (`camera_lost`), an
-//! attitude that does not bracket the exposure (`attitude_extrapolated`, `attitude_stale`), or
-//! nearly parallel planes (`degenerate_geometry`).
+//! Every pair becomes a measurement, `ok` only when every check passes, else flagged with what
+//! failed and where: a camera's observation (`camera_lost`, `bad_frame`, `pile_not_found`,
+//! `poor_fit`, each `:camera`), nearly parallel planes (`degenerate_geometry`), cameras that do
+//! not see one pile of one radius (`inconsistent_cameras`), a radius that jumped against the
+//! recent frames (`inconsistent_frames`), or the attitude (`no_attitude`, `attitude_stale`,
+//! `attitude_extrapolated`). A measurement that is not ok carries no angles.
 
 pub mod solve;
 pub mod viz;
@@ -17,7 +20,7 @@ use plumb_shm_types::{
     axis_status, measurement_status, names, AttitudeSample, AxisObservation, PileMeasurement, Stage, NO_CAMERA,
 };
 use serde::Deserialize;
-use solve::{AttitudeBuffer, Pairing};
+use solve::{AttitudeBuffer, Pairing, RadiusHistory, SolveParams};
 use std::time::Duration;
 
 #[derive(Debug, Deserialize)]
@@ -36,6 +39,22 @@ struct Params {
     /// waits for the samples up to the exposure plus this; keep `attitude_wait_ms` above it.
     #[serde(default)]
     attitude_smoothing_ms: f64,
+    /// The pile's diameter, mm, when known: the radius each camera implies must match it.
+    #[serde(default)]
+    pile_diameter_mm: Option<f64>,
+    /// How far the cameras' implied radii may differ: a share of the radius ...
+    #[serde(default = "default_radius_tolerance")]
+    radius_tolerance: f64,
+    /// ... or pixels of apparent width in the narrower view, whichever is more.
+    #[serde(default = "default_radius_tolerance_px")]
+    radius_tolerance_px: f64,
+}
+
+fn default_radius_tolerance() -> f64 {
+    SolveParams::default().radius_tolerance
+}
+fn default_radius_tolerance_px() -> f64 {
+    SolveParams::default().radius_tolerance_px
 }
 
 fn default_tolerance() -> f64 {
@@ -105,10 +124,23 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
     let mut attitude = AttitudeBuffer::new(ms(p.attitude_wait_ms), ms(p.attitude_stale_ms))
         .with_smoothing(ms(p.attitude_smoothing_ms));
     let sensor_latency_ns = ms(cfg.rig.attitude.latency_ms);
-    let min_sine = p.min_plane_angle_deg.to_radians().sin();
+    if let Some(d) = p.pile_diameter_mm.filter(|d| !(d.is_finite() && *d > 0.0)) {
+        anyhow::bail!("node {}: pile_diameter_mm must be positive, got {d}", spec.name);
+    }
+    if !(p.radius_tolerance.is_finite() && p.radius_tolerance > 0.0 && p.radius_tolerance_px.is_finite()) {
+        anyhow::bail!("node {}: radius_tolerance must be > 0 and radius_tolerance_px finite", spec.name);
+    }
+    let solve_params = SolveParams {
+        min_sine: p.min_plane_angle_deg.to_radians().sin(),
+        attitude_sigma_rad: cfg.rig.attitude.sigma_deg.map(f64::to_radians),
+        radius_tolerance: p.radius_tolerance,
+        radius_tolerance_px: p.radius_tolerance_px,
+        pile_diameter_mm: p.pile_diameter_mm,
+    };
+    let mut radii = RadiusHistory::new(15);
     let mut seq = 0u64;
     let mut error: Option<anyhow::Error> = None;
-    let mut counts = [0u64; 6];
+    let mut counts = [0u64; measurement_status::ALL.len()];
     let mut rejected_attitude = 0u64;
     let mut ended = vec![false; cameras.len()];
     let mut flushed = false;
@@ -176,9 +208,18 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
             };
             pairing.done(pair.exposure_ns);
             let start = mono_ns();
-            let mut m = solve::measure(&pair, &cameras, &interp, min_sine);
+            let mut m = solve::measure(&pair, &cameras, &interp, &solve_params);
             m.latest_sample_deg =
                 solve::angles_with(&m, attitude.latest_arrived_by(pair.exposure_ns, sensor_latency_ns).as_ref());
+            let narrow_px = pair
+                .obs
+                .iter()
+                .flatten()
+                .zip(&cameras)
+                .map(|(o, c)| 2.0 * o.half_angle_rad * c.intrinsics.fx)
+                .fold(f64::INFINITY, f64::min);
+            radii.check(&mut m, narrow_px, &solve_params);
+            solve::null_unless_ok(&mut m);
             m.seq = seq;
             seq += 1;
             for o in pair.obs.iter().flatten() {
@@ -200,18 +241,20 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
                 (&normals, &cameras, &camera_names),
                 (end - start, pairing.late, rejected_attitude),
             );
-            counts[(m.status as usize).min(5)] += 1;
+            let slot = (m.status as usize).min(counts.len() - 1);
+            counts[slot] += 1;
             if m.status == measurement_status::ATTITUDE_EXTRAPOLATED || m.status == measurement_status::ATTITUDE_STALE {
                 tracing::debug!(node = %spec.name, exposure_ns = pair.exposure_ns, newest_attitude_ns = ?attitude.newest_t_ns(), at_end, "attitude not bracketing the exposure");
             }
-            if m.status == measurement_status::DEGENERATE_GEOMETRY {
-                let n: Vec<plumb_model::Vec3> = pair.obs.iter().flatten().map(|o| o.plane_normal_hull.into()).collect();
-                if let [a, b] = n.as_slice() {
-                    tracing::debug!(node = %spec.name, "degenerate: planes meet at {:.2}°", plumb_model::plane::plane_intersection_sine(a, b).asin().to_degrees());
-                }
-            }
-            if m.status != measurement_status::OK && counts[(m.status as usize).min(5)].is_power_of_two() {
-                tracing::warn!(node = %spec.name, status = m.status, "measurement not ok ({} so far)", counts[(m.status as usize).min(5)]);
+            if m.status != measurement_status::OK && counts[slot].is_power_of_two() {
+                let camera = camera_names.get(m.status_camera as usize).map(String::as_str);
+                tracing::warn!(
+                    node = %spec.name,
+                    "measurement {} ({} so far): {}",
+                    measurement_status::name(m.status, camera),
+                    counts[slot],
+                    plumb_shm_types::text_of(&m.detail)
+                );
             }
             if let Err(e) = outlet.send(m) {
                 error = Some(e);

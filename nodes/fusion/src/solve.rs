@@ -8,8 +8,8 @@ use plumb_model::camera::CameraModel;
 use plumb_model::plane::{axis_from_planes, plane_intersection_sine};
 use plumb_model::{Mat3, PileAngles, Vec3};
 use plumb_shm_types::{
-    axis_status, measurement_status, AttitudeSample, AxisObservation, CameraQuality, PileMeasurement, Trace,
-    MAX_CAMERAS,
+    attitude_flags, axis_status, fixed_text, measurement_flags, measurement_status, text_of, AttitudeSample,
+    AxisObservation, CameraQuality, PileMeasurement, Trace, MAX_CAMERAS,
 };
 use std::collections::VecDeque;
 
@@ -134,9 +134,27 @@ impl Pairing {
 #[derive(Debug, Clone, Copy)]
 pub struct Interpolated {
     pub global_from_hull: Option<Mat3>,
-    /// `measurement_status::OK`, `ATTITUDE_EXTRAPOLATED` or `ATTITUDE_STALE`.
+    /// `measurement_status::OK`, `ATTITUDE_EXTRAPOLATED`, `ATTITUDE_STALE` or `NO_ATTITUDE`.
     pub status: u32,
     pub trace: Option<Trace>,
+    /// A sample used had no heading (`attitude_flags::NO_HEADING`).
+    pub no_heading: bool,
+    /// The variance of the attitude used, in units of one sample's variance: (1−f)² + f² for a
+    /// slerp at fraction f, the fit's factor when smoothed, 1 when one sample is held.
+    pub variance_factor: f64,
+}
+
+impl Interpolated {
+    /// A known attitude (tools and tests: the truth).
+    pub fn exact(global_from_hull: Mat3) -> Self {
+        Self {
+            global_from_hull: Some(global_from_hull),
+            status: measurement_status::OK,
+            trace: None,
+            no_heading: false,
+            variance_factor: 0.0,
+        }
+    }
 }
 
 /// Recent attitude samples in time order.
@@ -177,9 +195,10 @@ impl AttitudeBuffer {
     }
 
     /// The local fit at `t_ns` around the slerped rotation `q`: the rotation vectors of the
-    /// samples relative to `q`, fitted per component by `c0 + c1·τ + c2·τ²`; `q·exp(c0)`.
+    /// samples relative to `q`, fitted per component by `c0 + c1·τ + c2·τ²`; `q·exp(c0)`, and
+    /// the variance factor of `c0` (its variance in units of one sample's).
     /// `None` when the window is not covered on both sides.
-    fn smoothed(&self, t_ns: i64, q: &UnitQuaternion<f64>) -> Option<UnitQuaternion<f64>> {
+    fn smoothed(&self, t_ns: i64, q: &UnitQuaternion<f64>) -> Option<(UnitQuaternion<f64>, f64)> {
         let w = self.smoothing_ns;
         let lo = self.samples.partition_point(|s| s.t_ns < t_ns - w);
         let hi = self.samples.partition_point(|s| s.t_ns <= t_ns + w);
@@ -196,9 +215,10 @@ impl AttitudeBuffer {
             a += x * x.transpose();
             b += x * d.transpose();
         }
-        let c = a.try_inverse()? * b;
+        let a_inv = a.try_inverse()?;
+        let c = a_inv * b;
         let c0 = nalgebra::Vector3::new(c[(0, 0)], c[(0, 1)], c[(0, 2)]);
-        Some(q * UnitQuaternion::from_scaled_axis(c0))
+        Some((q * UnitQuaternion::from_scaled_axis(c0), a_inv[(0, 0)]))
     }
 
     /// The newest sample that had arrived by `t_ns` when arrival is its stamp plus
@@ -243,55 +263,69 @@ impl AttitudeBuffer {
     /// waited less than the bounded wait.
     pub fn at(&self, t_ns: i64, waited_ns: i64) -> Option<Interpolated> {
         let after = self.samples.partition_point(|s| s.t_ns < t_ns);
-        let stale = Interpolated { global_from_hull: None, status: measurement_status::ATTITUDE_STALE, trace: None };
+        let held = |s: &AttitudeSample, status: u32| Interpolated {
+            global_from_hull: Some(rotation_of(s).to_rotation_matrix().into_inner()),
+            status,
+            trace: Some(s.trace),
+            no_heading: s.flags & attitude_flags::NO_HEADING != 0,
+            variance_factor: 1.0,
+        };
         if let (Some(s1), Some(s0)) = (self.samples.get(after), after.checked_sub(1).and_then(|i| self.samples.get(i)))
         {
             // Bracketed: slerp between the two samples.
             let gap = s1.t_ns - s0.t_ns;
             if gap > self.stale_ns {
                 let nearest = if t_ns - s0.t_ns < s1.t_ns - t_ns { s0 } else { s1 };
-                return Some(Interpolated {
-                    global_from_hull: Some(rotation_of(nearest).to_rotation_matrix().into_inner()),
-                    ..stale
-                });
+                return Some(held(nearest, measurement_status::ATTITUDE_STALE));
             }
             let f = if gap > 0 { (t_ns - s0.t_ns) as f64 / gap as f64 } else { 0.0 };
             let mut q = rotation_of(s0).slerp(&rotation_of(s1), f);
+            let mut variance_factor = (1.0 - f).powi(2) + f * f;
+            let mut no_heading = (s0.flags | s1.flags) & attitude_flags::NO_HEADING != 0;
             if self.smoothing_ns > 0 {
                 let reaches = self.samples.back().is_some_and(|b| b.t_ns >= t_ns + self.smoothing_ns);
                 if !reaches && waited_ns < self.wait_ns {
                     return None;
                 }
-                if let Some(smooth) = self.smoothed(t_ns, &q) {
+                if let Some((smooth, factor)) = self.smoothed(t_ns, &q) {
                     q = smooth;
+                    variance_factor = factor;
+                    let (lo, hi) = (t_ns - self.smoothing_ns, t_ns + self.smoothing_ns);
+                    no_heading |= self
+                        .samples
+                        .iter()
+                        .any(|s| s.t_ns >= lo && s.t_ns <= hi && s.flags & attitude_flags::NO_HEADING != 0);
                 }
             }
             return Some(Interpolated {
                 global_from_hull: Some(q.to_rotation_matrix().into_inner()),
                 status: measurement_status::OK,
                 trace: Some(if f < 0.5 { s0.trace } else { s1.trace }),
+                no_heading,
+                variance_factor,
             });
         }
         if let Some(s1) = self.samples.get(after).filter(|s| s.t_ns == t_ns) {
-            return Some(Interpolated {
-                global_from_hull: Some(rotation_of(s1).to_rotation_matrix().into_inner()),
-                status: measurement_status::OK,
-                trace: Some(s1.trace),
-            });
+            return Some(held(s1, measurement_status::OK));
         }
         let Some(nearest) = (if after == 0 { self.samples.front() } else { self.samples.back() }) else {
-            return (waited_ns >= self.wait_ns).then_some(stale);
+            return (waited_ns >= self.wait_ns).then_some(Interpolated {
+                global_from_hull: None,
+                status: measurement_status::NO_ATTITUDE,
+                trace: None,
+                no_heading: false,
+                variance_factor: f64::NAN,
+            });
         };
         if after > 0 && waited_ns < self.wait_ns {
             return None;
         }
-        let r = rotation_of(nearest).to_rotation_matrix().into_inner();
         let status = if (nearest.t_ns - t_ns).abs() <= self.stale_ns {
             measurement_status::ATTITUDE_EXTRAPOLATED
         } else {
             measurement_status::ATTITUDE_STALE
         };
-        Some(Interpolated { global_from_hull: Some(r), status, trace: Some(nearest.trace) })
+        Some(held(nearest, status))
     }
 }
 
@@ -315,8 +349,67 @@ pub fn inclination_sigma_deg(axis: &Vec3, cov: &Mat3) -> f64 {
     var.max(0.0).sqrt().to_degrees()
 }
 
-/// The measurement of one pair with the attitude at its exposure.
-pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, min_sine: f64) -> PileMeasurement {
+/// What fusion checks and adds to the uncertainty (the fusion node's keys).
+#[derive(Debug, Clone, Copy)]
+pub struct SolveParams {
+    /// Planes meeting at an angle whose sine is below this are degenerate.
+    pub min_sine: f64,
+    /// The attitude sensor's noise per sample, 1σ, radians (roll, pitch, yaw).
+    pub attitude_sigma_rad: [f64; 3],
+    /// The cameras' implied radii may differ by this share of the radius ...
+    pub radius_tolerance: f64,
+    /// ... or by this many pixels of apparent width in the narrower view, whichever is more.
+    pub radius_tolerance_px: f64,
+    /// The pile's diameter when known (mm): each camera's implied radius must match it too.
+    pub pile_diameter_mm: Option<f64>,
+}
+
+impl Default for SolveParams {
+    fn default() -> Self {
+        Self {
+            min_sine: 5f64.to_radians().sin(),
+            attitude_sigma_rad: [0.0; 3],
+            radius_tolerance: 0.015,
+            radius_tolerance_px: 2.5,
+            pile_diameter_mm: None,
+        }
+    }
+}
+
+/// The pile's radius implied by each camera (mm): the distance from the camera to the axis line
+/// (where the two axis planes meet) times the sine of the camera's apparent half-angle; and the
+/// apparent width of the pile in each image, px.
+pub fn implied_radii(obs: [&AxisObservation; 2], cameras: &[CameraModel]) -> Option<([f64; 2], [f64; 2])> {
+    let (c0, c1) = (cameras.first()?, cameras.get(1)?);
+    let (n0, n1) = (Vec3::from(obs[0].plane_normal_hull), Vec3::from(obs[1].plane_normal_hull));
+    let (p0, p1) = (c0.centre_in_hull_mm(), c1.centre_in_hull_mm());
+    let dir = n0.cross(&n1).try_normalize(1e-12)?;
+    // A point of the axis line: on both planes, nearest the origin along `dir`.
+    let a = Mat3::from_rows(&[n0.transpose(), n1.transpose(), dir.transpose()]);
+    let point = a.try_inverse()? * Vec3::new(n0.dot(&p0), n1.dot(&p1), 0.0);
+    let mut radii = [0.0; 2];
+    let mut widths = [0.0; 2];
+    for (i, (c, o)) in [(p0, obs[0]), (p1, obs[1])].into_iter().enumerate() {
+        let d = (c - point).cross(&dir).norm();
+        radii[i] = d * o.half_angle_rad.sin();
+        widths[i] = 2.0 * o.half_angle_rad * cameras[i].intrinsics.fx;
+    }
+    (radii.iter().chain(&widths).all(|v| v.is_finite() && *v > 0.0)).then_some((radii, widths))
+}
+
+/// Whether two radii agree within the share `tolerance`, or `tolerance_px` of apparent width
+/// in the narrower view.
+fn radii_agree(a: f64, b: f64, width_px: f64, p: &SolveParams) -> bool {
+    let mean = 0.5 * (a + b);
+    let share = p.radius_tolerance.max(p.radius_tolerance_px / width_px.max(1.0));
+    (a - b).abs() <= share * mean
+}
+
+/// The measurement of one pair with the attitude at its exposure. Its status is the first check
+/// that fails, in this order: each camera's observation, the planes' angle, the cameras'
+/// agreement on the pile, the attitude. Angles are computed whenever the geometry allows (the
+/// node compares them with a "latest sample" fusion); [`null_unless_ok`] then clears them.
+pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &SolveParams) -> PileMeasurement {
     let nan3 = [f64::NAN; 3];
     let mut m = PileMeasurement {
         t_ns: pair.exposure_ns,
@@ -339,43 +432,115 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, min_sin
                 inliers: o.inliers,
                 status: o.status,
                 frame_seq: o.seq,
+                coverage: o.coverage,
+                radius_mm: f64::NAN,
+                detail: o.detail,
             },
-            None => CameraQuality { residual_rms_px: f64::NAN, inliers: 0, status: u32::MAX, frame_seq: u64::MAX },
+            None => CameraQuality {
+                residual_rms_px: f64::NAN,
+                inliers: 0,
+                status: u32::MAX,
+                frame_seq: u64::MAX,
+                coverage: f64::NAN,
+                radius_mm: f64::NAN,
+                detail: fixed_text("no frame paired"),
+            },
         };
     }
+    if att.no_heading {
+        m.flags |= measurement_flags::NO_HEADING;
+    }
+    let fail = |m: &mut PileMeasurement, status: u32, detail: String| {
+        m.status = status;
+        m.detail = fixed_text(&detail);
+    };
     let lost = pair.obs.iter().position(|o| o.is_none_or(|o| o.status != axis_status::OK));
     if let Some(i) = lost.or((cameras.len() < 2).then_some(0)) {
-        m.status = measurement_status::CAMERA_LOST;
         m.status_camera = i as u32;
+        let (status, detail) = match pair.obs.get(i).copied().flatten() {
+            None => (measurement_status::CAMERA_LOST, "no frame of this camera paired".to_string()),
+            Some(o) => {
+                let status = match o.status {
+                    axis_status::PILE_NOT_FOUND => measurement_status::PILE_NOT_FOUND,
+                    axis_status::POOR_FIT => measurement_status::POOR_FIT,
+                    axis_status::BAD_FRAME => measurement_status::BAD_FRAME,
+                    _ => measurement_status::CAMERA_LOST,
+                };
+                (status, text_of(&o.detail))
+            }
+        };
+        fail(&mut m, status, detail);
         return m;
     }
     let obs: Vec<&AxisObservation> = pair.obs.iter().flatten().collect();
     let (n_l, n_r) = (Vec3::from(obs[0].plane_normal_hull), Vec3::from(obs[1].plane_normal_hull));
-    let (c_l, c_r) = (Mat3::from_row_slice(&obs[0].plane_normal_cov), Mat3::from_row_slice(&obs[1].plane_normal_cov));
+    let a = axis_from_planes(&n_l, &n_r);
+    let sine = plane_intersection_sine(&n_l, &n_r);
+    let Some(mut axis_hull) = a.try_normalize(1e-300).filter(|_| sine >= p.min_sine) else {
+        let angle = sine.clamp(0.0, 1.0).asin().to_degrees();
+        fail(&mut m, measurement_status::DEGENERATE_GEOMETRY, format!("the axis planes meet at {angle:.2}°"));
+        return m;
+    };
+    // The cameras must see one pile: the radius each implies, against each other and the
+    // configured diameter.
+    let mut inconsistent = None;
+    match implied_radii([obs[0], obs[1]], cameras) {
+        Some((radii, widths)) => {
+            m.cameras[0].radius_mm = radii[0];
+            m.cameras[1].radius_mm = radii[1];
+            let narrow = widths[0].min(widths[1]);
+            if !radii_agree(radii[0], radii[1], narrow, p) {
+                inconsistent = Some(format!("diameter {:.0} mm vs {:.0} mm", 2.0 * radii[0], 2.0 * radii[1]));
+            } else if let Some(d) = p.pile_diameter_mm {
+                if let Some(i) = (0..2).find(|&i| !radii_agree(radii[i], d / 2.0, widths[i], p)) {
+                    inconsistent = Some(format!("diameter {:.0} mm, the pile's is {d:.0} mm", 2.0 * radii[i]));
+                }
+            }
+        }
+        None => inconsistent = Some("the axis planes do not give one pile in front of both cameras".into()),
+    }
     let Some(r) = att.global_from_hull else {
-        m.status = att.status;
+        let (status, detail) = match inconsistent {
+            Some(why) => (measurement_status::INCONSISTENT_CAMERAS, why),
+            None => (att.status, "no attitude near the exposure".into()),
+        };
+        fail(&mut m, status, detail);
         return m;
     };
     let e = plumb_model::EulerDeg::from_global_from_hull(&r);
     m.attitude_deg = [e.roll_deg, e.pitch_deg, e.yaw_deg];
-    let a = axis_from_planes(&n_l, &n_r);
-    let Some(mut axis_hull) = a.try_normalize(1e-300) else {
-        m.status = measurement_status::DEGENERATE_GEOMETRY;
-        return m;
-    };
     if (r * axis_hull).z < 0.0 {
         axis_hull = -axis_hull;
     }
     let axis_global = upward(&(r * axis_hull));
     let Some(angles) = PileAngles::from_axis_global(&axis_global) else {
-        m.status = measurement_status::DEGENERATE_GEOMETRY;
+        fail(&mut m, measurement_status::DEGENERATE_GEOMETRY, "no axis direction".into());
         return m;
     };
-    // Uncertainty: da = dn_l × n_r + n_l × dn_r, then onto the unit sphere and into G.
+    // Uncertainty of each plane: the extractor's, and the camera's orientation (a rotation δ of
+    // the camera turns its plane's normal by δ × n).
+    let plane_cov = |o: &AxisObservation, cam: Option<&CameraModel>| {
+        let n = Vec3::from(o.plane_normal_hull);
+        let s = cam.map_or(0.0, |c| c.rotation_sigma_rad);
+        Mat3::from_row_slice(&o.plane_normal_cov) + s * s * (Mat3::identity() * n.norm_squared() - n * n.transpose())
+    };
+    let (c_l, c_r) = (plane_cov(obs[0], cameras.first()), plane_cov(obs[1], cameras.get(1)));
+    // da = dn_l × n_r + n_l × dn_r, then onto the unit sphere and into G.
     let cov_a = skew(&n_r) * c_l * skew(&n_r).transpose() + skew(&n_l) * c_r * skew(&n_l).transpose();
-    let p = Mat3::identity() - axis_hull * axis_hull.transpose();
-    let cov_dir = p * cov_a * p / a.norm_squared();
-    let cov_g = r * cov_dir * r.transpose();
+    let proj = Mat3::identity() - axis_hull * axis_hull.transpose();
+    let cov_dir = proj * cov_a * proj / a.norm_squared();
+    let mut cov_g = r * cov_dir * r.transpose();
+    // The attitude's noise: a roll error turns the axis about Rz·Ry·x̂, pitch about Rz·ŷ, yaw
+    // about ẑ, each scaled by how the samples were combined.
+    if att.variance_factor.is_finite() && att.variance_factor > 0.0 {
+        let rz = plumb_model::rotation_from_euler_deg(0.0, 0.0, e.yaw_deg);
+        let ry = plumb_model::rotation_from_euler_deg(0.0, e.pitch_deg, 0.0);
+        let axes = [rz * ry * Vec3::x(), rz * Vec3::y(), Vec3::z()];
+        for (g, s) in axes.iter().zip(p.attitude_sigma_rad) {
+            let d = g.cross(&axis_global);
+            cov_g += d * d.transpose() * (s * s * att.variance_factor);
+        }
+    }
     m.sigma_deg = inclination_sigma_deg(&axis_global, &cov_g);
     m.verticality_deg = angles.verticality_deg;
     m.roll_deg = angles.roll_deg;
@@ -384,12 +549,90 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, min_sin
     m.azimuth_deg = angles.azimuth_deg;
     m.axis_global = axis_global.into();
     m.axis_hull = axis_hull.into();
-    m.status = if plane_intersection_sine(&n_l, &n_r) < min_sine {
-        measurement_status::DEGENERATE_GEOMETRY
-    } else {
-        att.status
-    };
+    match inconsistent {
+        Some(why) => fail(&mut m, measurement_status::INCONSISTENT_CAMERAS, why),
+        None if att.status != measurement_status::OK => {
+            let why = match att.status {
+                measurement_status::ATTITUDE_EXTRAPOLATED => "no attitude sample after the exposure",
+                _ => "the nearest attitude sample is too far from the exposure",
+            };
+            fail(&mut m, att.status, why.into());
+        }
+        None => m.status = measurement_status::OK,
+    }
     m
+}
+
+/// Clears the angles, axes and σ of a measurement that is not ok: only an ok measurement
+/// carries numbers a crew could act on (they are `null` in JSON).
+pub fn null_unless_ok(m: &mut PileMeasurement) {
+    if m.status == measurement_status::OK {
+        return;
+    }
+    for v in [
+        &mut m.verticality_deg,
+        &mut m.roll_deg,
+        &mut m.pitch_deg,
+        &mut m.inclination_deg,
+        &mut m.azimuth_deg,
+        &mut m.sigma_deg,
+    ] {
+        *v = f64::NAN;
+    }
+    m.axis_global = [f64::NAN; 3];
+    m.axis_hull = [f64::NAN; 3];
+    m.latest_sample_deg = [f64::NAN; 3];
+}
+
+/// The pile's implied radius over recent measurements: one that jumps away from their median is
+/// not the pile seen before (another edge was taken), so it is flagged.
+#[derive(Debug)]
+pub struct RadiusHistory {
+    recent: VecDeque<f64>,
+    len: usize,
+}
+
+impl RadiusHistory {
+    /// Fewest radii before the check applies.
+    const MIN: usize = 5;
+
+    pub fn new(len: usize) -> Self {
+        Self { recent: VecDeque::new(), len: len.max(Self::MIN) }
+    }
+
+    /// Checks a measurement whose cameras agreed (status ok, or an attitude status) against the
+    /// history, flags it `INCONSISTENT_FRAMES` when its radius jumped, and remembers it.
+    pub fn check(&mut self, m: &mut PileMeasurement, widths_px: f64, p: &SolveParams) {
+        let vision_ok = matches!(
+            m.status,
+            measurement_status::OK
+                | measurement_status::ATTITUDE_EXTRAPOLATED
+                | measurement_status::ATTITUDE_STALE
+                | measurement_status::NO_ATTITUDE
+        );
+        let radius = 0.5 * (m.cameras[0].radius_mm + m.cameras[1].radius_mm);
+        if !vision_ok || !radius.is_finite() {
+            return;
+        }
+        if self.recent.len() >= Self::MIN {
+            let mut sorted: Vec<f64> = self.recent.iter().copied().collect();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted[sorted.len() / 2];
+            if !radii_agree(radius, median, widths_px, p) {
+                m.status = measurement_status::INCONSISTENT_FRAMES;
+                m.detail = fixed_text(&format!(
+                    "diameter {:.0} mm, {:.0} mm in the last {} frames",
+                    2.0 * radius,
+                    2.0 * median,
+                    sorted.len()
+                ));
+            }
+        }
+        if self.recent.len() == self.len {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(radius);
+    }
 }
 
 /// Verticality, roll and pitch of a measurement's hull axis under another attitude (for the
@@ -435,7 +678,7 @@ mod tests {
             plain.add(s);
             smooth.add(s);
         }
-        let (mut e_plain, mut e_smooth, mut n) = (0.0f64, 0.0f64, 0.0);
+        let (mut e_plain, mut e_smooth, mut n) = (0.0f64, 0.0f64, 0.0f64);
         let mut clean = AttitudeBuffer::new(0, 1_000_000_000).with_smoothing(250_000_000);
         for k in 0..200 {
             let t = k as f64 / 20.0;
@@ -465,7 +708,7 @@ mod tests {
     fn interpolates_on_rotations_and_flags_what_it_cannot_bracket() {
         let mut b = AttitudeBuffer::new(100, 1_000);
         assert!(b.at(0, 0).is_none(), "waits for a first sample");
-        assert_eq!(b.at(0, 100).map(|i| i.status), Some(measurement_status::ATTITUDE_STALE));
+        assert_eq!(b.at(0, 100).map(|i| i.status), Some(measurement_status::NO_ATTITUDE));
         b.add(sample(0, 0.0));
         b.add(sample(100, 2.0));
         assert!(!b.add(sample(50, 9.0)), "out of order is dropped");
@@ -481,41 +724,138 @@ mod tests {
         assert!(!b.add(nan));
     }
 
-    #[test]
-    fn nearly_parallel_planes_are_flagged_not_reported_ok() {
-        let cam = CameraModel::new(
-            plumb_model::camera::Intrinsics {
-                width: 100,
-                height: 100,
-                fx: 100.0,
-                fy: 100.0,
-                cx: 50.0,
-                cy: 50.0,
-                dist: [0.0; 5],
-            },
-            Mat3::identity(),
-            Vec3::zeros(),
-        )
-        .unwrap();
-        let obs =
-            |cam: u32, n: [f64; 3]| AxisObservation { camera: cam, plane_normal_hull: n, ..AxisObservation::default() };
-        let att =
-            Interpolated { global_from_hull: Some(Mat3::identity()), status: measurement_status::OK, trace: None };
-        let pair = |a: f64| Pair {
-            exposure_ns: 0,
-            obs: vec![Some(obs(0, [1.0, 0.0, 0.0])), Some(obs(1, [a.cos(), a.sin(), 0.0]))],
-            arrived_mono_ns: 0,
+    /// Two cameras at `centres` (hull frame, mm) seeing a vertical pile of radius `r` through
+    /// (0, 30 m, 0): their cameras and observations (axis planes and apparent half-angles).
+    fn rig(centres: [Vec3; 2], r: f64) -> (Vec<CameraModel>, Vec<AxisObservation>) {
+        let k = plumb_model::camera::Intrinsics {
+            width: 2048,
+            height: 4096,
+            fx: 7360.0,
+            fy: 7360.0,
+            cx: 1024.0,
+            cy: 2048.0,
+            dist: [0.0; 5],
         };
-        let min_sine = 5f64.to_radians().sin();
-        let ok = measure(&pair(1.2), &[cam, cam], &att, min_sine);
-        assert_eq!(ok.status, measurement_status::OK);
+        let pile = Vec3::new(0.0, 30_000.0, 0.0);
+        let mut cams = Vec::new();
+        let mut obs = Vec::new();
+        for (i, c) in centres.iter().enumerate() {
+            cams.push(CameraModel::new(k, Mat3::identity(), -c).unwrap());
+            let to = pile - c;
+            let d = Vec3::new(to.x, to.y, 0.0).norm();
+            obs.push(AxisObservation {
+                camera: i as u32,
+                plane_normal_hull: to.cross(&Vec3::z()).normalize().into(),
+                half_angle_rad: (r / d).asin(),
+                ..AxisObservation::default()
+            });
+        }
+        (cams, obs)
+    }
+
+    fn pair_of(obs: &[AxisObservation]) -> Pair {
+        Pair { exposure_ns: 0, obs: obs.iter().map(|o| Some(*o)).collect(), arrived_mono_ns: 0 }
+    }
+
+    #[test]
+    fn every_check_names_what_failed() {
+        let p = SolveParams::default();
+        let att = Interpolated::exact(Mat3::identity());
+        let (cams, obs) = rig([Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0)], 2500.0);
+        let ok = measure(&pair_of(&obs), &cams, &att, &p);
+        assert_eq!(ok.status, measurement_status::OK, "{}", text_of(&ok.detail));
         assert!((ok.verticality_deg - 90.0).abs() < 1e-9);
-        let flat = measure(&pair(2f64.to_radians()), &[cam, cam], &att, min_sine);
+        assert!((ok.cameras[0].radius_mm - 2500.0).abs() < 1e-6 && (ok.cameras[1].radius_mm - 2500.0).abs() < 1e-6);
+
+        // Cameras nearly in line: the planes meet at a tiny angle.
+        let (c2, o2) = rig([Vec3::new(-500.0, 0.0, 0.0), Vec3::new(500.0, 0.0, 0.0)], 2500.0);
+        let mut flat = measure(&pair_of(&o2), &c2, &att, &p);
         assert_eq!(flat.status, measurement_status::DEGENERATE_GEOMETRY);
-        let lost =
-            measure(&Pair { obs: vec![Some(obs(0, [1.0, 0.0, 0.0])), None], ..pair(1.0) }, &[cam, cam], &att, min_sine);
+        null_unless_ok(&mut flat);
+        assert!(flat.verticality_deg.is_nan() && flat.sigma_deg.is_nan());
+
+        let lost = measure(&Pair { obs: vec![Some(obs[0]), None], ..pair_of(&obs) }, &cams, &att, &p);
         assert_eq!((lost.status, lost.status_camera), (measurement_status::CAMERA_LOST, 1));
         assert!(lost.verticality_deg.is_nan());
+        for (axis, status) in [
+            (axis_status::PILE_NOT_FOUND, measurement_status::PILE_NOT_FOUND),
+            (axis_status::POOR_FIT, measurement_status::POOR_FIT),
+            (axis_status::BAD_FRAME, measurement_status::BAD_FRAME),
+        ] {
+            let mut bad = obs.clone();
+            bad[0].status = axis;
+            bad[0].detail = fixed_text("why");
+            let m = measure(&pair_of(&bad), &cams, &att, &p);
+            assert_eq!((m.status, m.status_camera, text_of(&m.detail).as_str()), (status, 0, "why"));
+        }
+
+        // One camera took a wider edge (a sleeve, a ring): 5% more radius.
+        let mut wide = obs.clone();
+        wide[1].half_angle_rad *= 1.05;
+        let m = measure(&pair_of(&wide), &cams, &att, &p);
+        assert_eq!(m.status, measurement_status::INCONSISTENT_CAMERAS, "{}", text_of(&m.detail));
+        // Both agree, but not with the pile's known diameter.
+        let m = measure(&pair_of(&obs), &cams, &att, &SolveParams { pile_diameter_mm: Some(5600.0), ..p });
+        assert_eq!(m.status, measurement_status::INCONSISTENT_CAMERAS);
+        let m = measure(&pair_of(&obs), &cams, &att, &SolveParams { pile_diameter_mm: Some(5010.0), ..p });
+        assert_eq!(m.status, measurement_status::OK, "within the tolerance");
+
+        let none = Interpolated {
+            global_from_hull: None,
+            status: measurement_status::NO_ATTITUDE,
+            trace: None,
+            no_heading: false,
+            variance_factor: f64::NAN,
+        };
+        assert_eq!(measure(&pair_of(&obs), &cams, &none, &p).status, measurement_status::NO_ATTITUDE);
+        let no_heading = Interpolated { no_heading: true, ..att };
+        let m = measure(&pair_of(&obs), &cams, &no_heading, &p);
+        assert_eq!((m.status, m.flags), (measurement_status::OK, measurement_flags::NO_HEADING));
+    }
+
+    #[test]
+    fn sigma_grows_with_the_attitude_noise_and_the_calibration() {
+        let (mut cams, mut obs) = rig([Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0)], 2500.0);
+        for o in &mut obs {
+            // 1e-5 rad of plane noise, isotropic in the plane's tangent space.
+            let n = Vec3::from(o.plane_normal_hull);
+            let c = (Mat3::identity() - n * n.transpose()) * 1e-10;
+            o.plane_normal_cov.copy_from_slice(c.transpose().as_slice());
+        }
+        let att = Interpolated { variance_factor: 1.0, ..Interpolated::exact(Mat3::identity()) };
+        let p = SolveParams::default();
+        let vision = measure(&pair_of(&obs), &cams, &att, &p).sigma_deg;
+        assert!(vision > 0.0);
+        let noisy = SolveParams { attitude_sigma_rad: [0.01f64.to_radians(); 3], ..p };
+        let with_attitude = measure(&pair_of(&obs), &cams, &att, &noisy).sigma_deg;
+        // A vertical axis: the worst horizontal direction takes all of one angle's 0.01°.
+        assert!((with_attitude.powi(2) - vision.powi(2) - 0.01f64.powi(2)).abs() < 1e-9, "{with_attitude}");
+        cams[0].rotation_sigma_rad = 0.005f64.to_radians();
+        let with_calibration = measure(&pair_of(&obs), &cams, &att, &p).sigma_deg;
+        assert!(with_calibration > vision + 0.001, "{with_calibration} vs {vision}");
+    }
+
+    #[test]
+    fn a_radius_that_jumps_against_the_recent_ones_is_flagged() {
+        let p = SolveParams::default();
+        let mut h = RadiusHistory::new(15);
+        let at = |r: f64| {
+            let mut m = PileMeasurement::default();
+            m.cameras[0].radius_mm = r;
+            m.cameras[1].radius_mm = r;
+            m
+        };
+        for i in 0..10 {
+            let mut m = at(2500.0 + i as f64);
+            h.check(&mut m, 800.0, &p);
+            assert_eq!(m.status, measurement_status::OK);
+        }
+        let mut jump = at(2700.0);
+        h.check(&mut jump, 800.0, &p);
+        assert_eq!(jump.status, measurement_status::INCONSISTENT_FRAMES, "{}", text_of(&jump.detail));
+        let mut back = at(2503.0);
+        h.check(&mut back, 800.0, &p);
+        assert_eq!(back.status, measurement_status::OK);
     }
 
     #[test]

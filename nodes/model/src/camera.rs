@@ -136,6 +136,9 @@ pub struct CameraModel {
     pub cam_from_hull: Mat3,
     /// `t_hull_cam_mm`: the hull origin in camera coordinates, mm.
     pub t_cam_from_hull_mm: Vec3,
+    /// 1σ of the camera's orientation in the hull frame, radians, about any axis (the rig's
+    /// optional `sigma_rotation_deg`, which `calib extrinsics` fills); 0 when taken as exact.
+    pub rotation_sigma_rad: f64,
 }
 
 impl CameraModel {
@@ -150,7 +153,7 @@ impl CameraModel {
         if t_cam_from_hull_mm.iter().any(|v| !v.is_finite()) {
             return Err(ModelError::BadTranslation);
         }
-        Ok(Self { intrinsics, cam_from_hull, t_cam_from_hull_mm })
+        Ok(Self { intrinsics, cam_from_hull, t_cam_from_hull_mm, rotation_sigma_rad: 0.0 })
     }
 
     /// The camera's optical centre in the hull frame, mm: `−Rᵀ·t`.

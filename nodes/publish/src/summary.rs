@@ -3,7 +3,7 @@
 
 use plumb_model::angles::{wrap_diff_deg, wrap_diff_half_turn_deg};
 use plumb_model::PileAngles;
-use plumb_shm_types::{measurement_status, PileMeasurement, Stage, NO_CAMERA};
+use plumb_shm_types::{axis_status, measurement_flags, measurement_status, text_of, PileMeasurement, Stage, NO_CAMERA};
 use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 
@@ -48,7 +48,24 @@ pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
     let mut cams = Map::new();
     for (i, name) in cameras.iter().enumerate() {
         if let Some(q) = m.cameras.get(i) {
-            cams.insert(name.clone(), json!({ "residual_px": num(q.residual_rms_px), "inliers": q.inliers }));
+            let status = match q.status {
+                axis_status::OK => "ok",
+                axis_status::PILE_NOT_FOUND => "pile_not_found",
+                axis_status::POOR_FIT => "poor_fit",
+                axis_status::BAD_FRAME => "bad_frame",
+                _ => "lost",
+            };
+            let mut c = json!({
+                "residual_px": num(q.residual_rms_px),
+                "inliers": q.inliers,
+                "status": status,
+                "coverage": num(q.coverage),
+                "diameter_mm": num(2.0 * q.radius_mm),
+            });
+            if q.status != axis_status::OK {
+                c["detail"] = json!(text_of(&q.detail));
+            }
+            cams.insert(name.clone(), c);
         }
     }
     let lat: Map<String, Value> = latencies_us(m, cameras).into_iter().map(|(k, v)| (k, json!(v.round()))).collect();
@@ -65,6 +82,8 @@ pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
         "axis_hull": m.axis_hull.iter().map(|v| num(*v)).collect::<Vec<_>>(),
         "sigma_deg": num(m.sigma_deg),
         "status": measurement_status::name(m.status, camera),
+        "status_detail": if m.status == measurement_status::OK { Value::Null } else { json!(text_of(&m.detail)) },
+        "azimuth_reference": if m.flags & measurement_flags::NO_HEADING != 0 { "hull" } else { "global" },
         "latest_sample": {
             "verticality_deg": num(m.latest_sample_deg[0]),
             "roll_deg": num(m.latest_sample_deg[1]),
@@ -152,6 +171,9 @@ pub struct Summary {
     /// Per camera: frames seen in measurements, first and last frame sequence numbers.
     frames: Vec<(u64, u64, u64)>,
     errors: BTreeMap<&'static str, ErrorStats>,
+    /// Of the ok measurements: σ, and whether |verticality error| ≤ 3σ.
+    sigmas: Vec<f64>,
+    within_3_sigma: u64,
     first_t_ns: Option<i64>,
     last_t_ns: Option<i64>,
 }
@@ -167,6 +189,8 @@ impl Summary {
             latencies: BTreeMap::new(),
             frames,
             errors: BTreeMap::new(),
+            sigmas: Vec::new(),
+            within_3_sigma: 0,
             first_t_ns: None,
             last_t_ns: None,
         }
@@ -189,8 +213,13 @@ impl Summary {
         self.first_t_ns.get_or_insert(m.t_ns);
         self.last_t_ns = Some(m.t_ns);
         if let (Some(t), measurement_status::OK) = (&self.truth, m.status) {
+            let dv = m.verticality_deg - t.verticality_deg;
+            if dv.is_finite() && m.sigma_deg.is_finite() {
+                self.sigmas.push(m.sigma_deg);
+                self.within_3_sigma += u64::from(dv.abs() <= 3.0 * m.sigma_deg);
+            }
             let e = &mut self.errors;
-            e.entry("verticality_deg").or_default().add(m.verticality_deg - t.verticality_deg);
+            e.entry("verticality_deg").or_default().add(dv);
             e.entry("inclination_deg").or_default().add(m.inclination_deg - t.inclination_deg);
             e.entry("roll_deg").or_default().add(wrap_diff_half_turn_deg(m.roll_deg, t.roll_deg));
             e.entry("pitch_deg").or_default().add(wrap_diff_half_turn_deg(m.pitch_deg, t.pitch_deg));
@@ -226,8 +255,21 @@ impl Summary {
         if let Some(t) = &self.truth {
             out["truth"] = json!(t);
             out["error"] = self.errors.iter().map(|(k, v)| ((*k).to_string(), v.json())).collect::<Map<_, _>>().into();
+            out["sigma"] = self.sigma_json();
         }
         out
+    }
+
+    /// How honest σ was: the share of ok measurements whose verticality error is within 3σ,
+    /// and the median σ.
+    fn sigma_json(&self) -> Value {
+        let mut s = self.sigmas.clone();
+        s.sort_by(f64::total_cmp);
+        json!({
+            "n": s.len(),
+            "within_3_sigma": if s.is_empty() { Value::Null } else { json!(self.within_3_sigma as f64 / s.len() as f64) },
+            "median_deg": num(quantile(&s, 0.5)),
+        })
     }
 
     /// The final summary for a person.
@@ -262,6 +304,15 @@ impl Summary {
                         (e.sum_sq / e.n as f64).sqrt()
                     ));
                 }
+            }
+            if !self.sigmas.is_empty() {
+                let mut v = self.sigmas.clone();
+                v.sort_by(f64::total_cmp);
+                s.push_str(&format!(
+                    "\nσ: median {:.6}°, {:.1}% of ok measurements within 3σ of the truth",
+                    quantile(&v, 0.5),
+                    100.0 * self.within_3_sigma as f64 / v.len() as f64
+                ));
             }
         }
         s

@@ -343,8 +343,23 @@ impl PipelineConfig {
 }
 
 fn scene_rig(scene: &Scene, attitude: Option<crate::rig::AttitudeToml>, origin: &str) -> Result<Rig, ConfigError> {
+    let format = sim_pixel_format(scene.optics.output);
     Ok(Rig {
         cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
         attitude: crate::rig::AttitudeSetup::from_toml(attitude.unwrap_or_default(), origin)?,
+        pixel_formats: scene.cameras.iter().map(|c| (c.name.clone(), format)).collect(),
     })
+}
+
+/// The wire pixel format of what the simulator renders.
+pub fn sim_pixel_format(output: plumb_sim::Output) -> u32 {
+    use plumb_shm_types::pixel_format::*;
+    match output {
+        plumb_sim::Output::Gray => GRAY8,
+        plumb_sim::Output::Rgb => RGB8,
+        plumb_sim::Output::Bayer([0, ..]) => BAYER_RG8,
+        plumb_sim::Output::Bayer([2, ..]) => BAYER_BG8,
+        plumb_sim::Output::Bayer([1, 0, ..]) => BAYER_GR8,
+        plumb_sim::Output::Bayer(_) => BAYER_GB8,
+    }
 }

@@ -35,6 +35,13 @@ struct CameraToml {
     #[serde(rename = "R_hull_cam")]
     r_hull_cam: Vec<f64>,
     t_hull_cam_mm: Vec<f64>,
+    /// 1σ of the orientation, degrees (optional; `calib extrinsics` writes it).
+    #[serde(default)]
+    sigma_rotation_deg: Option<f64>,
+    /// What the camera's frames hold when their files do not say (a raw Bayer PNG looks grey):
+    /// "Mono8", "RGB8", "BayerRG8", "BayerBG8", "BayerGR8", "BayerGB8".
+    #[serde(default)]
+    pixel_format: Option<String>,
 }
 
 /// OpenCV's `[k1, k2, p1, p2, k3]` from the 0, 4 or 5 coefficients a file may give.
@@ -82,6 +89,16 @@ pub struct AttitudeToml {
     pub protocol: Option<String>,
     pub signs: Option<[f64; 3]>,
     pub latency_ms: Option<f64>,
+    /// The sensor's noise, 1σ, degrees: one number for roll and pitch, or `[roll, pitch, yaw]`.
+    pub sigma_deg: Option<SigmaToml>,
+}
+
+/// `sigma_deg = 0.01` or `sigma_deg = [0.01, 0.01, 0.05]`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(untagged)]
+pub enum SigmaToml {
+    One(f64),
+    Three([f64; 3]),
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -102,11 +119,20 @@ pub struct AttitudeSetup {
     pub protocol: String,
     pub signs: [f64; 3],
     pub latency_ms: f64,
+    /// The sensor's noise per sample, 1σ, degrees (roll, pitch, yaw); zeros when not given.
+    pub sigma_deg: [f64; 3],
 }
 
 impl Default for AttitudeSetup {
     fn default() -> Self {
-        Self { reference: None, mounting: None, protocol: "csv".into(), signs: [1.0; 3], latency_ms: 0.0 }
+        Self {
+            reference: None,
+            mounting: None,
+            protocol: "csv".into(),
+            signs: [1.0; 3],
+            latency_ms: 0.0,
+            sigma_deg: [0.0; 3],
+        }
     }
 }
 
@@ -142,28 +168,29 @@ impl AttitudeSetup {
             Some(_) => return Err(invalid("attitude.mounting_deg must be finite".into())),
             None => None,
         };
-        Ok(Self { reference, mounting, protocol, signs, latency_ms })
+        let sigma_deg = match a.sigma_deg {
+            None => [0.0; 3],
+            Some(SigmaToml::One(v)) => [v, v, 0.0],
+            Some(SigmaToml::Three(v)) => v,
+        };
+        if sigma_deg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(invalid(format!("attitude.sigma_deg must be finite and ≥ 0, got {sigma_deg:?}")));
+        }
+        Ok(Self { reference, mounting, protocol, signs, latency_ms, sigma_deg })
     }
 
-    /// `R_sg` for a sensor reading (already in plumb's signs), with the reference attitude
-    /// (Eq. 26–27) and the sensor's mounting applied: with M = hull_from_sensor,
-    /// `R_sg = M · R(ref)ᵀ · R(reading) · Mᵀ` (the global frame is the hull at the reference), or
-    /// `R(reading) · Mᵀ` without a reference.
-    pub fn global_from_hull(&self, reading: &EulerDeg) -> Mat3 {
+    /// `R_sg` for a reading as the sensor gives it, in the device's own signs. The one place
+    /// where `signs`, the reference attitude (Eq. 26–27) and the sensor's mounting are applied,
+    /// for every source: with s = the reading times `signs` and M = hull_from_sensor,
+    /// `R_sg = M · R(ref)ᵀ · R(s) · Mᵀ` (the global frame is the hull at the reference), or
+    /// `R(s) · Mᵀ` without a reference.
+    pub fn global_from_reading(&self, raw: &EulerDeg) -> Mat3 {
+        let s = EulerDeg::new(raw.roll_deg * self.signs[0], raw.pitch_deg * self.signs[1], raw.yaw_deg * self.signs[2]);
         let m = self.mounting.map_or_else(Mat3::identity, |e| e.global_from_hull());
         match &self.reference {
-            Some(r) => m * plumb_model::global_from_hull_relative(r, reading) * m.transpose(),
-            None => reading.global_from_hull() * m.transpose(),
+            Some(r) => m * plumb_model::global_from_hull_relative(r, &s) * m.transpose(),
+            None => s.global_from_hull() * m.transpose(),
         }
-    }
-
-    /// A sensor's reading in plumb's signs (`[attitude] signs`).
-    pub fn signed(&self, reading: &EulerDeg) -> EulerDeg {
-        EulerDeg::new(
-            reading.roll_deg * self.signs[0],
-            reading.pitch_deg * self.signs[1],
-            reading.yaw_deg * self.signs[2],
-        )
     }
 }
 
@@ -172,6 +199,8 @@ impl AttitudeSetup {
 pub struct Rig {
     pub cameras: Vec<(String, CameraModel)>,
     pub attitude: AttitudeSetup,
+    /// Cameras whose pixel format the rig states (`plumb_shm_types::pixel_format`), by name.
+    pub pixel_formats: BTreeMap<String, u32>,
 }
 
 impl Rig {
@@ -195,7 +224,16 @@ impl Rig {
             return Err(invalid(format!("a rig needs exactly two [cameras.NAME] tables, found {}", raw.cameras.len())));
         }
         let mut cameras = Vec::new();
+        let mut pixel_formats = BTreeMap::new();
         for (name, c) in raw.cameras {
+            if let Some(f) = &c.pixel_format {
+                let code = plumb_shm_types::pixel_format::from_name(f).ok_or_else(|| {
+                    invalid(format!(
+                        "cameras.{name}.pixel_format {f:?}: use Mono8, RGB8, BayerRG8, BayerBG8, BayerGR8 or BayerGB8"
+                    ))
+                })?;
+                pixel_formats.insert(name.clone(), code);
+            }
             let dist = dist_array(&c.dist).ok_or_else(|| {
                 invalid(format!(
                     "cameras.{name}.dist needs 4 or 5 coefficients [k1, k2, p1, p2, k3], got {}",
@@ -218,15 +256,22 @@ impl Rig {
                 Intrinsics { width: c.width, height: c.height, fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, dist };
             let r = Mat3::from_row_slice(&c.r_hull_cam);
             let t = Vec3::from_column_slice(&c.t_hull_cam_mm);
-            let model = CameraModel::new(intrinsics, r, t).map_err(|source| RigError::Camera {
+            let mut model = CameraModel::new(intrinsics, r, t).map_err(|source| RigError::Camera {
                 path: origin.into(),
                 camera: name.clone(),
                 source,
             })?;
+            match c.sigma_rotation_deg {
+                Some(v) if v.is_finite() && (0.0..10.0).contains(&v) => model.rotation_sigma_rad = v.to_radians(),
+                Some(v) => {
+                    return Err(invalid(format!("cameras.{name}.sigma_rotation_deg must be in [0, 10), got {v}")))
+                }
+                None => {}
+            }
             cameras.push((name, model));
         }
         let attitude = AttitudeSetup::from_toml(raw.attitude.unwrap_or_default(), origin)?;
-        Ok(Self { cameras, attitude })
+        Ok(Self { cameras, attitude, pixel_formats })
     }
 
     /// The index and model of a camera by name.
@@ -242,6 +287,9 @@ impl Rig {
             "[attitude]\nprotocol = {:?}\nsigns = {:?}\nlatency_ms = {:?}\n",
             a.protocol, a.signs, a.latency_ms
         ));
+        if a.sigma_deg.iter().any(|v| *v > 0.0) {
+            s.push_str(&format!("sigma_deg = {:?}\n", a.sigma_deg));
+        }
         if let Some(r) = &a.reference {
             s.push_str(&format!("reference_deg = [{}, {}, {}]\n", r.roll_deg, r.pitch_deg, r.yaw_deg));
         }
@@ -257,6 +305,12 @@ impl Rig {
                 "[cameras.{name}]\nwidth = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\nR_hull_cam = [{}]\nt_hull_cam_mm = [{:.6}, {:.6}, {:.6}]\n\n",
                 k.width, k.height, k.fx, k.fy, k.cx, k.cy, k.dist, r.join(", "), t.x, t.y, t.z
             ));
+            if let Some(f) = self.pixel_formats.get(name) {
+                s.insert_str(s.len() - 1, &format!("pixel_format = {:?}\n", plumb_shm_types::pixel_format::name(*f)));
+            }
+            if m.rotation_sigma_rad > 0.0 {
+                s.insert_str(s.len() - 1, &format!("sigma_rotation_deg = {:.6}\n", m.rotation_sigma_rad.to_degrees()));
+            }
         }
         s
     }

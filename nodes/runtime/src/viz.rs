@@ -265,36 +265,85 @@ pub fn set_time(rec: &RecordingStream, seq: u64, exposure_ns: i64) {
     rec.set_timestamp_nanos_since_epoch("exposure", exposure_ns);
 }
 
-/// A grey image decimated by `scale` per side (the centre pixel of each block), for logging:
-/// `(pixels, w, h)`. It reads one pixel in `scale²`, so it is cheap enough to run beside the
-/// frame's own work; the smoothing a box filter would add is not worth reading every pixel.
-pub fn decimate_gray(src: &[u8], width: usize, height: usize, stride: usize, scale: usize) -> (Vec<u8>, usize, usize) {
+/// A decimated frame for logging: pixels, width, height, and 1 (grey) or 3 (RGB) channels.
+pub type Decimated = (Vec<u8>, usize, usize, usize);
+
+/// A frame decimated by `scale` per side (the centre pixel of each block), for logging. It reads
+/// one pixel in `scale²`, so it is cheap enough to run beside the frame's own work; the
+/// smoothing a box filter would add is not worth reading every pixel. RGB stays RGB; a Bayer
+/// mosaic becomes RGB from the 2×2 cell at each block's centre.
+pub fn decimate_frame(
+    src: &[u8],
+    (width, height, stride): (usize, usize, usize),
+    format: u32,
+    scale: usize,
+) -> Decimated {
+    use plumb_shm_types::pixel_format::*;
     let s = scale.max(1);
     let (w, h) = (width / s, height / s);
-    let mut out = Vec::with_capacity(w * h);
-    for y in 0..h {
-        let row = (y * s + s / 2) * stride;
-        out.extend((0..w).map(|x| src.get(row + x * s + s / 2).copied().unwrap_or(0)));
+    let at = |x: usize, y: usize| src.get(y * stride + x).copied().unwrap_or(0);
+    match format {
+        RGB8 => {
+            let mut out = Vec::with_capacity(3 * w * h);
+            for y in 0..h {
+                for x in 0..w {
+                    let (u, v) = (x * s + s / 2, y * s + s / 2);
+                    out.extend_from_slice(&[at(3 * u, v), at(3 * u + 1, v), at(3 * u + 2, v)]);
+                }
+            }
+            (out, w, h, 3)
+        }
+        BAYER_RG8 | BAYER_BG8 | BAYER_GR8 | BAYER_GB8 => {
+            // The colour of each cell position, row-major: 0 = R, 1 = G, 2 = B.
+            let cell: [usize; 4] = match format {
+                BAYER_RG8 => [0, 1, 1, 2],
+                BAYER_BG8 => [2, 1, 1, 0],
+                BAYER_GR8 => [1, 0, 2, 1],
+                _ => [1, 2, 0, 1],
+            };
+            let mut out = Vec::with_capacity(3 * w * h);
+            for y in 0..h {
+                for x in 0..w {
+                    let (u, v) = ((x * s + s / 2) & !1, (y * s + s / 2) & !1);
+                    let mut rgb = [0u16; 3];
+                    let mut n = [0u16; 3];
+                    for (i, c) in cell.iter().enumerate() {
+                        rgb[*c] += u16::from(at(u + i % 2, v + i / 2));
+                        n[*c] += 1;
+                    }
+                    out.extend((0..3).map(|c| (rgb[c] / n[c].max(1)) as u8));
+                }
+            }
+            (out, w, h, 3)
+        }
+        _ => {
+            let mut out = Vec::with_capacity(w * h);
+            for y in 0..h {
+                let row = (y * s + s / 2) * stride;
+                out.extend((0..w).map(|x| src.get(row + x * s + s / 2).copied().unwrap_or(0)));
+            }
+            (out, w, h, 1)
+        }
     }
-    (out, w, h)
 }
 
-/// Logs a grey image: raw, or JPEG at `quality` (1–100), encoded here, on the logging thread.
-pub fn log_gray(
+/// Logs an image (grey or RGB): raw, or JPEG at `quality` (1–100), encoded here, on the
+/// logging thread.
+pub fn log_image(
     rec: &RecordingStream,
     entity: &str,
-    pixels: Vec<u8>,
-    (w, h): (usize, usize),
+    (pixels, w, h, channels): Decimated,
     quality: u8,
 ) -> Result<(), rerun::RecordingStreamError> {
+    let (colour, model) = if channels == 3 {
+        (image::ExtendedColorType::Rgb8, rerun::ColorModel::RGB)
+    } else {
+        (image::ExtendedColorType::L8, rerun::ColorModel::L)
+    };
     if quality > 0 {
         let mut jpeg = Vec::new();
-        let encoded = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality).encode(
-            &pixels,
-            w as u32,
-            h as u32,
-            image::ExtendedColorType::L8,
-        );
+        let encoded = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality)
+            .encode(&pixels, w as u32, h as u32, colour);
         if encoded.is_ok() {
             return rec
                 .log(entity, &rerun::EncodedImage::from_file_contents(jpeg).with_media_type(rerun::MediaType::JPEG));
@@ -302,12 +351,7 @@ pub fn log_gray(
     }
     rec.log(
         entity,
-        &rerun::Image::from_color_model_and_bytes(
-            pixels,
-            [w as u32, h as u32],
-            rerun::ColorModel::L,
-            rerun::ChannelDatatype::U8,
-        ),
+        &rerun::Image::from_color_model_and_bytes(pixels, [w as u32, h as u32], model, rerun::ChannelDatatype::U8),
     )
 }
 
@@ -318,7 +362,7 @@ mod tests {
     #[test]
     fn decimating_takes_each_blocks_centre() {
         let src: Vec<u8> = (0..16).map(|i| (i * 10) as u8).collect();
-        let (out, w, h) = decimate_gray(&src, 4, 4, 4, 2);
+        let (out, w, h, _) = decimate_frame(&src, (4, 4, 4), plumb_shm_types::pixel_format::GRAY8, 2);
         assert_eq!((w, h), (2, 2));
         // Block (0,0)'s centre pixel is (1,1) = index 5; block (1,1)'s is (3,3) = 15.
         assert_eq!(out, vec![50, 70, 130, 150]);

@@ -3,8 +3,10 @@
 //! into plumb's roll ω, pitch φ and yaw κ (INTERFACES.md §1–3).
 //!
 //! A sentence's roll, pitch and heading map onto ω, φ, κ as the sensor gives them; device sign
-//! conventions are applied afterwards from the rig (`[attitude] signs`). A bad sentence is an
-//! error value naming what was wrong; nothing here panics on input.
+//! conventions are applied afterwards, once, from the rig (`[attitude] signs`). Sensors that
+//! carry no heading (TSS1, `$PHTRO`) give readings without one; a gyro compass's `$--HDT` lines
+//! on the same stream come out as headings of their own, which the attitude node merges by time.
+//! A bad sentence is an error value naming what was wrong; nothing here panics on input.
 
 use plumb_model::attitude::{EulerDeg, InclinometerDeg};
 
@@ -60,7 +62,10 @@ impl std::str::FromStr for Protocol {
 /// One reading of a sentence, in the sensor's own signs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reading {
+    /// Roll, pitch and heading; `yaw_deg` is 0 and meaningless when `has_heading` is false.
     pub euler: EulerDeg,
+    /// Whether the sentence carries a heading (TSS1 and `$PHTRO` do not).
+    pub has_heading: bool,
     /// Heave, metres, as the sensor gives it.
     pub heave_m: Option<f64>,
     /// The sensor's UTC time of day, seconds (PASHR), for stamping on the sensor's clock.
@@ -138,6 +143,7 @@ pub fn parse_tss1(line: &str) -> Result<Reading, ParseError> {
     let pitch = signed("pitch", b[20], &s[21..25])? / 100.0;
     Ok(Reading {
         euler: EulerDeg::new(roll, pitch, 0.0),
+        has_heading: false,
         heave_m: Some(heave_cm / 100.0),
         time_of_day_s: None,
         good: status.is_ascii_uppercase(),
@@ -174,6 +180,7 @@ pub fn parse_pashr(line: &str) -> Result<Reading, ParseError> {
     let quality = f.get(10).and_then(|q| q.trim().parse::<u8>().ok());
     Ok(Reading {
         euler: EulerDeg::new(roll, pitch, heading),
+        has_heading: true,
         heave_m: heave,
         time_of_day_s: Some(t),
         good: quality != Some(0),
@@ -191,57 +198,63 @@ pub fn parse_psxn23(line: &str) -> Result<Reading, ParseError> {
     let pitch = number("pitch", field(&f, 3)?)?;
     let heading = number("heading", field(&f, 4)?)?;
     let heave = f.get(5).filter(|s| !s.is_empty()).map(|s| number("heave", s)).transpose()?;
-    Ok(Reading { euler: EulerDeg::new(roll, pitch, heading), heave_m: heave, time_of_day_s: None, good: true })
+    Ok(Reading {
+        euler: EulerDeg::new(roll, pitch, heading),
+        has_heading: true,
+        heave_m: heave,
+        time_of_day_s: None,
+        good: true,
+    })
 }
 
-/// The `$PHTRO` + `$HEHDT` pair: pitch and roll from PHTRO, heading from the latest HEHDT.
-#[derive(Debug, Default, Clone)]
-pub struct PhtroHdt {
-    heading_deg: Option<f64>,
-}
-
-impl PhtroHdt {
-    /// Takes one sentence: HEHDT updates the heading (no reading), PHTRO gives a reading.
-    /// PHTRO's letters: pitch `M` (bow up) is +, `P` −; roll `T` is +, `B` (port down) −, so
-    /// that + is port up and bow up as in PSXN; the rig's signs adapt other conventions.
-    pub fn feed(&mut self, line: &str) -> Result<Option<Reading>, ParseError> {
-        let body = nmea_body(line)?;
-        let f: Vec<&str> = body.split(',').collect();
-        match f.first().copied() {
-            Some(t) if t.ends_with("HDT") && t.len() == 5 => {
-                let h = number("heading", field(&f, 1)?)?;
-                if field(&f, 2)? != "T" {
-                    return Err(ParseError::Field { what: "HDT true flag", value: f[2].to_string() });
-                }
-                self.heading_deg = Some(h);
-                Ok(None)
+/// `$--HDT,hhh.hh,T*hh` from any talker (`$HEHDT` gyro compass, `$HCHDT`, `$GPHDT`, ...): the
+/// true heading, degrees. `None` when the line is NMEA but not an HDT sentence.
+pub fn parse_hdt(line: &str) -> Result<Option<f64>, ParseError> {
+    let body = nmea_body(line)?;
+    let f: Vec<&str> = body.split(',').collect();
+    match f.first() {
+        Some(t) if t.len() == 5 && t.ends_with("HDT") => {
+            let h = number("heading", field(&f, 1)?)?;
+            if field(&f, 2)? != "T" {
+                return Err(ParseError::Field { what: "HDT true flag", value: f[2].to_string() });
             }
-            Some("PHTRO") => {
-                let pitch = number("pitch", field(&f, 1)?)?;
-                let pitch = match field(&f, 2)? {
-                    "M" => pitch,
-                    "P" => -pitch,
-                    other => return Err(ParseError::Field { what: "pitch direction", value: other.to_string() }),
-                };
-                let roll = number("roll", field(&f, 3)?)?;
-                let roll = match field(&f, 4)? {
-                    "T" => roll,
-                    "B" => -roll,
-                    other => return Err(ParseError::Field { what: "roll direction", value: other.to_string() }),
-                };
-                let Some(heading) = self.heading_deg else {
-                    return Err(ParseError::Impossible("PHTRO before any HEHDT: no heading yet"));
-                };
-                Ok(Some(Reading {
-                    euler: EulerDeg::new(roll, pitch, heading),
-                    heave_m: None,
-                    time_of_day_s: None,
-                    good: true,
-                }))
+            if !(0.0..=360.0).contains(&h) {
+                return Err(ParseError::Field { what: "heading", value: f[1].to_string() });
             }
-            _ => Err(ParseError::WrongKind("$PHTRO or $--HDT")),
+            Ok(Some(h))
         }
+        _ => Ok(None),
     }
+}
+
+/// `$PHTRO,x.xx,M|P,y.yy,B|T*hh`: pitch and roll, no heading (it comes from `$--HDT`).
+/// PHTRO's letters: pitch `M` (bow up) is +, `P` −; roll `T` is +, `B` (port down) −, so that +
+/// is port up and bow up as in PSXN; the rig's signs adapt other conventions.
+pub fn parse_phtro(line: &str) -> Result<Reading, ParseError> {
+    let body = nmea_body(line)?;
+    let f: Vec<&str> = body.split(',').collect();
+    if f.first() != Some(&"PHTRO") {
+        return Err(ParseError::WrongKind("$PHTRO"));
+    }
+    let pitch = number("pitch", field(&f, 1)?)?;
+    let pitch = match field(&f, 2)? {
+        "M" => pitch,
+        "P" => -pitch,
+        other => return Err(ParseError::Field { what: "pitch direction", value: other.to_string() }),
+    };
+    let roll = number("roll", field(&f, 3)?)?;
+    let roll = match field(&f, 4)? {
+        "T" => roll,
+        "B" => -roll,
+        other => return Err(ParseError::Field { what: "roll direction", value: other.to_string() }),
+    };
+    Ok(Reading {
+        euler: EulerDeg::new(roll, pitch, 0.0),
+        has_heading: false,
+        heave_m: None,
+        time_of_day_s: None,
+        good: true,
+    })
 }
 
 /// Numbers separated by commas (or tabs/spaces), exactly `n` of them.
@@ -256,7 +269,13 @@ fn numbers(line: &str, n: usize) -> Result<Vec<f64>, ParseError> {
 /// CSV: `roll_deg,pitch_deg,yaw_deg`.
 pub fn parse_csv(line: &str) -> Result<Reading, ParseError> {
     let v = numbers(line, 3)?;
-    Ok(Reading { euler: EulerDeg::new(v[0], v[1], v[2]), heave_m: None, time_of_day_s: None, good: true })
+    Ok(Reading {
+        euler: EulerDeg::new(v[0], v[1], v[2]),
+        has_heading: true,
+        heave_m: None,
+        time_of_day_s: None,
+        good: true,
+    })
 }
 
 /// The paper's inclinometers: `alpha_deg,beta_deg,kappa_deg` (dual-axis α, β and the
@@ -266,35 +285,116 @@ pub fn parse_inclinometer(line: &str) -> Result<Reading, ParseError> {
     let euler = InclinometerDeg { alpha_deg: v[0], beta_deg: v[1], kappa_deg: v[2] }
         .to_euler()
         .ok_or(ParseError::Impossible("|sin β / cos α| > 1: not a possible inclinometer reading"))?;
-    Ok(Reading { euler, heave_m: None, time_of_day_s: None, good: true })
+    Ok(Reading { euler, has_heading: true, heave_m: None, time_of_day_s: None, good: true })
 }
 
-/// Reads sentences of one protocol, keeping what a protocol needs between sentences.
+/// What one line gave.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Sentence {
+    /// An attitude reading of the rig's protocol.
+    Attitude(Reading),
+    /// A true heading from a `$--HDT` line, degrees (merged by time into readings without one).
+    Heading(f64),
+}
+
+/// Reads the sentences of one protocol, and `$--HDT` headings beside them: a TSS1 motion
+/// sensor is usually installed with a gyro compass, and both may share a port or a log.
 #[derive(Debug, Clone)]
 pub struct SentenceReader {
     protocol: Protocol,
-    phtro: PhtroHdt,
 }
 
 impl SentenceReader {
     pub fn new(protocol: Protocol) -> Self {
-        Self { protocol, phtro: PhtroHdt::default() }
+        Self { protocol }
     }
 
-    /// One line: a reading, `None` for a sentence that only updates state (HEHDT), or why not.
-    pub fn feed(&mut self, line: &str) -> Result<Option<Reading>, ParseError> {
+    /// One line: a reading, a heading, or why not.
+    pub fn feed(&mut self, line: &str) -> Result<Sentence, ParseError> {
         if line.trim().is_empty() {
             return Err(ParseError::Empty);
         }
-        match self.protocol {
-            Protocol::Csv => parse_csv(line).map(Some),
-            Protocol::Tss1 => parse_tss1(line).map(Some),
-            Protocol::Pashr => parse_pashr(line).map(Some),
-            Protocol::Psxn23 => parse_psxn23(line).map(Some),
-            Protocol::PhtroHdt => self.phtro.feed(line),
-            Protocol::Inclinometer => parse_inclinometer(line).map(Some),
+        if line.trim_start().starts_with('$') && self.protocol != Protocol::Csv {
+            if let Some(h) = parse_hdt(line.trim_start())? {
+                return Ok(Sentence::Heading(h));
+            }
         }
+        let line = line.trim_start();
+        match self.protocol {
+            Protocol::Csv => parse_csv(line),
+            Protocol::Tss1 => parse_tss1(line),
+            Protocol::Pashr => parse_pashr(line),
+            Protocol::Psxn23 => parse_psxn23(line),
+            Protocol::PhtroHdt => parse_phtro(line),
+            Protocol::Inclinometer => parse_inclinometer(line),
+        }
+        .map(Sentence::Attitude)
     }
+}
+
+/// Headings by time (from `$--HDT` lines), for readings that carry none: a reading takes the
+/// heading interpolated between the two around its time (the shorter way round), or, before the
+/// next one has arrived (a live stream), the last two carried forward at their rate. A heading
+/// older than `max_age_ns` is not used: the reading then has none.
+#[derive(Debug, Clone)]
+pub struct HeadingTrack {
+    samples: std::collections::VecDeque<(i64, f64)>,
+    max_age_ns: i64,
+}
+
+impl HeadingTrack {
+    const CAPACITY: usize = 4096;
+
+    pub fn new(max_age_ns: i64) -> Self {
+        Self { samples: std::collections::VecDeque::new(), max_age_ns }
+    }
+
+    /// Adds a heading at `t_ns`; one not after the newest, or not finite, is dropped.
+    pub fn add(&mut self, t_ns: i64, heading_deg: f64) -> bool {
+        if !heading_deg.is_finite() || self.samples.back().is_some_and(|(t, _)| *t >= t_ns) {
+            return false;
+        }
+        if self.samples.len() == Self::CAPACITY {
+            self.samples.pop_front();
+        }
+        self.samples.push_back((t_ns, heading_deg));
+        true
+    }
+
+    /// The heading at `t_ns`, degrees in [0, 360), or `None` when no heading is near enough.
+    pub fn at(&self, t_ns: i64) -> Option<f64> {
+        let turn = |from: f64, to: f64| (to - from + 540.0).rem_euclid(360.0) - 180.0;
+        let after = self.samples.partition_point(|(t, _)| *t < t_ns);
+        let h = match (after.checked_sub(1).and_then(|i| self.samples.get(i)), self.samples.get(after)) {
+            (Some(&(t0, h0)), Some(&(t1, h1))) => {
+                if t1 - t0 > 2 * self.max_age_ns {
+                    return None;
+                }
+                let f = (t_ns - t0) as f64 / (t1 - t0).max(1) as f64;
+                h0 + f * turn(h0, h1)
+            }
+            (None, Some(&(t1, h1))) => (t1 - t_ns <= self.max_age_ns).then_some(h1)?,
+            (Some(&(t1, h1)), None) => {
+                if t_ns - t1 > self.max_age_ns {
+                    return None;
+                }
+                // Carried forward at the rate of the last two, when they are close enough.
+                match after.checked_sub(2).and_then(|i| self.samples.get(i)) {
+                    Some(&(t0, h0)) if t1 - t0 <= self.max_age_ns => {
+                        h1 + turn(h0, h1) * (t_ns - t1) as f64 / (t1 - t0).max(1) as f64
+                    }
+                    _ => h1,
+                }
+            }
+            (None, None) => return None,
+        };
+        Some(h.rem_euclid(360.0))
+    }
+}
+
+/// A gyro compass's `$HEHDT` line for a true heading (the heading a TSS1 sensor lacks).
+pub fn write_hdt(heading_deg: f64) -> String {
+    with_checksum(&format!("HEHDT,{:.2},T", heading_deg.rem_euclid(360.0)))
 }
 
 /// Writes a reading as a sentence of a protocol (for `plumb sim record` and tests). TSS1 has no
@@ -338,7 +438,7 @@ pub fn write_sentence(protocol: Protocol, e: &EulerDeg, heave_m: f64, time_of_da
             heave_m
         ))],
         Protocol::PhtroHdt => vec![
-            with_checksum(&format!("HEHDT,{:.2},T", e.yaw_deg.rem_euclid(360.0))),
+            write_hdt(e.yaw_deg),
             with_checksum(&format!(
                 "PHTRO,{:.2},{},{:.2},{}",
                 e.pitch_deg.abs(),
@@ -389,13 +489,34 @@ mod tests {
         assert_eq!((r.euler.roll_deg, r.euler.pitch_deg, r.euler.yaw_deg), (-0.82, 0.69, 84.31));
         assert!(parse_pashr(&with_checksum("PASHR,256000.00,1,T,1,1,0")).is_err(), "hour 25");
 
-        let mut ph = PhtroHdt::default();
-        assert!(ph.feed(&with_checksum("PHTRO,1.00,M,2.00,B")).is_err(), "no heading yet");
-        assert_eq!(ph.feed(&with_checksum("HEHDT,88.31,T")).unwrap(), None);
-        let r = ph.feed(&with_checksum("PHTRO,2.95,M,3.04,B")).unwrap().unwrap();
-        assert_eq!((r.euler.roll_deg, r.euler.pitch_deg, r.euler.yaw_deg), (-3.04, 2.95, 88.31));
-        let r = ph.feed(&with_checksum("PHTRO,0.69,P,0.82,T")).unwrap().unwrap();
+        let mut reader = SentenceReader::new(Protocol::PhtroHdt);
+        let r = parse_phtro(&with_checksum("PHTRO,2.95,M,3.04,B")).unwrap();
+        assert_eq!((r.euler.roll_deg, r.euler.pitch_deg, r.has_heading), (-3.04, 2.95, false));
+        assert_eq!(reader.feed(&with_checksum("HEHDT,88.31,T")).unwrap(), Sentence::Heading(88.31));
+        let Sentence::Attitude(r) = reader.feed(&with_checksum("PHTRO,0.69,P,0.82,T")).unwrap() else { panic!() };
         assert_eq!((r.euler.roll_deg, r.euler.pitch_deg), (0.82, -0.69));
+        // A gyro compass beside a TSS1 sensor, on the same stream, from any talker.
+        let mut tss = SentenceReader::new(Protocol::Tss1);
+        assert_eq!(tss.feed(&with_checksum("HCHDT,271.50,T")).unwrap(), Sentence::Heading(271.5));
+        assert!(tss.feed(&with_checksum("HEHDT,400.0,T")).is_err(), "not a heading");
+        assert!(tss.feed(&with_checksum("HEHDT,12.0,M")).is_err(), "magnetic, not true");
+        let Sentence::Attitude(r) = tss.feed(":1A4770 -0016H 0429 -0680").unwrap() else { panic!() };
+        assert!(!r.has_heading);
+    }
+
+    #[test]
+    fn headings_merge_by_time_across_north() {
+        let mut h = HeadingTrack::new(1_000);
+        assert_eq!(h.at(0), None);
+        assert!(h.add(100, 359.0));
+        assert!(h.add(200, 1.0));
+        assert!(!h.add(150, 5.0), "out of order");
+        assert!((h.at(150).unwrap() - 0.0).abs() < 1e-9, "the short way round north");
+        assert!((h.at(125).unwrap() - 359.5).abs() < 1e-9);
+        // Carried forward at 2°/100 ns before the next heading arrives.
+        assert!((h.at(250).unwrap() - 2.0).abs() < 1e-9);
+        assert_eq!(h.at(50), Some(359.0), "held before the first, within the age");
+        assert_eq!(h.at(5_000), None, "too old");
     }
 
     #[test]
@@ -419,17 +540,22 @@ mod tests {
             Protocol::Inclinometer,
         ] {
             let mut reader = SentenceReader::new(p);
-            let mut got = None;
+            let (mut got, mut heading) = (None, None);
             for line in write_sentence(p, &e, -0.2, 3600.5) {
-                if let Some(r) = reader.feed(&line).unwrap() {
-                    got = Some(r);
+                match reader.feed(&line).unwrap() {
+                    Sentence::Attitude(r) => got = Some(r),
+                    Sentence::Heading(h) => heading = Some(h),
                 }
             }
-            let r = got.unwrap();
+            let mut r = got.unwrap();
+            if !r.has_heading {
+                r.euler.yaw_deg = heading.unwrap_or(f64::NAN);
+            }
             assert!((r.euler.roll_deg - e.roll_deg).abs() < 0.006, "{p:?}: {r:?}");
             assert!((r.euler.pitch_deg - e.pitch_deg).abs() < 0.006, "{p:?}: {r:?}");
             if p != Protocol::Tss1 {
-                assert!((r.euler.yaw_deg - e.yaw_deg).abs() < 0.006, "{p:?}: {r:?}");
+                let d = (r.euler.yaw_deg - e.yaw_deg).rem_euclid(360.0);
+                assert!(d.min(360.0 - d) < 0.006, "{p:?}: {r:?}");
             }
         }
     }

@@ -7,14 +7,15 @@ pub mod scene;
 
 use plumb_model::attitude::EulerDeg;
 
-/// What the simulated attitude sensor reads at `t_s`: the truth plus its bias and noise.
+/// What the simulated attitude sensor reads at `t_s`, in the device's signs: the truth times
+/// its `signs`, plus its bias and noise.
 pub fn sensor_reading(scene: &Scene, t_s: f64, noise: &mut Gauss) -> EulerDeg {
     let e = scene.vessel_at(t_s);
     let s = &scene.sensor;
     EulerDeg::new(
-        e.roll_deg + s.bias_deg[0] + s.noise_deg * noise.sample(),
-        e.pitch_deg + s.bias_deg[1] + s.noise_deg * noise.sample(),
-        e.yaw_deg + s.bias_deg[2] + s.noise_deg * noise.sample(),
+        s.signs[0] * e.roll_deg + s.bias_deg[0] + s.noise_deg * noise.sample(),
+        s.signs[1] * e.pitch_deg + s.bias_deg[1] + s.noise_deg * noise.sample(),
+        s.signs[2] * e.yaw_deg + s.bias_deg[2] + s.noise_deg * noise.sample(),
     )
 }
 
@@ -24,5 +25,5 @@ pub fn live_time_s(t_ns: i64) -> f64 {
     t_ns.rem_euclid(86_400_000_000_000) as f64 / 1e9
 }
 
-pub use render::{render_clean, render_gray, Gauss, Renderer};
-pub use scene::{Look, Motion, Occluder, Scene, SceneError, SensorSim, SimCamera};
+pub use render::{render_clean, render_frame, Gauss, Renderer};
+pub use scene::{Look, Motion, Occluder, Output, Scene, SceneError, SensorSim, SimCamera};

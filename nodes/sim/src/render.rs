@@ -1,16 +1,21 @@
-//! The renderer: one camera's 8-bit grey view of the scene.
+//! The renderer: one camera's view of the scene, grey, RGB or a Bayer mosaic.
 //!
 //! Geometry is exact where the truth depends on it: the pile's silhouette edges are the images
 //! of the two planes through the camera that are tangent to the cylinder, solved on the
 //! distorted image row by row, and each edge pixel is covered by exactly the fraction of its width
-//! that lies inside the silhouette (area sampling). Everything else is made to look like the sea
-//! and need not be exact: shaded paint, sky and textured sea with glints, occluders (a gripper
-//! ring, the positioning platform), weld seams, optical blur, vignetting and sensor noise.
+//! that lies inside the silhouette (area sampling; or its centre decides, with point sampling).
+//! Everything else is made to look like the sea and need not be exact: shaded and banded paint,
+//! sky and textured sea with glints, haze, gripper rings and a hammer's sleeve, the platform,
+//! hanging wires, far turbines, spray, weld seams.
+//!
+//! Image formation follows a camera: linear light, a point-spread function (Gaussian, defocus
+//! disc, motion line, a one-sided coma tail), vignetting, sensor noise, the tone curve (gamma),
+//! 8-bit quantisation, then a Bayer mosaic or JPEG compression.
 //!
 //! The noise-free image depends only on the pose, so [`Renderer`] keeps it while the pose stays
-//! and only adds fresh noise per frame.
+//! and only adds fresh noise (and the steps after it) per frame.
 
-use crate::scene::{Occluder, Scene};
+use crate::scene::{luma, Occluder, Output, Paint, Scene};
 use plumb_model::camera::CameraModel;
 use plumb_model::{Mat3, Vec3};
 
@@ -18,7 +23,7 @@ use plumb_model::{Mat3, Vec3};
 type Line = Vec3;
 
 /// The image line (undistorted pixels) of a hull-frame plane through the camera: `K⁻ᵀ·R·n`.
-fn image_line_of_plane(cam: &CameraModel, normal_hull: &Vec3) -> Option<Line> {
+pub fn image_line_of_plane(cam: &CameraModel, normal_hull: &Vec3) -> Option<Line> {
     let k_inv_t = cam.intrinsics.k().try_inverse()?.transpose();
     Some(k_inv_t * (cam.cam_from_hull * normal_hull))
 }
@@ -37,6 +42,19 @@ pub fn tangent_plane_normals(c: &Vec3, p0: &Vec3, d: &Vec3, r: f64) -> Option<(V
     let sin_g = r / rho;
     let cos_g = (1.0 - sin_g * sin_g).sqrt();
     Some((d.cross(&(cos_g * e1 + sin_g * e2)), d.cross(&(cos_g * e1 - sin_g * e2))))
+}
+
+/// The true silhouette edge lines of the pile in camera `cam` (undistorted pixels, as
+/// `a·u + b·v + c = 0`), left then right by their column at the image's middle row.
+pub fn true_edge_lines(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3) -> Option<[Line; 2]> {
+    let hull_from_global = global_from_hull.transpose();
+    let base = hull_from_global * scene.pile_base_global_mm;
+    let axis = hull_from_global * scene.axis_global;
+    let (n1, n2) = tangent_plane_normals(&cam.centre_in_hull_mm(), &base, &axis, scene.pile_radius_mm)?;
+    let (a, b) = (image_line_of_plane(cam, &n1)?, image_line_of_plane(cam, &n2)?);
+    let v = f64::from(cam.intrinsics.height) / 2.0;
+    let u_at = |l: &Line| -(l.y * v + l.z) / l.x;
+    Some(if u_at(&a) <= u_at(&b) { [a, b] } else { [b, a] })
 }
 
 /// Value of the line at the undistorted position of distorted pixel (u, v).
@@ -111,9 +129,13 @@ impl Band {
     }
 }
 
-/// The fraction of pixel i (covering [i − 0.5, i + 0.5]) inside [lo, hi].
-fn cover(i: usize, lo: f64, hi: f64) -> f32 {
+/// The fraction of pixel i (covering [i − 0.5, i + 0.5]) inside [lo, hi]; with point sampling,
+/// 1 when its centre is inside.
+fn cover(i: usize, lo: f64, hi: f64, point: bool) -> f32 {
     let x = i as f64;
+    if point {
+        return f32::from(u8::from(x >= lo && x < hi));
+    }
     ((x + 0.5).min(hi) - (x - 0.5).max(lo)).clamp(0.0, 1.0) as f32
 }
 
@@ -203,19 +225,105 @@ impl Tile {
     }
 }
 
-/// Renders the noise-free image of camera `cam` into `out` (row-major, `width` floats a row).
-/// Returns `false` when the camera cannot see the pile.
-pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, out: &mut [f32]) -> bool {
+/// A linear RGB image, row-major.
+type Rgb = [f32; 3];
+
+fn mix(px: &mut Rgb, to: Rgb, c: f32) {
+    for k in 0..3 {
+        px[k] += (to[k] - px[k]) * c;
+    }
+}
+
+/// Haze: the share of light replaced at distance `d_mm` for `haze` at 1 km.
+fn haze_at(haze: f32, d_mm: f64) -> f32 {
+    if haze <= 0.0 {
+        return 0.0;
+    }
+    1.0 - (1.0 - haze).powf((d_mm / 1e6) as f32)
+}
+
+/// A vertical cylinder-like band in the image, per row, of a tapered tower (not exact: far
+/// away, a row's cross-section is taken where the axis crosses it).
+struct Tower {
+    base: Vec3,
+    top: Vec3,
+    r0: f64,
+    r1: f64,
+    rows: (f64, f64),
+}
+
+impl Tower {
+    fn new(cam: &CameraModel, base: Vec3, top: Vec3, r0: f64, r1: f64) -> Option<Self> {
+        let (a, b) = (cam.project(&base)?, cam.project(&top)?);
+        Some(Self { base, top, r0, r1, rows: (a.y.min(b.y), a.y.max(b.y)) })
+    }
+
+    /// Centre column and half-width in row v.
+    fn at(&self, cam: &CameraModel, v: f64) -> Option<(f64, f64)> {
+        if !(v > self.rows.0 && v < self.rows.1) {
+            return None;
+        }
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        let row = |s: f64| cam.project(&(self.base + (self.top - self.base) * s)).map(|p| p.y);
+        let down = row(0.0)? > row(1.0)?;
+        for _ in 0..30 {
+            let m = 0.5 * (lo + hi);
+            if (row(m)? > v) == down {
+                lo = m;
+            } else {
+                hi = m;
+            }
+        }
+        let s = 0.5 * (lo + hi);
+        let p = self.base + (self.top - self.base) * s;
+        let px = cam.project(&p)?;
+        let depth = (cam.cam_from_hull * p + cam.t_cam_from_hull_mm).z;
+        let r = self.r0 + (self.r1 - self.r0) * s;
+        Some((px.x, cam.intrinsics.fx * r / depth.max(1.0)))
+    }
+}
+
+/// A straight segment in the image with a width (a blade): per row, its span.
+struct Stroke {
+    a: (f64, f64),
+    b: (f64, f64),
+    half_width_px: (f64, f64),
+}
+
+impl Stroke {
+    fn at(&self, v: f64) -> Option<(f64, f64)> {
+        let ((ua, va), (ub, vb)) = (self.a, self.b);
+        let (lo, hi) = (va.min(vb), va.max(vb));
+        let pad = self.half_width_px.0.max(self.half_width_px.1);
+        if v < lo - pad || v > hi + pad || (vb - va).abs() < 1e-9 {
+            return None;
+        }
+        let t = ((v - va) / (vb - va)).clamp(0.0, 1.0);
+        let u = ua + (ub - ua) * t;
+        let w = self.half_width_px.0 + (self.half_width_px.1 - self.half_width_px.0) * t;
+        // A slanted stroke covers more of a row; capped for nearly horizontal ones.
+        let len = ((ub - ua).powi(2) + (vb - va).powi(2)).sqrt();
+        let spread = (len / (vb - va).abs()).min(20.0);
+        Some((u - w * spread, u + w * spread))
+    }
+}
+
+/// Renders the noise-free linear image of camera `cam` into `out` (row-major, `width` pixels a
+/// row, linear RGB). Returns `false` when the camera cannot see the pile.
+pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, out: &mut [Rgb]) -> bool {
     let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
     if w == 0 || out.len() < w * h {
         return false;
     }
     let look = &scene.look;
+    let optics = &scene.optics;
+    let point = optics.point_sampling;
     let hull_from_global = global_from_hull.transpose();
     let base = hull_from_global * scene.pile_base_global_mm;
     let axis = hull_from_global * scene.axis_global;
     let r_gc = global_from_hull * cam.cam_from_hull.transpose();
     let centre_g = global_from_hull * cam.centre_in_hull_mm();
+    let centre_h = cam.centre_in_hull_mm();
     let k = &cam.intrinsics;
     let tile = Tile::new(look.seed);
     let (sl, cl) = look.light_elevation_deg.to_radians().sin_cos();
@@ -227,21 +335,48 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
         Vec3::new(d.x, d.y, 0.0).try_normalize(1e-9).unwrap_or_else(Vec3::x)
     };
     let right = Vec3::new(-to_cam.y, to_cam.x, 0.0) * -1.0;
-    let shade_at = |s: f64| -> f32 {
+    let lambert = |s: f64| -> f32 {
         let s = s.clamp(-1.0, 1.0);
         let n = to_cam * (1.0 - s * s).sqrt() + right * s;
         let lam = n.dot(&light).max(0.0) as f32;
-        scene.albedo * (look.ambient + (1.0 - look.ambient) * lam)
+        look.ambient + (1.0 - look.ambient) * lam
+    };
+    let pile_dist = (base - centre_h).norm();
+    let haze_tint = optics.haze_tint;
+    let hazed = |c: Rgb, d_mm: f64| -> Rgb {
+        let f = haze_at(look.haze, d_mm);
+        if f <= 0.0 {
+            return c;
+        }
+        let hz = haze_tint.map(|t| t * look.sky);
+        [c[0] + (hz[0] - c[0]) * f, c[1] + (hz[1] - c[1]) * f, c[2] + (hz[2] - c[2]) * f]
     };
     let pile = Band::of_cylinder(cam, &base, &axis, scene.pile_radius_mm, 0.0, scene.pile_top_mm);
-    let rings: Vec<(Band, f32)> = scene
+    // Rings and sleeves: coaxial cylinders (tilted off the axis when not seated square).
+    let rings: Vec<(Band, Paint)> = scene
         .occluders
         .iter()
-        .filter_map(|o| match *o {
-            Occluder::Ring { height_mm, thickness_mm, radius_mm, shade } => {
-                Band::of_cylinder(cam, &base, &axis, radius_mm, height_mm, height_mm + thickness_mm).map(|b| (b, shade))
+        .filter_map(|o| match o {
+            Occluder::Ring { height_mm, thickness_mm, radius_mm, shade, tint, tilt_deg, tilt_azimuth_deg } => {
+                let tint =
+                    tint.as_deref().and_then(|t| crate::scene::paint_of(t, "tint").ok()).map_or([1.0; 3], |p| p.tint);
+                let (mid, dir) = if *tilt_deg != 0.0 {
+                    let tilt_g = plumb_model::PileAngles::axis_from_inclination(*tilt_deg, *tilt_azimuth_deg);
+                    let pile_tilt = crate::scene::rotation(
+                        Vec3::z().cross(&scene.axis_global).try_normalize(1e-12).unwrap_or_else(Vec3::x),
+                        scene.axis_global.z.clamp(-1.0, 1.0).acos(),
+                    );
+                    (height_mm + thickness_mm / 2.0, hull_from_global * (pile_tilt * tilt_g))
+                } else {
+                    (height_mm + thickness_mm / 2.0, axis)
+                };
+                // The ring's centre on the pile's axis; its own axis through it.
+                let centre = base + axis * (mid / axis.z.max(1e-9));
+                let p0 = centre - dir * (mid / dir.z.max(1e-9));
+                Band::of_cylinder(cam, &p0, &dir, *radius_mm, *height_mm, height_mm + thickness_mm)
+                    .map(|b| (b, Paint { level: *shade, tint }))
             }
-            Occluder::Platform { .. } => None,
+            _ => None,
         })
         .collect();
     let platforms: Vec<(f64, f64, f64, f32)> = scene
@@ -250,18 +385,108 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
         .filter_map(|o| match *o {
             Occluder::Platform { height_mm, half_width_mm, shade } => {
                 let top = cam.project(&(base + axis * (height_mm / axis.z.max(1e-9))))?;
-                let dist = (base - cam.centre_in_hull_mm()).norm();
-                Some((top.y, top.x, k.fx * half_width_mm / dist, shade))
+                Some((top.y, top.x, k.fx * half_width_mm / pile_dist, shade))
             }
-            Occluder::Ring { .. } => None,
+            _ => None,
         })
         .collect();
-    // Height along the pile of a row, for weld seams (linear between the base and top rows).
+    // Wires hang plumb: in front of the pile or behind it, as the camera sees them.
+    let up = hull_from_global * Vec3::z();
+    let mut wires_front: Vec<(Band, f32, f64)> = Vec::new();
+    let mut wires_behind: Vec<(Band, f32, f64)> = Vec::new();
+    for o in &scene.occluders {
+        if let Occluder::Wire { offset_mm, diameter_mm, bottom_mm, top_mm, shade } = *o {
+            let at = hull_from_global * (scene.pile_base_global_mm + Vec3::new(offset_mm[0], offset_mm[1], 0.0));
+            if let Some(b) = Band::of_cylinder(cam, &at, &up, diameter_mm / 2.0, bottom_mm, top_mm) {
+                let d = (at - centre_h).norm();
+                if d < pile_dist { &mut wires_front } else { &mut wires_behind }.push((b, shade, d));
+            }
+        }
+    }
+    // Far turbines: tapered towers, nacelles and blades (drawn behind everything else).
+    let mut towers: Vec<(Tower, Rgb)> = Vec::new();
+    let mut strokes: Vec<(Stroke, Rgb)> = Vec::new();
+    for o in &scene.occluders {
+        if let Occluder::Turbine { offset_mm, height_mm, base_radius_mm, top_radius_mm, shade, blade_mm, rotor_deg } =
+            *o
+        {
+            let foot_g = scene.pile_base_global_mm + Vec3::new(offset_mm[0], offset_mm[1], 0.0);
+            let (foot, top) = (hull_from_global * foot_g, hull_from_global * (foot_g + Vec3::z() * height_mm));
+            let d = (foot - centre_h).norm();
+            let c = hazed([shade; 3], d);
+            if let Some(t) = Tower::new(cam, foot, top, base_radius_mm, top_radius_mm) {
+                towers.push((t, c));
+            }
+            if blade_mm > 0.0 {
+                // The rotor faces the camera: blades in the plane of "up" and the horizontal
+                // across the line of sight.
+                let los = (foot_g - centre_g).try_normalize(1e-9).unwrap_or_else(Vec3::y);
+                let across = Vec3::z().cross(&los).try_normalize(1e-9).unwrap_or_else(Vec3::x);
+                let hub_g = foot_g + Vec3::z() * height_mm - los * (2.0 * top_radius_mm);
+                let hub = cam.project(&(hull_from_global * hub_g));
+                for i in 0..3 {
+                    let ang = (rotor_deg + 120.0 * f64::from(i)).to_radians();
+                    let tip_g = hub_g + (Vec3::z() * ang.cos() + across * ang.sin()) * blade_mm;
+                    let (Some(a), Some(b)) = (hub, cam.project(&(hull_from_global * tip_g))) else { continue };
+                    let px_per_mm = k.fx / d.max(1.0);
+                    strokes.push((
+                        Stroke { a: (a.x, a.y), b: (b.x, b.y), half_width_px: (1500.0 * px_per_mm, 400.0 * px_per_mm) },
+                        c,
+                    ));
+                }
+                if let Some(a) = hub {
+                    let half = 5000.0 * k.fx / d.max(1.0);
+                    strokes.push((
+                        Stroke {
+                            a: (a.x - half, a.y),
+                            b: (a.x + half, a.y + 1e-3),
+                            half_width_px: (half * 0.35, half * 0.35),
+                        },
+                        c,
+                    ));
+                }
+            }
+        }
+    }
+    // Spray at the pile's foot: soft white blobs in front of it.
+    let mut spray: Vec<(f64, f64, f64, f32)> = Vec::new();
+    if look.spray > 0.0 {
+        let mut rng = Rng::new(look.seed ^ 0x5B4A);
+        let n = (look.spray * 120.0).ceil() as usize;
+        for _ in 0..n {
+            let along = (f64::from(rng.unit()) - 0.5) * 4.0 * scene.pile_radius_mm;
+            let up_mm = f64::from(rng.unit()).powi(2) * 4000.0;
+            let radius = 300.0 + 1200.0 * f64::from(rng.unit());
+            let toward = (centre_g - scene.pile_base_global_mm).try_normalize(1e-9).unwrap_or_else(Vec3::y);
+            let side = Vec3::z().cross(&toward).try_normalize(1e-9).unwrap_or_else(Vec3::x);
+            let p_g =
+                scene.pile_base_global_mm + toward * (scene.pile_radius_mm * 1.3) + side * along + Vec3::z() * up_mm;
+            let p = hull_from_global * p_g;
+            if let Some(px) = cam.project(&p) {
+                let d = (p - centre_h).norm();
+                spray.push((px.x, px.y, k.fx * radius / d.max(1.0), 0.25 + 0.45 * rng.unit()));
+            }
+        }
+    }
+    // Height along the pile of a row, for weld seams and bands (linear between the base and
+    // top rows).
     let base_row = cam.project(&base).map(|p| p.y);
     let top_row = cam.project(&(base + axis * (scene.pile_top_mm / axis.z.max(1e-9)))).map(|p| p.y);
+    let sky_tint = optics.sky_tint;
+    let sea_tint = optics.sea_tint;
 
     let du = r_gc * Vec3::new(1.0 / k.fx, 0.0, 0.0);
     let mut visible = false;
+    let draw = |row: &mut [Rgb], lo: f64, hi: f64, colour: &dyn Fn(usize) -> Rgb| {
+        if let Some((first, last)) = columns(lo, hi, w) {
+            for (i, px) in row.iter_mut().enumerate().take(last + 1).skip(first) {
+                let c = cover(i, lo, hi, point);
+                if c > 0.0 {
+                    mix(px, colour(i), c);
+                }
+            }
+        }
+    };
     for (v, row) in out.chunks_mut(w).take(h).enumerate() {
         let vf = v as f64;
         // Background: sky above the horizon, textured sea below (pinhole rays: texture only).
@@ -269,71 +494,100 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
         for (u, px) in row.iter_mut().enumerate() {
             let d = d0 + du * u as f64;
             *px = if d.z > 0.0 {
-                look.sky - look.sky_gradient * (d.z / d.norm()) as f32
+                let level = look.sky - look.sky_gradient * (d.z / d.norm()) as f32;
+                sky_tint.map(|t| t * level)
             } else if centre_g.z > 0.0 {
                 let t = -centre_g.z / d.z;
                 let (x, y) = (centre_g.x + t * d.x, centre_g.y + t * d.y);
                 let waves = tile.sample(x / 2500.0, y / 900.0);
-                let mut val = look.sea + look.sea_texture * (waves - 0.5) * 2.0;
+                let level = look.sea + look.sea_texture * (waves - 0.5) * 2.0;
+                let mut c = sea_tint.map(|t| t * level);
                 if look.glare > 0.0 {
                     let g = tile.sample(x / 700.0 + 91.0, y / 300.0 + 37.0);
                     let threshold = 1.0 - look.glare_share;
                     if g > threshold {
-                        val += look.glare * (g - threshold) / look.glare_share.max(1e-6);
+                        let add = look.glare * (g - threshold) / look.glare_share.max(1e-6);
+                        c = c.map(|x| x + add);
                     }
                 }
-                val
+                hazed(c, t * d.norm())
             } else {
-                look.sea
+                sea_tint.map(|t| t * look.sea)
             };
         }
-        if let Some((ul, ur)) = pile.as_ref().and_then(|b| b.at(cam, vf, w)) {
-            if let Some((first, last)) = columns(ul, ur, w) {
-                visible = true;
-                let (uc, hw) = (0.5 * (ul + ur), 0.5 * (ur - ul));
-                let weld = match (base_row, top_row) {
-                    (Some(b), Some(t)) if look.weld_spacing_mm > 0.0 && (t - b).abs() > 1.0 => {
-                        let z = (vf - b) / (t - b) * scene.pile_top_mm;
-                        if z.rem_euclid(look.weld_spacing_mm) < 25.0 {
-                            0.85
-                        } else {
-                            1.0
-                        }
-                    }
-                    _ => 1.0,
-                };
-                for (i, px) in row.iter_mut().enumerate().take(last + 1).skip(first) {
-                    let c = cover(i, ul, ur);
-                    let val = shade_at((i as f64 - uc) / hw) * weld;
-                    *px += (val - *px) * c;
-                }
+        for (tower, c) in &towers {
+            if let Some((uc, hw)) = tower.at(cam, vf) {
+                draw(row, uc - hw, uc + hw, &|_| *c);
             }
         }
-        for (ring, shade) in &rings {
-            if let Some((first, last, lo, hi)) =
-                ring.at(cam, vf, w).and_then(|(lo, hi)| columns(lo, hi, w).map(|c| (c.0, c.1, lo, hi)))
-            {
+        for (stroke, c) in &strokes {
+            if let Some((lo, hi)) = stroke.at(vf) {
+                draw(row, lo, hi, &|_| *c);
+            }
+        }
+        for (wire, shade, d) in &wires_behind {
+            if let Some((lo, hi)) = wire.at(cam, vf, w) {
+                let c = hazed([*shade; 3], *d);
+                draw(row, lo, hi, &|_| c);
+            }
+        }
+        if let Some((ul, ur)) = pile.as_ref().and_then(|b| b.at(cam, vf, w)) {
+            if columns(ul, ur, w).is_some() {
+                visible = true;
+                let (uc, hw) = (0.5 * (ul + ur), 0.5 * (ur - ul));
+                let z = match (base_row, top_row) {
+                    (Some(b), Some(t)) if (t - b).abs() > 1.0 => Some((vf - b) / (t - b) * scene.pile_top_mm),
+                    _ => None,
+                };
+                let weld = match z {
+                    Some(z) if look.weld_spacing_mm > 0.0 && z.rem_euclid(look.weld_spacing_mm) < 25.0 => 0.85,
+                    _ => 1.0,
+                };
+                let paint = z
+                    .and_then(|z| optics.bands.iter().find(|(a, b, _)| z >= *a && z < *b).map(|(_, _, p)| *p))
+                    .unwrap_or(optics.paint);
+                let rgb = paint.rgb();
+                draw(row, ul, ur, &|i| {
+                    let f = lambert((i as f64 - uc) / hw) * weld;
+                    hazed(rgb.map(|c| c * f), pile_dist)
+                });
+            }
+        }
+        for (ring, paint) in &rings {
+            if let Some((lo, hi)) = ring.at(cam, vf, w) {
                 let uc = 0.5 * (lo + hi);
-                for (i, px) in row.iter_mut().enumerate().take(last + 1).skip(first) {
-                    let s = (i as f64 - uc) / (0.5 * (hi - lo));
-                    let val = shade * (0.7 + 0.3 * shade_at(s) / scene.albedo.max(1.0));
-                    *px += (val - *px) * cover(i, lo, hi);
-                }
+                let rgb = paint.rgb();
+                draw(row, lo, hi, &|i| {
+                    let f = 0.7 + 0.3 * lambert((i as f64 - uc) / (0.5 * (hi - lo)));
+                    hazed(rgb.map(|c| c * f), pile_dist)
+                });
             }
         }
         for &(top, uc, half, shade) in &platforms {
             if vf > top {
-                if let Some((first, last)) = columns(uc - half, uc + half, w) {
+                draw(row, uc - half, uc + half, &|_| [shade; 3]);
+            }
+        }
+        for (wire, shade, d) in &wires_front {
+            if let Some((lo, hi)) = wire.at(cam, vf, w) {
+                let c = hazed([*shade; 3], *d);
+                draw(row, lo, hi, &|_| c);
+            }
+        }
+        for &(su, sv, r, alpha) in &spray {
+            let dy = vf - sv;
+            if dy.abs() < r {
+                let half = (r * r - dy * dy).sqrt();
+                if let Some((first, last)) = columns(su - half, su + half, w) {
                     for (i, px) in row.iter_mut().enumerate().take(last + 1).skip(first) {
-                        *px += (shade - *px) * cover(i, uc - half, uc + half);
+                        let q = (((i as f64 - su).powi(2) + dy * dy).sqrt() / r) as f32;
+                        mix(px, [235.0; 3], alpha * (1.0 - q * q).max(0.0));
                     }
                 }
             }
         }
     }
-    if look.blur_sigma_px > 0.0 {
-        gaussian_blur(&mut out[..w * h], w, h, look.blur_sigma_px);
-    }
+    blur(scene, out, w, h);
     if look.vignetting > 0.0 {
         let (cx, cy) = (w as f32 / 2.0, h as f32 / 2.0);
         let r2max = cx * cx + cy * cy;
@@ -341,11 +595,149 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
             let dy = v as f32 - cy;
             for (u, px) in row.iter_mut().enumerate() {
                 let dx = u as f32 - cx;
-                *px *= 1.0 - look.vignetting * (dx * dx + dy * dy) / r2max;
+                let f = 1.0 - look.vignetting * (dx * dx + dy * dy) / r2max;
+                *px = px.map(|c| c * f);
             }
         }
     }
     visible
+}
+
+/// The point-spread function of the look as a small kernel (defocus disc, motion line, coma
+/// tail, convolved together), or `None` when there is none beyond the Gaussian.
+fn psf_kernel(scene: &Scene) -> Option<(Vec<f32>, usize)> {
+    let look = &scene.look;
+    let parts = [look.defocus_radius_px, look.motion_px, look.coma_px];
+    if parts.iter().all(|p| *p <= 0.0) {
+        return None;
+    }
+    let radius = (look.defocus_radius_px + look.motion_px / 2.0 + 4.0 * look.coma_px).ceil() as usize + 1;
+    let n = 2 * radius + 1;
+    let mut k = vec![0.0f32; n * n];
+    k[radius * n + radius] = 1.0;
+    let conv = |k: &[f32], part: &[(f32, f32, f32)]| -> Vec<f32> {
+        // `part`: weighted sub-pixel offsets, splatted bilinearly.
+        let mut out = vec![0.0f32; n * n];
+        for y in 0..n {
+            for x in 0..n {
+                let v = k[y * n + x];
+                if v == 0.0 {
+                    continue;
+                }
+                for &(dx, dy, wgt) in part {
+                    let (fx, fy) = (x as f32 + dx, y as f32 + dy);
+                    let (x0, y0) = (fx.floor(), fy.floor());
+                    let (tx, ty) = (fx - x0, fy - y0);
+                    for (ox, oy, ww) in [
+                        (0, 0, (1.0 - tx) * (1.0 - ty)),
+                        (1, 0, tx * (1.0 - ty)),
+                        (0, 1, (1.0 - tx) * ty),
+                        (1, 1, tx * ty),
+                    ] {
+                        let (xx, yy) = (x0 as i64 + ox, y0 as i64 + oy);
+                        if xx >= 0 && yy >= 0 && (xx as usize) < n && (yy as usize) < n {
+                            out[yy as usize * n + xx as usize] += v * wgt * ww;
+                        }
+                    }
+                }
+            }
+        }
+        out
+    };
+    if look.defocus_radius_px > 0.0 {
+        let r = look.defocus_radius_px;
+        let mut part = Vec::new();
+        let steps = 8;
+        let span = r.ceil() as i32;
+        for y in -span * steps..=span * steps {
+            for x in -span * steps..=span * steps {
+                let (fx, fy) = (x as f32 / steps as f32, y as f32 / steps as f32);
+                if fx * fx + fy * fy <= r * r {
+                    part.push((fx, fy, 1.0));
+                }
+            }
+        }
+        let total = part.len() as f32;
+        part.iter_mut().for_each(|p| p.2 /= total);
+        k = conv(&k, &part);
+    }
+    if look.motion_px > 0.0 {
+        let (s, c) = look.motion_angle_deg.to_radians().sin_cos();
+        let m = (look.motion_px * 8.0).ceil() as i32;
+        let part: Vec<(f32, f32, f32)> = (0..=m)
+            .map(|i| {
+                let t = look.motion_px * (i as f32 / m as f32 - 0.5);
+                (t * c, t * s, 1.0 / (m + 1) as f32)
+            })
+            .collect();
+        k = conv(&k, &part);
+    }
+    if look.coma_px > 0.0 {
+        let (s, c) = look.coma_angle_deg.to_radians().sin_cos();
+        let m = (look.coma_px * 4.0 * 8.0).ceil() as i32;
+        let mut part: Vec<(f32, f32, f32)> = (0..=m)
+            .map(|i| {
+                let t = 4.0 * look.coma_px * i as f32 / m as f32;
+                (t * c, t * s, (-t / look.coma_px).exp())
+            })
+            .collect();
+        let total: f32 = part.iter().map(|p| p.2).sum();
+        part.iter_mut().for_each(|p| p.2 /= total);
+        k = conv(&k, &part);
+    }
+    Some((k, n))
+}
+
+/// The look's point-spread function over the linear image: its kernel (2-D, on two threads),
+/// then the Gaussian (separable).
+fn blur(scene: &Scene, img: &mut [Rgb], w: usize, h: usize) {
+    if let Some((kernel, n)) = psf_kernel(scene) {
+        let src = img.to_vec();
+        let r = n / 2;
+        let taps: Vec<(i64, i64, f32)> = kernel
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| **k > 1e-5)
+            .map(|(i, k)| ((i % n) as i64 - r as i64, (i / n) as i64 - r as i64, *k))
+            .collect();
+        let half = h / 2 * w;
+        let (top, bottom) = img.split_at_mut(half.min(img.len()));
+        let work = |rows: &mut [Rgb], first_row: usize| {
+            for (j, row) in rows.chunks_mut(w).enumerate() {
+                let v = (first_row + j) as i64;
+                row.fill([0.0; 3]);
+                for &(dx, dy, k) in &taps {
+                    // out(u, v) += k · in(u − dx, v − dy), clamped at the borders.
+                    let sv = (v - dy).clamp(0, h as i64 - 1) as usize;
+                    let srow = &src[sv * w..(sv + 1) * w];
+                    for (u, px) in row.iter_mut().enumerate() {
+                        let su = (u as i64 - dx).clamp(0, w as i64 - 1) as usize;
+                        let s = srow[su];
+                        px[0] += k * s[0];
+                        px[1] += k * s[1];
+                        px[2] += k * s[2];
+                    }
+                }
+            }
+        };
+        std::thread::scope(|sc| {
+            sc.spawn(|| work(top, 0));
+            work(bottom, h / 2);
+        });
+    }
+    let sigma = scene.look.blur_sigma_px;
+    if sigma > 0.0 {
+        let mut plane = vec![0.0f32; w * h];
+        for c in 0..3 {
+            for (p, x) in plane.iter_mut().zip(img.iter()) {
+                *p = x[c];
+            }
+            gaussian_blur(&mut plane, w, h, sigma);
+            for (x, p) in img.iter_mut().zip(plane.iter()) {
+                x[c] = *p;
+            }
+        }
+    }
 }
 
 /// Separable Gaussian blur in place (edges clamp).
@@ -402,15 +794,28 @@ impl NoiseTable {
     }
 }
 
+/// The tone curve as a table over linear levels in quarter grey levels (0–255 → 0–1020, and
+/// beyond saturates): `out = 255·(in/255)^(1/gamma)`, rounded to 8 bits.
+fn tone_table(gamma: f32) -> Vec<u8> {
+    (0..=1024)
+        .map(|i| {
+            let x = (i as f32 / 4.0 / 255.0).clamp(0.0, 1.0);
+            (255.0 * x.powf(1.0 / gamma) + 0.5) as u8
+        })
+        .collect()
+}
+
 /// Renders frames of one camera: keeps the noise-free image while the pose is unchanged and
-/// adds fresh sensor noise to every frame.
+/// adds fresh sensor noise to every frame, then the tone curve, quantisation, and a Bayer
+/// mosaic or JPEG.
 pub struct Renderer {
-    clean: Vec<f32>,
-    /// `clean` quantised, for scenes without noise (a frame is then one copy).
-    clean_u8: Vec<u8>,
-    key: Option<(usize, [u64; 9])>,
+    /// The noise-free linear image: RGB, or its luma for grey output.
+    clean_rgb: Vec<Rgb>,
+    clean_gray: Vec<f32>,
+    key: Option<(usize, Vec<u64>)>,
     visible: bool,
     noise: NoiseTable,
+    tone: Vec<u8>,
 }
 
 impl Default for Renderer {
@@ -425,68 +830,146 @@ impl std::fmt::Debug for Renderer {
     }
 }
 
+/// Sub-frames averaged over an exposure (a moving vessel blurs the frame).
+const EXPOSURE_SAMPLES: usize = 5;
+
 impl Renderer {
     pub fn new() -> Self {
-        Self { clean: Vec::new(), clean_u8: Vec::new(), key: None, visible: false, noise: NoiseTable::new() }
+        Self {
+            clean_rgb: Vec::new(),
+            clean_gray: Vec::new(),
+            key: None,
+            visible: false,
+            noise: NoiseTable::new(),
+            tone: Vec::new(),
+        }
     }
 
-    /// Renders frame `frame_seq` of camera `camera` (its index, for the noise stream) into `out`
-    /// (8-bit grey, `stride` bytes per row). Returns `false` when the pile is not in view or
-    /// `out` is too small.
+    /// Renders frame `frame_seq` of camera `camera` (its index, for the noise stream) at `t_s`
+    /// seconds into the scene's motion (its exposure mid-time) into `out`, in the look's output
+    /// format (`stride` bytes per row). Returns `false` when the pile is not in view or `out`
+    /// is too small.
     #[allow(clippy::too_many_arguments)] // each is a distinct input of one frame; a struct would only rename them
     pub fn render(
         &mut self,
         scene: &Scene,
         cam: &CameraModel,
         camera: usize,
-        global_from_hull: &Mat3,
+        t_s: f64,
         frame_seq: u64,
         out: &mut [u8],
         stride: usize,
     ) -> bool {
         let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
-        if stride < w || h == 0 || out.len() < stride * (h - 1) + w {
+        let output = scene.optics.output;
+        let bpp = output.bytes_per_pixel();
+        if stride < w * bpp || h == 0 || out.len() < stride * (h - 1) + w * bpp {
             return false;
         }
-        let mut bits = [0u64; 9];
-        for (b, v) in bits.iter_mut().zip(global_from_hull.transpose().as_slice()) {
-            *b = v.to_bits();
-        }
-        if self.key != Some((camera, bits)) || self.clean.len() != w * h {
-            self.clean.resize(w * h, 0.0);
-            self.visible = render_clean(scene, cam, global_from_hull, &mut self.clean);
+        // The poses over the exposure (one when the vessel is still or the exposure is short).
+        let times: Vec<f64> = if scene.look.exposure_ms > 0.0 && scene.moves() {
+            let e = scene.look.exposure_ms / 1e3;
+            (0..EXPOSURE_SAMPLES).map(|i| t_s + e * ((i as f64 + 0.5) / EXPOSURE_SAMPLES as f64 - 0.5)).collect()
+        } else {
+            vec![t_s]
+        };
+        let poses: Vec<Mat3> = times.iter().map(|t| scene.vessel_at(*t).global_from_hull()).collect();
+        let bits: Vec<u64> =
+            poses.iter().flat_map(|p| p.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>()).collect();
+        if self.key.as_ref() != Some(&(camera, bits.clone())) || self.clean_rgb.len() != w * h {
+            self.clean_rgb.resize(w * h, [0.0; 3]);
+            self.visible = render_clean(scene, cam, &poses[0], &mut self.clean_rgb);
+            if poses.len() > 1 {
+                let mut sub = vec![[0.0f32; 3]; w * h];
+                for p in &poses[1..] {
+                    render_clean(scene, cam, p, &mut sub);
+                    for (a, b) in self.clean_rgb.iter_mut().zip(&sub) {
+                        for k in 0..3 {
+                            a[k] += b[k];
+                        }
+                    }
+                }
+                let n = poses.len() as f32;
+                self.clean_rgb.iter_mut().for_each(|a| *a = a.map(|x| x / n));
+            }
+            if output == Output::Gray {
+                self.clean_gray = self.clean_rgb.iter().map(|c| luma(*c)).collect();
+            }
             self.key = Some((camera, bits));
-            // `as u8` saturates: with + 0.5 it rounds and clamps, and vectorises.
-            self.clean_u8 = self.clean.iter().map(|&x| (x + 0.5) as u8).collect();
+            self.tone = tone_table(scene.look.gamma);
         }
         let sigma = scene.look.noise_sigma;
         let mut rng = Rng::new(scene.look.seed ^ (frame_seq.wrapping_mul(0x1000_0001)) ^ ((camera as u64) << 56));
-        for (v, dst) in out.chunks_mut(stride).take(h).enumerate() {
-            let row = v * w..(v + 1) * w;
-            if sigma > 0.0 {
-                for (d, s) in dst.iter_mut().zip(&self.clean[row]) {
-                    let n = self.noise.0[(rng.next() >> 48) as usize];
-                    *d = (s + sigma * n + 0.5) as u8;
+        let tone = &self.tone;
+        let noise = &self.noise.0;
+        // Linear level (+ noise) → 8 bits through the tone curve; `as` saturates.
+        let mut level = |x: f32| -> u8 {
+            let n = if sigma > 0.0 { sigma * noise[(rng.next() >> 48) as usize] } else { 0.0 };
+            tone[((x + n) * 4.0 + 0.5).clamp(0.0, 1024.0) as usize]
+        };
+        match output {
+            Output::Gray => {
+                for (v, dst) in out.chunks_mut(stride).take(h).enumerate() {
+                    for (d, s) in dst.iter_mut().zip(&self.clean_gray[v * w..(v + 1) * w]) {
+                        *d = level(*s);
+                    }
                 }
-            } else {
-                dst[..w].copy_from_slice(&self.clean_u8[row]);
             }
+            Output::Rgb => {
+                for (v, dst) in out.chunks_mut(stride).take(h).enumerate() {
+                    for (d, s) in dst.chunks_exact_mut(3).zip(&self.clean_rgb[v * w..(v + 1) * w]) {
+                        d[0] = level(s[0]);
+                        d[1] = level(s[1]);
+                        d[2] = level(s[2]);
+                    }
+                }
+            }
+            Output::Bayer(cell) => {
+                for (v, dst) in out.chunks_mut(stride).take(h).enumerate() {
+                    for (u, (d, s)) in dst.iter_mut().zip(&self.clean_rgb[v * w..(v + 1) * w]).enumerate() {
+                        *d = level(s[cell[(v % 2) * 2 + u % 2] as usize]);
+                    }
+                }
+            }
+        }
+        if scene.look.jpeg_quality > 0 && !matches!(output, Output::Bayer(_)) {
+            jpeg_round_trip(out, w, h, stride, bpp, scene.look.jpeg_quality);
         }
         self.visible
     }
 }
 
-/// One noise-free 8-bit frame (tests and simple uses; nodes keep a [`Renderer`]).
-pub fn render_gray(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, out: &mut [u8], stride: usize) -> bool {
-    let mut clean = vec![0.0f32; cam.intrinsics.width as usize * cam.intrinsics.height as usize];
-    let visible = render_clean(scene, cam, global_from_hull, &mut clean);
-    let w = cam.intrinsics.width as usize;
-    for (dst, src) in out.chunks_mut(stride).zip(clean.chunks(w)) {
-        for (d, s) in dst.iter_mut().zip(src) {
-            *d = s.round().clamp(0.0, 255.0) as u8;
-        }
+/// Passes an 8-bit frame through JPEG at `quality` and back, in place (a camera or a
+/// recorder that compresses).
+fn jpeg_round_trip(out: &mut [u8], w: usize, h: usize, stride: usize, bpp: usize, quality: u8) {
+    use image::ImageDecoder;
+    let mut packed = Vec::with_capacity(w * h * bpp);
+    for row in out.chunks(stride).take(h) {
+        packed.extend_from_slice(&row[..w * bpp]);
     }
-    visible
+    let colour = if bpp == 3 { image::ExtendedColorType::Rgb8 } else { image::ExtendedColorType::L8 };
+    let mut encoded = Vec::new();
+    let ok = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut encoded, quality)
+        .encode(&packed, w as u32, h as u32, colour)
+        .is_ok();
+    if !ok {
+        return;
+    }
+    let Ok(decoder) = image::codecs::jpeg::JpegDecoder::new(std::io::Cursor::new(&encoded)) else { return };
+    if decoder.total_bytes() != packed.len() as u64 || decoder.read_image(&mut packed).is_err() {
+        return;
+    }
+    for (row, src) in out.chunks_mut(stride).take(h).zip(packed.chunks(w * bpp)) {
+        row[..w * bpp].copy_from_slice(src);
+    }
+}
+
+/// One noise-free 8-bit frame in the look's output format (tests and simple uses; nodes keep
+/// a [`Renderer`]).
+pub fn render_frame(scene: &Scene, cam: &CameraModel, t_s: f64, out: &mut [u8], stride: usize) -> bool {
+    let mut quiet = scene.clone();
+    quiet.look.noise_sigma = 0.0;
+    Renderer::new().render(&quiet, cam, 0, t_s, 0, out, stride)
 }
 
 #[cfg(test)]
@@ -523,7 +1006,7 @@ mod tests {
         let cam = &scene.cameras[0].model;
         let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
         let mut img = vec![0u8; w * h];
-        assert!(render_gray(&scene, cam, &scene.global_from_hull(), &mut img, w));
+        assert!(render_frame(&scene, cam, 0.0, &mut img, w));
         // Mid row: count pile-coloured pixels. 5 m at ~42.4 m with f = 7360 px: ~868 px.
         let row = &img[2000 * w..2001 * w];
         let pile = row.iter().filter(|&&p| p == 140).count();

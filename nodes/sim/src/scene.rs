@@ -33,6 +33,10 @@ pub struct Layout {
     /// Roll of each camera about its optical axis (left, right), degrees.
     #[serde(default)]
     pub camera_roll_deg: [f64; 2],
+    /// Each camera turned away from the pile (left, right): [right, down] degrees, so the pile
+    /// sits off the image centre.
+    #[serde(default)]
+    pub look_offset_deg: [[f64; 2]; 2],
 }
 
 fn default_camera_height() -> f64 {
@@ -44,10 +48,15 @@ fn default_aim_height() -> f64 {
 
 /// How the scene looks (`[scene.look]`): paint, light, background, optics and sensor. Every
 /// effect defaults to off, which gives the clean scene.
+///
+/// Brightness keys are grey levels of the linear image (before the tone curve). In colour
+/// (`output = "rgb"` or a Bayer mosaic) each element's colour is its grey level times its tint,
+/// scaled so that the tint's luma is 1: grey output is the same whatever the tints.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Look {
-    /// "orange", "yellow", "grey", or a grey level 0–255 as a string ("140").
+    /// "orange", "yellow", "grey", a grey level 0–255 as a string ("140"), or "#RRGGBB"
+    /// (its luma is the grey level, its hue the tint).
     pub paint: String,
     /// Share of the pile's brightness that does not depend on the light (0–1).
     pub ambient: f32,
@@ -63,16 +72,56 @@ pub struct Look {
     /// Brightness of sun glints on the sea (0 = none) and how much of the sea glints (0–1).
     pub glare: f32,
     pub glare_share: f32,
-    /// Sensor noise, grey levels (1σ).
+    /// Sensor noise, grey levels of the linear image (1σ).
     pub noise_sigma: f32,
     /// Optical blur, Gaussian σ in pixels.
     pub blur_sigma_px: f32,
+    /// Defocus: a uniform disc of this radius, px (0 = none).
+    pub defocus_radius_px: f32,
+    /// Motion blur: a line of this length, px, at `motion_angle_deg` from the image's +u axis.
+    pub motion_px: f32,
+    pub motion_angle_deg: f32,
+    /// An asymmetric blur (coma, a smeared lens): a one-sided exponential tail of this length,
+    /// px, towards `coma_angle_deg` from +u.
+    pub coma_px: f32,
+    pub coma_angle_deg: f32,
     /// Brightness lost at the image corners (0–1), falling off with r².
     pub vignetting: f32,
     /// Circumferential weld seams every this many mm (0 = none).
     pub weld_spacing_mm: f64,
+    /// Painted bands along the pile (`[[scene.look.bands]] from_mm, to_mm, paint`).
+    pub bands: Vec<PaintBand>,
+    /// The camera's tone curve: out = 255·(in/255)^(1/gamma) (1 = linear).
+    pub gamma: f32,
+    /// Frames pass through JPEG at this quality, 1–100 (0 = not).
+    pub jpeg_quality: u8,
+    /// "gray", "rgb", or a Bayer mosaic "bayer_rggb" | "bayer_bggr" | "bayer_grbg" | "bayer_gbrg".
+    pub output: String,
+    /// How pixels sample edges: "area" (each covered by the fraction inside) or "point" (its
+    /// centre decides).
+    pub sampling: String,
+    /// Tints of the sky, the sea and the haze ("#RRGGBB"; used in colour output).
+    pub sky_tint: String,
+    pub sea_tint: String,
+    /// Haze: the share of an object's light replaced by haze light at 1 km (0–1); nearer
+    /// things less, by Beer–Lambert.
+    pub haze: f32,
+    pub haze_tint: String,
+    /// Spray at the pile's foot: 0 (none) to 1 (dense).
+    pub spray: f32,
+    /// Exposure time, ms: a moving vessel blurs the frame over it (sub-frames averaged).
+    pub exposure_ms: f64,
     /// Seed of the textures and of the noise.
     pub seed: u64,
+}
+
+/// A painted band along the pile, by height above the water line along its axis.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaintBand {
+    pub from_mm: f64,
+    pub to_mm: f64,
+    pub paint: String,
 }
 
 impl Default for Look {
@@ -90,33 +139,157 @@ impl Default for Look {
             glare_share: 0.02,
             noise_sigma: 0.0,
             blur_sigma_px: 0.0,
+            defocus_radius_px: 0.0,
+            motion_px: 0.0,
+            motion_angle_deg: 0.0,
+            coma_px: 0.0,
+            coma_angle_deg: 0.0,
             vignetting: 0.0,
             weld_spacing_mm: 0.0,
+            bands: Vec::new(),
+            gamma: 1.0,
+            jpeg_quality: 0,
+            output: "gray".into(),
+            sampling: "area".into(),
+            sky_tint: "#c4d8ff".into(),
+            sea_tint: "#4f7f8f".into(),
+            haze: 0.0,
+            haze_tint: "#d8dde4".into(),
+            spray: 0.0,
+            exposure_ms: 0.0,
             seed: 1,
         }
     }
 }
 
+/// A colour: a grey level and a tint whose luma is 1 (Rec. 601).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Paint {
+    pub level: f32,
+    pub tint: [f32; 3],
+}
+
+impl Paint {
+    /// Linear RGB.
+    pub fn rgb(&self) -> [f32; 3] {
+        self.tint.map(|t| t * self.level)
+    }
+}
+
+/// Rec. 601 luma.
+pub fn luma(c: [f32; 3]) -> f32 {
+    0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]
+}
+
+/// A tint of unit luma from "#RRGGBB".
+fn tint_of(hex: &str, key: &str) -> Result<[f32; 3], SceneError> {
+    let bad = || SceneError::Invalid(format!("look.{key} {hex:?}: use \"#RRGGBB\""));
+    let h = hex.strip_prefix('#').ok_or_else(bad)?;
+    if h.len() != 6 || !h.is_ascii() {
+        return Err(bad());
+    }
+    let c: Vec<f32> = (0..3)
+        .map(|i| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).map(f32::from))
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad())?;
+    let l = luma([c[0], c[1], c[2]]);
+    if l <= 0.0 {
+        return Err(bad());
+    }
+    Ok([c[0] / l, c[1] / l, c[2] / l])
+}
+
+/// A paint by name, grey level or hex colour.
+pub fn paint_of(name: &str, key: &str) -> Result<Paint, SceneError> {
+    let unit = |c: [f32; 3]| {
+        let l = luma(c);
+        c.map(|v| v / l)
+    };
+    Ok(match name {
+        // Luma (Rec. 601) of typical monopile paints, and their hue.
+        "orange" => Paint { level: 147.0, tint: unit([1.0, 0.42, 0.06]) },
+        "yellow" => Paint { level: 199.0, tint: unit([1.0, 0.82, 0.08]) },
+        "grey" | "gray" => Paint { level: 128.0, tint: [1.0; 3] },
+        hex if hex.starts_with('#') => {
+            let t = tint_of(hex, key)?;
+            let h = &hex[1..];
+            let c: Vec<f32> =
+                (0..3).map(|i| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).map_or(0.0, f32::from)).collect();
+            Paint { level: luma([c[0], c[1], c[2]]), tint: t }
+        }
+        other => {
+            let v = other.parse::<f32>().map_err(|_| {
+                SceneError::Invalid(format!("look.{key} {other:?}: use orange, yellow, grey, a grey level or #RRGGBB"))
+            })?;
+            if !(0.0..=255.0).contains(&v) {
+                return Err(SceneError::Invalid(format!("look.{key} grey level {v} is outside 0–255")));
+            }
+            Paint { level: v, tint: [1.0; 3] }
+        }
+    })
+}
+
+/// What a frame's bytes hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    Gray,
+    Rgb,
+    /// A Bayer mosaic: the colour of the top-left 2×2 cell, row-major (0 = R, 1 = G, 2 = B).
+    Bayer([u8; 4]),
+}
+
+impl Output {
+    pub fn parse(s: &str) -> Result<Self, SceneError> {
+        Ok(match s {
+            "gray" | "grey" => Self::Gray,
+            "rgb" => Self::Rgb,
+            "bayer_rggb" => Self::Bayer([0, 1, 1, 2]),
+            "bayer_bggr" => Self::Bayer([2, 1, 1, 0]),
+            "bayer_grbg" => Self::Bayer([1, 0, 2, 1]),
+            "bayer_gbrg" => Self::Bayer([1, 2, 0, 1]),
+            other => {
+                return Err(SceneError::Invalid(format!(
+                    "look.output {other:?}: use gray, rgb, bayer_rggb, bayer_bggr, bayer_grbg or bayer_gbrg"
+                )))
+            }
+        })
+    }
+
+    /// Bytes per pixel.
+    pub fn bytes_per_pixel(self) -> usize {
+        match self {
+            Self::Rgb => 3,
+            _ => 1,
+        }
+    }
+}
+
+/// The look, checked and turned into what the renderer uses.
+#[derive(Debug, Clone)]
+pub struct Optics {
+    pub paint: Paint,
+    pub bands: Vec<(f64, f64, Paint)>,
+    pub sky_tint: [f32; 3],
+    pub sea_tint: [f32; 3],
+    pub haze_tint: [f32; 3],
+    pub output: Output,
+    pub point_sampling: bool,
+}
+
 impl Look {
     /// The paint's grey level.
     pub fn albedo(&self) -> Result<f32, SceneError> {
-        let v = match self.paint.as_str() {
-            // Luminance (Rec. 601) of typical monopile paints.
-            "orange" => 147.0,
-            "yellow" => 199.0,
-            "grey" | "gray" => 128.0,
-            other => other.parse::<f32>().map_err(|_| {
-                SceneError::Invalid(format!("look.paint {other:?}: use orange, yellow, grey or a grey level"))
-            })?,
-        };
-        if !(0.0..=255.0).contains(&v) {
-            return Err(SceneError::Invalid(format!("look.paint grey level {v} is outside 0–255")));
-        }
-        Ok(v)
+        Ok(paint_of(&self.paint, "paint")?.level)
     }
 
-    fn validate(&self) -> Result<(), SceneError> {
-        let unit = [("ambient", self.ambient), ("glare_share", self.glare_share), ("vignetting", self.vignetting)];
+    fn validate(&self) -> Result<Optics, SceneError> {
+        let unit = [
+            ("ambient", self.ambient),
+            ("glare_share", self.glare_share),
+            ("vignetting", self.vignetting),
+            ("haze", self.haze),
+            ("spray", self.spray),
+        ];
         for (name, v) in unit {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
                 return Err(SceneError::Invalid(format!("look.{name} must be in [0, 1], got {v}")));
@@ -136,13 +309,53 @@ impl Look {
                 return Err(SceneError::Invalid(format!("look.{name} must be in [0, 255], got {v}")));
             }
         }
-        if self.blur_sigma_px > 5.0 {
-            return Err(SceneError::Invalid(format!("look.blur_sigma_px {} is more than 5 px", self.blur_sigma_px)));
+        let blur = [
+            ("blur_sigma_px", self.blur_sigma_px),
+            ("defocus_radius_px", self.defocus_radius_px),
+            ("motion_px", self.motion_px),
+            ("coma_px", self.coma_px),
+        ];
+        for (name, v) in blur {
+            if !(v.is_finite() && (0.0..=8.0).contains(&v)) {
+                return Err(SceneError::Invalid(format!("look.{name} must be in [0, 8] px, got {v}")));
+            }
+        }
+        if !(self.motion_angle_deg.is_finite() && self.coma_angle_deg.is_finite()) {
+            return Err(SceneError::Invalid("look.motion_angle_deg and coma_angle_deg must be finite".into()));
+        }
+        if !(self.gamma.is_finite() && (0.2..=5.0).contains(&self.gamma)) {
+            return Err(SceneError::Invalid(format!("look.gamma must be in [0.2, 5], got {}", self.gamma)));
+        }
+        if self.jpeg_quality > 100 {
+            return Err(SceneError::Invalid("look.jpeg_quality must be 0 (none) or 1–100".into()));
         }
         if !(self.weld_spacing_mm.is_finite() && self.weld_spacing_mm >= 0.0) {
             return Err(SceneError::Invalid("look.weld_spacing_mm must be ≥ 0".into()));
         }
-        self.albedo().map(|_| ())
+        if !(self.exposure_ms.is_finite() && (0.0..=1000.0).contains(&self.exposure_ms)) {
+            return Err(SceneError::Invalid("look.exposure_ms must be in [0, 1000]".into()));
+        }
+        let point_sampling = match self.sampling.as_str() {
+            "area" => false,
+            "point" => true,
+            other => return Err(SceneError::Invalid(format!("look.sampling {other:?}: use area or point"))),
+        };
+        let mut bands = Vec::new();
+        for b in &self.bands {
+            if !(b.from_mm.is_finite() && b.to_mm.is_finite() && b.to_mm > b.from_mm) {
+                return Err(SceneError::Invalid("look.bands: from_mm < to_mm, finite".into()));
+            }
+            bands.push((b.from_mm, b.to_mm, paint_of(&b.paint, "bands.paint")?));
+        }
+        Ok(Optics {
+            paint: paint_of(&self.paint, "paint")?,
+            bands,
+            sky_tint: tint_of(&self.sky_tint, "sky_tint")?,
+            sea_tint: tint_of(&self.sea_tint, "sea_tint")?,
+            haze_tint: tint_of(&self.haze_tint, "haze_tint")?,
+            output: Output::parse(&self.output)?,
+            point_sampling,
+        })
     }
 }
 
@@ -177,23 +390,63 @@ pub struct SensorSim {
     pub bias_deg: [f64; 3],
     /// Delay from the sample's time to its arrival, ms (what `[attitude] latency_ms` corrects).
     pub latency_ms: f64,
+    /// The device's sign conventions: it reports roll, pitch and yaw times these (what the rig's
+    /// `[attitude] signs` undo; `plumb sim record` writes them into its rig).
+    pub signs: [f64; 3],
 }
 
 impl Default for SensorSim {
     fn default() -> Self {
-        Self { rate_hz: 20.0, noise_deg: 0.0, bias_deg: [0.0; 3], latency_ms: 0.0 }
+        Self { rate_hz: 20.0, noise_deg: 0.0, bias_deg: [0.0; 3], latency_ms: 0.0, signs: [1.0; 3] }
     }
 }
 
-/// Things in front of the pile (`[[scene.occluders]]`).
+/// Things around the pile (`[[scene.occluders]]`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, tag = "kind", rename_all = "lowercase")]
 pub enum Occluder {
-    /// A gripper or frame ring around the pile: a short coaxial cylinder.
-    Ring { height_mm: f64, thickness_mm: f64, radius_mm: f64, shade: f32 },
+    /// A gripper or frame ring around the pile, or a driving hammer's sleeve over its top (a
+    /// long ring): a coaxial cylinder from `height_mm` up `thickness_mm` along the axis, tilted
+    /// off the pile's axis by `tilt_deg` towards `tilt_azimuth_deg` when it is not seated square.
+    Ring {
+        height_mm: f64,
+        thickness_mm: f64,
+        radius_mm: f64,
+        shade: f32,
+        #[serde(default)]
+        tint: Option<String>,
+        #[serde(default)]
+        tilt_deg: f64,
+        #[serde(default)]
+        tilt_azimuth_deg: f64,
+    },
     /// The dark positioning platform at the pile's foot (paper §4 (a)), up to `height_mm`
     /// above the water line, `half_width_mm` to each side of the pile.
     Platform { height_mm: f64, half_width_mm: f64, shade: f32 },
+    /// A crane or tugger wire hanging plumb, `offset_mm` = [x, y] from the pile's axis at the
+    /// water line (global frame), from `bottom_mm` to `top_mm` above the water.
+    Wire {
+        offset_mm: [f64; 2],
+        diameter_mm: f64,
+        #[serde(default)]
+        bottom_mm: f64,
+        top_mm: f64,
+        shade: f32,
+    },
+    /// An installed turbine far behind: a tapered tower at `offset_mm` = [x, y] from the pile's
+    /// base (global frame), with a nacelle and three blades (`rotor_deg`: the first blade's
+    /// angle from straight up) when `blade_mm` > 0.
+    Turbine {
+        offset_mm: [f64; 2],
+        height_mm: f64,
+        base_radius_mm: f64,
+        top_radius_mm: f64,
+        shade: f32,
+        #[serde(default)]
+        blade_mm: f64,
+        #[serde(default)]
+        rotor_deg: f64,
+    },
 }
 
 /// The `[scene]` table as written in TOML.
@@ -245,6 +498,8 @@ pub struct Scene {
     pub look: Look,
     /// The paint's grey level.
     pub albedo: f32,
+    /// The look, checked: paints, tints, output.
+    pub optics: Optics,
     pub occluders: Vec<Occluder>,
     pub motion: Motion,
     pub sensor: SensorSim,
@@ -295,7 +550,10 @@ impl Scene {
         if let Some(c) = &t.camera_right {
             c.validate()?;
         }
-        t.look.validate()?;
+        let optics = t.look.validate()?;
+        if t.layout.look_offset_deg.iter().flatten().any(|v| !(v.is_finite() && v.abs() < 60.0)) {
+            return Err(SceneError::Invalid("layout.look_offset_deg: finite, within ±60°".into()));
+        }
         let m = &t.motion;
         let swell = [
             ("roll", m.roll_amplitude_deg, m.roll_period_s),
@@ -323,24 +581,58 @@ impl Scene {
             && ss.latency_ms.is_finite()
             && ss.latency_ms >= 0.0)
             || ss.bias_deg.iter().any(|b| !b.is_finite())
+            || ss.signs.iter().any(|s| s.abs() != 1.0)
         {
-            return Err(SceneError::Invalid("sensor: rate_hz > 0, noise_deg ≥ 0, latency_ms ≥ 0, finite bias".into()));
+            return Err(SceneError::Invalid(
+                "sensor: rate_hz > 0, noise_deg ≥ 0, latency_ms ≥ 0, finite bias, signs ±1".into(),
+            ));
         }
         for o in &t.occluders {
-            let ok = match *o {
-                Occluder::Ring { height_mm, thickness_mm, radius_mm, shade } => {
+            let ok = match o {
+                Occluder::Ring { height_mm, thickness_mm, radius_mm, shade, tint, tilt_deg, tilt_azimuth_deg } => {
+                    if let Some(t) = tint {
+                        tint_of(t, "occluders.tint")?;
+                    }
                     height_mm.is_finite()
-                        && thickness_mm > 0.0
-                        && radius_mm > t.pile_diameter_mm / 2.0
-                        && (0.0..=255.0).contains(&shade)
+                        && *thickness_mm > 0.0
+                        && *radius_mm > t.pile_diameter_mm / 2.0
+                        && (0.0..=255.0).contains(shade)
+                        && tilt_deg.is_finite()
+                        && tilt_deg.abs() < 10.0
+                        && tilt_azimuth_deg.is_finite()
                 }
                 Occluder::Platform { height_mm, half_width_mm, shade } => {
-                    height_mm > 0.0 && half_width_mm > 0.0 && (0.0..=255.0).contains(&shade)
+                    *height_mm > 0.0 && *half_width_mm > 0.0 && (0.0..=255.0).contains(shade)
+                }
+                Occluder::Wire { offset_mm, diameter_mm, bottom_mm, top_mm, shade } => {
+                    offset_mm.iter().all(|v| v.is_finite())
+                        && offset_mm[0].hypot(offset_mm[1]) > t.pile_diameter_mm / 2.0 + diameter_mm
+                        && *diameter_mm > 0.0
+                        && top_mm > bottom_mm
+                        && (0.0..=255.0).contains(shade)
+                }
+                Occluder::Turbine {
+                    offset_mm,
+                    height_mm,
+                    base_radius_mm,
+                    top_radius_mm,
+                    shade,
+                    blade_mm,
+                    rotor_deg,
+                } => {
+                    offset_mm.iter().all(|v| v.is_finite())
+                        && offset_mm[0].hypot(offset_mm[1]) > 10.0 * t.pile_diameter_mm
+                        && *height_mm > 0.0
+                        && *base_radius_mm > 0.0
+                        && *top_radius_mm > 0.0
+                        && *blade_mm >= 0.0
+                        && rotor_deg.is_finite()
+                        && (0.0..=255.0).contains(shade)
                 }
             };
             if !ok {
                 return Err(SceneError::Invalid(format!(
-                    "occluder {o:?}: sizes must be positive (a ring wider than the pile), shade in 0–255"
+                    "occluder {o:?}: sizes must be positive (a ring wider than the pile, a wire clear of it, a turbine far away), shade in 0–255"
                 )));
             }
         }
@@ -368,7 +660,14 @@ impl Scene {
         for (i, (name, x)) in [("left", -spacing / 2.0), ("right", spacing / 2.0)].into_iter().enumerate() {
             let centre = Vec3::new(x, 0.0, h);
             let intrinsics = if i == 1 { t.camera_right.unwrap_or(t.camera) } else { t.camera };
-            let model = look_at(intrinsics, centre, aim_hull, t.layout.camera_roll_deg[i])?;
+            let mut model = look_at(intrinsics, centre, aim_hull, t.layout.camera_roll_deg[i])?;
+            let [right_deg, down_deg] = t.layout.look_offset_deg[i];
+            if right_deg != 0.0 || down_deg != 0.0 {
+                // Turn the camera about its own axes: the pile moves left (up) in the image.
+                let turn = rotation(Vec3::y(), right_deg.to_radians()) * rotation(Vec3::x(), -down_deg.to_radians());
+                let cam_from_hull = turn.transpose() * model.cam_from_hull;
+                model = CameraModel::new(intrinsics, cam_from_hull, -(cam_from_hull * centre))?;
+            }
             cameras.push(SimCamera { name: name.to_string(), model });
         }
         Ok(Self {
@@ -378,7 +677,8 @@ impl Scene {
             axis_global: axis,
             cameras,
             vessel,
-            albedo: t.look.albedo()?,
+            albedo: optics.paint.level,
+            optics,
             look: t.look.clone(),
             occluders: t.occluders.clone(),
             motion: t.motion.clone(),

@@ -8,7 +8,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use plumb_sim::{Renderer, Scene};
 use plumb_vision::baseline::baseline_plane;
-use plumb_vision::{ExtractParams, Extractor, GrayView};
+use plumb_vision::{ExtractParams, Extractor, ImageView};
 use std::hint::black_box;
 use std::path::PathBuf;
 
@@ -18,7 +18,7 @@ fn frame(scene: &str) -> (Scene, Vec<u8>) {
     let cam = s.cameras[0].model;
     let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
     let mut img = vec![0u8; w * h];
-    Renderer::new().render(&s, &cam, 0, &s.global_from_hull(), 0, &mut img, w);
+    Renderer::new().render(&s, &cam, 0, 0.0, 0, &mut img, w);
     (s, img)
 }
 
@@ -27,7 +27,7 @@ fn bench(c: &mut Criterion) {
         let (scene, img) = frame(name);
         let cam = scene.cameras[0].model;
         let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
-        let view = GrayView::new(&img, w, h, w).unwrap();
+        let view = ImageView::gray(&img, w, h, w).unwrap();
         let mut tracked = Extractor::new(ExtractParams::default());
         tracked.extract(&view, &cam).unwrap();
         c.bench_function(&format!("extract/tracked/{name}"), |b| {
@@ -39,7 +39,7 @@ fn bench(c: &mut Criterion) {
         });
         let mut g = c.benchmark_group("baseline");
         g.sample_size(10);
-        g.bench_function(name, |b| b.iter(|| black_box(baseline_plane(&view, &cam, &img).ok())));
+        g.bench_function(name, |b| b.iter(|| black_box(baseline_plane(&view, &cam).ok())));
         g.finish();
     }
 }

@@ -2,7 +2,7 @@
 //! Canny + probabilistic Hough, the midline of the two strongest near-vertical segments, and the
 //! paper's Eq. 4 for its plane.
 
-use crate::edges::GrayView;
+use crate::image::ImageView;
 use opencv::core::{Mat, Vec4i, Vector};
 use plumb_model::camera::CameraModel;
 use plumb_model::Vec3;
@@ -20,8 +20,9 @@ pub enum BaselineError {
 
 /// The axis-plane normal (hull frame) of the midline of the two strongest near-vertical
 /// segments (Canny 50/150, HoughLinesP 1 px, 0.05°, votes 80, length ≥ h/8, gap ≤ 20 px).
-pub fn baseline_plane(img: &GrayView, cam: &CameraModel, data: &[u8]) -> Result<Vec3, BaselineError> {
+pub fn baseline_plane(img: &ImageView, cam: &CameraModel) -> Result<Vec3, BaselineError> {
     let (w, h) = (img.width(), img.height());
+    let data = img.to_gray();
     if data.len() < w * h {
         return Err(BaselineError::Layout);
     }

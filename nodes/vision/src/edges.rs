@@ -1,41 +1,8 @@
 //! Silhouette edge points: along each row, the step nearest a predicted edge, located to a
-//! fraction of a pixel by the area method.
+//! fraction of a pixel by the area method on the frame's colours projected onto the colour
+//! difference across the edge (grey frames: the grey level itself).
 
-/// A borrowed 8-bit grey image: `height` rows of `stride` bytes, `width` of them used.
-#[derive(Debug, Clone, Copy)]
-pub struct GrayView<'a> {
-    data: &'a [u8],
-    width: usize,
-    height: usize,
-    stride: usize,
-}
-
-impl<'a> GrayView<'a> {
-    /// Wraps a buffer; `None` when it is too short for the stated size.
-    pub fn new(data: &'a [u8], width: usize, height: usize, stride: usize) -> Option<Self> {
-        let needed = if height == 0 { 0 } else { stride.checked_mul(height - 1)?.checked_add(width)? };
-        (width > 0 && height > 0 && stride >= width && data.len() >= needed).then_some(Self {
-            data,
-            width,
-            height,
-            stride,
-        })
-    }
-
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
-    pub fn height(&self) -> usize {
-        self.height
-    }
-
-    /// Row `v` (`v < height`).
-    pub fn row(&self, v: usize) -> &'a [u8] {
-        let start = v * self.stride;
-        &self.data[start..start + self.width]
-    }
-}
+use crate::image::ImageView;
 
 /// How edges are located along rows.
 #[derive(Debug, Clone, Copy)]
@@ -53,20 +20,50 @@ pub struct EdgeParams {
     pub search_px: usize,
     /// Rows averaged around each row before the edge is located.
     pub row_average: usize,
+    /// A point whose flanks are not flat (another edge, a wire, texture) is dropped: their
+    /// residual RMS may be at most this share of the step.
+    pub max_flank_residual: f32,
 }
 
 impl Default for EdgeParams {
     fn default() -> Self {
-        Self { row_step: 2, min_contrast: 8.0, half_window: 3, flank: 6, search_px: 8, row_average: 5 }
+        Self {
+            row_step: 2,
+            min_contrast: 8.0,
+            half_window: 3,
+            flank: 6,
+            search_px: 8,
+            row_average: 5,
+            max_flank_residual: 0.25,
+        }
     }
 }
 
-/// One edge found in a row: subpixel column (distorted pixels) and grey-level step.
+/// One edge found in a row: subpixel column (distorted pixels), the step across it (grey
+/// levels, or the colour distance), the luma on each side, and its width.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgePoint {
     pub u: f64,
     pub v: f64,
     pub step: f32,
+    /// Luma of the left and right flanks.
+    pub levels: [f32; 2],
+    /// The edge's spread: the RMS width of the step's derivative, px (blur, defocus).
+    pub width_px: f32,
+    /// The contrast term of a shading bias, with the right (`[0]`) or the left (`[1]`) side as
+    /// the pile: `c_in·(c_in − c_out) / |c_in − c_out|²`. A pile's shading that curves within the
+    /// window near its limb biases the area method by a constant over the step, so by a multiple
+    /// of this; the line fit takes that multiple out (it flips sign where the background turns
+    /// from brighter to darker than the pile, at the horizon).
+    pub contrast_term: [f32; 2],
+}
+
+/// Buffers for edge location, reused from row to row.
+#[derive(Debug, Default)]
+pub struct EdgeScratch {
+    segment: Vec<f32>,
+    grad: Vec<f32>,
+    proj: Vec<f32>,
 }
 
 /// The least-squares line through samples at x = first_x, first_x + 1, …: (intercept, slope).
@@ -84,13 +81,20 @@ fn flank_line(values: &[f32], first_x: f32) -> (f32, f32) {
     (mean_y - slope * mean_x, slope)
 }
 
-/// Subpixel position of a step edge centred near index `i` of `row`.
+/// RMS of the residuals of samples about a line `c + s·x` (x from `first_x`).
+fn flank_residual(values: &[f32], first_x: f32, (c, s): (f32, f32)) -> f32 {
+    let ss: f32 = values.iter().enumerate().map(|(i, v)| (v - c - s * (first_x + i as f32)).powi(2)).sum();
+    (ss / values.len().max(1) as f32).sqrt()
+}
+
+/// Subpixel position of a step edge centred near index `i` of `row`, its step, and the larger
+/// RMS residual of its two flanks about their lines.
 ///
 /// The area method: with levels `a(x)` left and `b(x)` right of the window (each a line fitted to
 /// its flank), each window pixel's value is a mix `a + (b − a)·t`, and the `t`s add up to the
 /// length of the window lying right of the edge. That is exact for an area-sampled edge, and a
 /// symmetric blur moves no area across it.
-pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32)> {
+pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32, f32)> {
     let hw = p.half_window;
     let lo = i.checked_sub(hw + p.flank)?;
     let hi = i + hw + p.flank;
@@ -99,6 +103,11 @@ pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32)
     }
     let (ca, sa) = flank_line(&row[lo..lo + p.flank], lo as f32);
     let (cb, sb) = flank_line(&row[i + hw + 1..=hi], (i + hw + 1) as f32);
+    let residual = flank_residual(&row[lo..lo + p.flank], lo as f32, (ca, sa)).max(flank_residual(
+        &row[i + hw + 1..=hi],
+        (i + hw + 1) as f32,
+        (cb, sb),
+    ));
     // Levels at the window's middle decide the step's size and sign.
     let mid = i as f32;
     let step = (cb + sb * mid) - (ca + sa * mid);
@@ -116,7 +125,25 @@ pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32)
     }
     let u = (i + hw) as f64 + 0.5 - f64::from(covered);
     // An edge found outside its window is a poor fit of the model (e.g. two steps).
-    ((u - i as f64).abs() <= hw as f64).then_some((u, step))
+    ((u - i as f64).abs() <= hw as f64).then_some((u, step, residual))
+}
+
+/// The step to take in `grad[lo..=hi]` (a two-pixel difference magnitude): of the local maxima
+/// at least half as strong as the strongest, the one nearest `centre`; `None` when even the
+/// strongest is weaker than half the contrast floor. Nearest, not strongest: a wire or another
+/// edge beside the pile's must not pull the point off the predicted edge.
+pub fn step_near(grad: &[f32], lo: usize, hi: usize, centre: usize, p: &EdgeParams) -> Option<usize> {
+    let (lo, hi) = (lo.max(1), hi.min(grad.len().saturating_sub(2)));
+    if lo > hi {
+        return None;
+    }
+    let best = grad[lo..=hi].iter().copied().fold(0.0f32, f32::max);
+    if best < p.min_contrast * 0.5 {
+        return None;
+    }
+    (lo..=hi)
+        .filter(|&i| grad[i] >= 0.5 * best && grad[i] >= grad[i - 1] && grad[i] > grad[i + 1])
+        .min_by_key(|&i| i.abs_diff(centre))
 }
 
 /// The strongest step in `row[lo..=hi]`: where the two-pixel difference peaks. `None` when it is
@@ -133,22 +160,33 @@ pub fn strongest_step(row: &[f32], lo: usize, hi: usize, p: &EdgeParams) -> Opti
     at.filter(|_| best >= p.min_contrast * 0.5)
 }
 
+/// Rec. 601 luma of a colour given per channel (one channel: itself).
+fn luma(c: &[f32]) -> f32 {
+    match c {
+        [r, g, b] => 0.299 * r + 0.587 * g + 0.114 * b,
+        [x, ..] => *x,
+        [] => 0.0,
+    }
+}
+
 /// Edge points along a predicted curve `u = predict(v)`, in every `row_step`-th row of `rows`:
-/// the strongest step near the prediction, located by the area method on the mean of
-/// `row_average` neighbouring rows (a near-vertical edge barely moves over a few rows, and the
-/// noise drops by √n).
+/// on the mean of `row_average` neighbouring rows (a near-vertical edge barely moves over a
+/// few rows, and the noise drops by √n), the step nearest the prediction, its colours projected
+/// onto the colour difference between its flanks (the direction in which the edge is
+/// strongest; grey frames need none), located by the area method.
 pub fn edge_points_near(
-    img: &GrayView,
+    img: &ImageView,
     rows: std::ops::Range<usize>,
     predict: impl Fn(f64) -> f64,
     p: &EdgeParams,
-    segment: &mut Vec<f32>,
+    s: &mut EdgeScratch,
     out: &mut Vec<EdgePoint>,
 ) {
     out.clear();
     let reach = p.search_px + p.half_window + p.flank + 1;
     let half = p.row_average / 2;
-    let w = img.width();
+    let (w, nc) = (img.width(), img.channels());
+    let (hw, fl) = (p.half_window, p.flank);
     for v in rows.step_by(p.row_step.max(1)) {
         if v >= img.height() {
             break;
@@ -162,31 +200,72 @@ pub fn edge_points_near(
         if lo < 0 || hi >= w as i64 {
             continue;
         }
-        let (lo, hi) = (lo as usize, hi as usize);
+        let (lo, n) = (lo as usize, (hi - lo + 1) as usize);
         let (r0, r1) = (v.saturating_sub(half), (v + half).min(img.height() - 1));
-        segment.clear();
-        segment.resize(hi - lo + 1, 0.0);
-        for r in r0..=r1 {
-            for (s, &x) in segment.iter_mut().zip(&img.row(r)[lo..=hi]) {
-                *s += f32::from(x);
+        img.mean_rows(r0, r1, lo, n, &mut s.segment);
+        let seg = &s.segment;
+        s.grad.clear();
+        s.grad.resize(n, 0.0);
+        for i in 1..n - 1 {
+            let mut g = 0.0f32;
+            for ch in 0..nc {
+                let d = seg[ch * n + i + 1] - seg[ch * n + i - 1];
+                g += d * d;
             }
+            s.grad[i] = g.sqrt();
         }
-        let n = (r1 - r0 + 1) as f32;
-        segment.iter_mut().for_each(|s| *s /= n);
         let centre = c as usize - lo;
-        let margin = p.half_window + p.flank;
-        let Some(i) = strongest_step(
-            segment,
+        let margin = hw + fl;
+        let Some(i) = step_near(
+            &s.grad,
             centre.saturating_sub(p.search_px).max(margin),
-            (centre + p.search_px).min(segment.len() - margin - 1),
+            (centre + p.search_px).min(n - margin - 1),
+            centre,
             p,
         ) else {
             continue;
         };
-        if let Some((u, step)) = subpixel_edge(segment, i, p) {
-            // The mean row of the average is the row the point belongs to.
-            out.push(EdgePoint { u: u + lo as f64, v: (r0 + r1) as f64 / 2.0, step });
+        // The colour difference between the flanks: the direction to project on.
+        let mut left = [0.0f32; 3];
+        let mut right = [0.0f32; 3];
+        for ch in 0..nc {
+            let row = &seg[ch * n..(ch + 1) * n];
+            left[ch] = row[i - hw - fl..i - hw].iter().sum::<f32>() / fl as f32;
+            right[ch] = row[i + hw + 1..=i + hw + fl].iter().sum::<f32>() / fl as f32;
         }
+        let d: Vec<f32> = (0..nc).map(|ch| right[ch] - left[ch]).collect();
+        let norm = d.iter().map(|x| x * x).sum::<f32>().sqrt();
+        if norm < p.min_contrast {
+            continue;
+        }
+        s.proj.clear();
+        s.proj.extend((0..n).map(|x| (0..nc).map(|ch| d[ch] * seg[ch * n + x]).sum::<f32>() / norm));
+        let Some((u, step, residual)) = subpixel_edge(&s.proj, i, p) else { continue };
+        if residual > p.max_flank_residual * step.abs() {
+            continue;
+        }
+        // The edge's spread: the RMS width of the projected profile's derivative.
+        let (mut m0, mut m2) = (0.0f32, 0.0f32);
+        for x in i - hw..=i + hw {
+            let g = ((s.proj[x + 1] - s.proj[x - 1]) * 0.5 * step.signum()).max(0.0);
+            m0 += g;
+            m2 += g * (x as f32 - u as f32).powi(2);
+        }
+        let width_px = if m0 > 0.0 { (m2 / m0).sqrt() } else { 0.0 };
+        // The mean row of the average is the row the point belongs to.
+        out.push(EdgePoint {
+            u: u + lo as f64,
+            v: (r0 + r1) as f64 / 2.0,
+            step: step.abs(),
+            levels: [luma(&left[..nc]), luma(&right[..nc])],
+            width_px,
+            contrast_term: {
+                let dd = norm * norm;
+                let right_dot: f32 = (0..nc).map(|ch| right[ch] * d[ch]).sum();
+                let left_dot: f32 = (0..nc).map(|ch| left[ch] * d[ch]).sum();
+                [right_dot / dd, -left_dot / dd]
+            },
+        });
     }
 }
 
@@ -214,7 +293,7 @@ mod tests {
             for (a, b, slope) in [(50.0, 200.0, 0.0), (200.0, 50.0, 0.0), (60.0, 180.0, 3.0)] {
                 let row = row_with_edge(100, e, a, b, slope);
                 let i = strongest_step(&row, 34, 50, &p).unwrap();
-                let (u, _) = subpixel_edge(&row, i, &p).unwrap();
+                let (u, _, _) = subpixel_edge(&row, i, &p).unwrap();
                 // A grey level of rounding in one pixel is under 1/100 px at these steps.
                 assert!((u - e).abs() < 0.03, "edge {e} ({a}→{b}, slope {slope}): got {u}");
             }

@@ -1,8 +1,12 @@
 //! The extractor: finds the pile (full search, or tracking from the last frame), fits both
-//! silhouette edges robustly after undistorting their points, and builds the axis plane with
-//! its covariance propagated from the fits.
+//! silhouette edges robustly after undistorting their points, checks that they are one pile's
+//! (enough points, small residuals, straight over their length, seen together over the height),
+//! and builds the axis plane with its covariance: the fits' own, with the correlation of
+//! neighbouring points (heteroscedasticity- and autocorrelation-consistent), plus a floor for
+//! what residuals cannot show (a bias along the edge from the tone curve or the blur).
 
-use crate::edges::{edge_points_near, EdgeParams, EdgePoint, GrayView};
+use crate::edges::{edge_points_near, EdgeParams, EdgePoint, EdgeScratch};
+use crate::image::ImageView;
 use crate::search::{find_pile, Roi, SearchParams};
 use nalgebra::{Matrix3, Vector3};
 use plumb_model::camera::CameraModel;
@@ -12,16 +16,27 @@ use plumb_model::{Mat3, Vec3};
 /// Why a frame gave no axis plane.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ExtractError {
-    #[error("pile not found: no two long near-vertical edges in the search region")]
+    #[error("no two near-vertical edges seen together")]
     NotFound,
-    #[error("edges not found: {left} left and {right} right edge points (need {need})")]
+    #[error("{left} left and {right} right edge points, need {need}")]
     EdgesNotFound { left: usize, right: usize, need: usize },
-    #[error("poor edge fit: residual RMS {rms_px:.3} px (limit {limit_px:.3})")]
+    #[error("residual {rms_px:.2} px, limit {limit_px:.2}")]
     PoorFit { rms_px: f64, limit_px: f64 },
-    #[error("edge points could not be undistorted (outside the calibrated field)")]
+    #[error("{side} edge not straight: off {offset_px:.2} px over a quarter")]
+    Bends { side: &'static str, offset_px: f64 },
+    #[error("edges seen together over {share:.0}% of the height")]
+    Coverage { share: f64 },
+    #[error("edge points outside the calibrated field")]
     Undistort,
-    #[error("the two edges do not bound a pile (they cross or coincide)")]
+    #[error("the two edges do not bound a pile")]
     Geometry,
+}
+
+impl ExtractError {
+    /// Whether the pile was not found at all (rather than found and failing a check).
+    pub fn is_not_found(&self) -> bool {
+        matches!(self, Self::NotFound | Self::EdgesNotFound { .. })
+    }
 }
 
 /// Parameters of the extraction.
@@ -36,6 +51,15 @@ pub struct ExtractParams {
     pub reject_floor_px: f64,
     /// A fit whose inlier RMS exceeds this is not trusted.
     pub max_rms_px: f64,
+    /// A quarter of an edge whose mean residual is further than this from the line (and than
+    /// its own noise allows) means the edge is not straight: not one cylinder's.
+    pub max_bend_px: f64,
+    /// The share of the silhouette's rows where both edges must be seen.
+    pub min_coverage: f64,
+    /// The floor of σ: an edge position bias that residuals do not show, px, ...
+    pub bias_floor_px: f64,
+    /// ... plus this share of the edge's width (blur makes tone-curve biases grow).
+    pub bias_per_width: f64,
     /// Track the pile from frame to frame (a full search only on start-up and on loss).
     pub track: bool,
     /// The operator's region of interest; the whole image when `None`.
@@ -51,6 +75,10 @@ impl Default for ExtractParams {
             reject_sigma: 3.0,
             reject_floor_px: 0.3,
             max_rms_px: 1.0,
+            max_bend_px: 0.3,
+            min_coverage: 0.02,
+            bias_floor_px: 0.015,
+            bias_per_width: 0.03,
             track: true,
             roi: None,
         }
@@ -144,6 +172,10 @@ struct LineFit {
     var_b0: f64,
     inliers: usize,
     rms: f64,
+    /// Rows the inliers span, first and last.
+    span: (f64, f64),
+    /// The largest mean residual of a quarter of the inliers, px, and what noise allows there.
+    bend: (f64, f64),
 }
 
 impl LineFit {
@@ -159,33 +191,96 @@ impl LineFit {
     }
 }
 
-/// Fits `u = k·v + b` to the points, rejecting outliers in a few rounds.
-fn robust_line(pts: &[(f64, f64)], keep: &mut Vec<bool>, p: &ExtractParams) -> Option<LineFit> {
+/// A line's least squares: the coefficients `[b0, k, β]`, the centring `(v0, z0)`, and the
+/// inverse normal matrix.
+type LineSolution = ([f64; 3], (f64, f64), Matrix3<f64>);
+
+/// Least squares of `u = b0 + k·(v − v0) + β·(z − z0)` (β only when `with_z`). `None` when
+/// singular.
+fn solve_line(pts: &[(f64, f64, f64)], keep: &[bool], with_z: bool) -> Option<LineSolution> {
+    let kept = || pts.iter().zip(keep).filter(|(_, k)| **k).map(|(q, _)| *q);
+    let n = kept().count();
+    if n < 3 {
+        return None;
+    }
+    let (sv, sz) = kept().fold((0.0, 0.0), |(a, b), (_, v, z)| (a + v, b + z));
+    let (v0, z0) = (sv / n as f64, sz / n as f64);
+    let (mut a, mut b) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
+    for (u, v, z) in kept() {
+        let x = Vector3::new(1.0, v - v0, if with_z { z - z0 } else { 0.0 });
+        a += x * x.transpose();
+        b += x * u;
+    }
+    if !with_z {
+        a[(2, 2)] = 1.0;
+    }
+    let inv = a.try_inverse()?;
+    let c = inv * b;
+    Some(([c[0], c[1], c[2]], (v0, z0), inv))
+}
+
+/// Whether the contrast term can be told from the row: it must vary, and not only along v.
+fn contrast_term_usable(pts: &[(f64, f64, f64)], keep: &[bool]) -> bool {
+    let kept: Vec<(f64, f64)> = pts.iter().zip(keep).filter(|(_, k)| **k).map(|(q, _)| (q.1, q.2)).collect();
+    let n = kept.len() as f64;
+    if n < 10.0 {
+        return false;
+    }
+    let (mv, mz) = (kept.iter().map(|q| q.0).sum::<f64>() / n, kept.iter().map(|q| q.1).sum::<f64>() / n);
+    let (mut svv, mut szz, mut svz) = (0.0, 0.0, 0.0);
+    for (v, z) in &kept {
+        svv += (v - mv).powi(2);
+        szz += (z - mz).powi(2);
+        svz += (v - mv) * (z - mz);
+    }
+    let sd_z = (szz / n).sqrt();
+    let corr = svz / (svv * szz).sqrt().max(1e-300);
+    sd_z > 0.02 && corr.abs() < 0.98
+}
+
+/// Fits an edge's line `u = k·v + b` to its points `(u, v, z)` (undistorted, in row order),
+/// with the contrast term `z` taken out when it varies and its effect is significant (a
+/// shading bias, see [`EdgePoint::contrast_term`]; with no such bias the plain line is
+/// steadier), rejecting outliers in a few rounds. The parameter variances allow for correlated
+/// neighbours (Newey–West).
+fn robust_line(pts: &[(f64, f64, f64)], keep: &mut Vec<bool>, p: &ExtractParams) -> Option<LineFit> {
+    let plain = robust_line_with(pts, keep, p, false)?;
+    let mut with_z_keep = keep.clone();
+    if !contrast_term_usable(pts, keep) {
+        return Some(plain.0);
+    }
+    match robust_line_with(pts, &mut with_z_keep, p, true) {
+        Some((fit, Some(t))) if t.abs() >= 3.0 => {
+            *keep = with_z_keep;
+            Some(fit)
+        }
+        _ => Some(plain.0),
+    }
+}
+
+/// One robust fit, with or without the contrast term; with it, also β's t-statistic.
+fn robust_line_with(
+    pts: &[(f64, f64, f64)],
+    keep: &mut Vec<bool>,
+    p: &ExtractParams,
+    with_z: bool,
+) -> Option<(LineFit, Option<f64>)> {
     keep.clear();
     keep.resize(pts.len(), true);
     let mut fit = None;
-    for _round in 0..5 {
+    for _round in 0..6 {
+        let (c, (v0, z0), inv) = solve_line(pts, keep, with_z)?;
+        let model = |v: f64, z: f64| c[0] + c[1] * (v - v0) + if with_z { c[2] * (z - z0) } else { 0.0 };
         let kept = || pts.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| *q);
         let n = kept().count();
-        if n < 2 {
-            return None;
-        }
-        let (v0, u0) = kept().fold((0.0, 0.0), |(sv, su), (u, v)| (sv + v, su + u));
-        let (v0, u0) = (v0 / n as f64, u0 / n as f64);
-        let (svv, svu) = kept().fold((0.0, 0.0), |(a, b), (u, v)| (a + (v - v0).powi(2), b + (v - v0) * (u - u0)));
-        if svv <= 0.0 {
-            return None;
-        }
-        let k = svu / svv;
-        let ss: f64 = kept().map(|(u, v)| (u - (k * (v - v0) + u0)).powi(2)).sum();
+        let ss: f64 = kept().map(|(u, v, z)| (u - model(v, z)).powi(2)).sum();
         let rms = (ss / n as f64).sqrt();
-        let sigma2 = ss / n.saturating_sub(2).max(1) as f64;
-        fit = Some(LineFit { k, b0: u0, v0, var_k: sigma2 / svv, var_b0: sigma2 / n as f64, inliers: n, rms });
-        let sigma = robust_sigma(kept().map(|(u, v)| u - (k * (v - v0) + u0)), rms);
+        fit = Some((c, (v0, z0), inv, n, rms));
+        let sigma = robust_sigma(kept().map(|(u, v, z)| u - model(v, z)), rms);
         let limit = (p.reject_sigma * sigma).max(p.reject_floor_px);
         let mut changed = false;
-        for (&(u, v), kp) in pts.iter().zip(keep.iter_mut()) {
-            let inside = (u - (k * (v - v0) + u0)).abs() <= limit;
+        for (&(u, v, z), kp) in pts.iter().zip(keep.iter_mut()) {
+            let inside = (u - model(v, z)).abs() <= limit;
             changed |= inside != *kp;
             *kp = inside;
         }
@@ -193,7 +288,53 @@ fn robust_line(pts: &[(f64, f64)], keep: &mut Vec<bool>, p: &ExtractParams) -> O
             break;
         }
     }
-    fit
+    let (c, (v0, z0), inv, n, rms) = fit?;
+    let inl: Vec<(f64, f64, f64)> = pts.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| *q).collect();
+    if inl.len() < 3 {
+        return None;
+    }
+    let zc = |z: f64| if with_z { z - z0 } else { 0.0 };
+    let res: Vec<f64> = inl.iter().map(|(u, v, z)| u - (c[0] + c[1] * (v - v0) + c[2] * zc(*z))).collect();
+    // The sandwich (XᵀX)⁻¹ · S · (XᵀX)⁻¹, S the long-run covariance of xᵢ·rᵢ.
+    let lags = (inl.len() / 4).clamp(5, 400);
+    let psi: Vec<Vector3<f64>> =
+        inl.iter().zip(&res).map(|((_, v, z), r)| Vector3::new(1.0, v - v0, zc(*z)) * *r).collect();
+    let mut meat = Matrix3::<f64>::zeros();
+    for x in &psi {
+        meat += x * x.transpose();
+    }
+    let diag = meat;
+    for l in 1..=lags.min(psi.len().saturating_sub(1)) {
+        let w = 1.0 - l as f64 / (lags + 1) as f64;
+        let mut c_l = Matrix3::<f64>::zeros();
+        for i in 0..psi.len() - l {
+            c_l += psi[i] * psi[i + l].transpose();
+        }
+        meat += (c_l + c_l.transpose()) * w;
+    }
+    // Never below a quarter of the plain (independent) variance: Bartlett can undershoot.
+    let cov = inv * meat * inv;
+    let independent = inv * diag * inv;
+    let var_k = cov[(1, 1)].max(0.25 * independent[(1, 1)]);
+    let var_b0 = cov[(0, 0)].max(0.25 * independent[(0, 0)]);
+    let t_beta = with_z.then(|| c[2] / cov[(2, 2)].max(0.25 * independent[(2, 2)]).sqrt().max(1e-300));
+    // The true edge carries no shading bias: at z = 0, not at the mean contrast term.
+    let b0 = c[0] - if with_z { c[2] * z0 } else { 0.0 };
+    // Straightness: the mean residual of each quarter of the inliers.
+    let mut bend = (0.0f64, 0.0f64);
+    let q = inl.len() / 4;
+    if q >= 4 {
+        for part in res.chunks(q).take(4) {
+            let m = part.iter().sum::<f64>() / part.len() as f64;
+            // Neighbours are correlated: count a third of the points as independent.
+            let allowed = 4.0 * rms / ((part.len() as f64 / 3.0).max(1.0)).sqrt();
+            if m.abs() - allowed > bend.0 - bend.1 {
+                bend = (m.abs(), allowed);
+            }
+        }
+    }
+    let span = (inl.first().map_or(0.0, |q| q.1), inl.last().map_or(0.0, |q| q.1));
+    Some((LineFit { k: c[1], b0, v0, var_k, var_b0, inliers: n, rms, span, bend }, t_beta))
 }
 
 /// The axis plane of one frame, in the hull frame, with the quality of its fits.
@@ -208,10 +349,16 @@ pub struct AxisFit {
     pub inliers: usize,
     pub candidates: usize,
     pub residual_rms_px: f64,
-    /// Median grey-level step across the edges.
+    /// Median grey-level (or colour-distance) step across the edges.
     pub contrast: f64,
     /// Whether this frame was tracked from the last (`false`: a full search).
     pub tracked: bool,
+    /// Half the angle between the two tangent planes, radians: the pile's apparent size.
+    pub half_angle_rad: f64,
+    /// The share of the silhouette's sampled rows where both edges have inliers.
+    pub coverage: f64,
+    /// Median width of the edges (the blur), px.
+    pub edge_width_px: f64,
 }
 
 fn axis_normal(cam: &CameraModel, l1: &ImageLine, l2: &ImageLine, interior: &Vec3) -> Option<Vec3> {
@@ -221,10 +368,10 @@ fn axis_normal(cam: &CameraModel, l1: &ImageLine, l2: &ImageLine, interior: &Vec
 /// Buffers reused from frame to frame.
 #[derive(Debug, Default)]
 struct Scratch {
-    segment: Vec<f32>,
+    edges: EdgeScratch,
     left: Vec<EdgePoint>,
     right: Vec<EdgePoint>,
-    pts: Vec<(f64, f64)>,
+    pts: Vec<(f64, f64, f64)>,
     keep: Vec<bool>,
 }
 
@@ -233,12 +380,15 @@ struct Scratch {
 pub struct Extractor {
     pub params: ExtractParams,
     track: Option<(Path, Path)>,
+    /// The window that covers the edges' blur, found on the full search and kept while tracking.
+    window: (usize, usize),
     s: Scratch,
 }
 
 impl Extractor {
     pub fn new(params: ExtractParams) -> Self {
-        Self { params, track: None, s: Scratch::default() }
+        let window = (params.edges.half_window, params.edges.flank);
+        Self { params, track: None, window, s: Scratch::default() }
     }
 
     /// The edge points of the last frame (left, right), distorted pixels: what the fits saw.
@@ -252,7 +402,7 @@ impl Extractor {
     }
 
     /// The axis plane of one frame of camera `cam`.
-    pub fn extract(&mut self, img: &GrayView, cam: &CameraModel) -> Result<AxisFit, ExtractError> {
+    pub fn extract(&mut self, img: &ImageView, cam: &CameraModel) -> Result<AxisFit, ExtractError> {
         if self.params.track {
             if let Some(paths) = self.track {
                 if let Ok(fit) = self.refine(img, cam, paths, true) {
@@ -269,63 +419,72 @@ impl Extractor {
         // The vote's lines are good to a few px: look wide once, then fit the paths.
         let wide = EdgeParams { search_px: 12, row_step: 8, ..self.params.edges };
         let rows = roi.v0..roi.v1;
-        edge_points_near(img, rows.clone(), |v| l.u_at(v), &wide, &mut self.s.segment, &mut self.s.left);
-        edge_points_near(img, rows, |v| r.u_at(v), &wide, &mut self.s.segment, &mut self.s.right);
+        edge_points_near(img, rows.clone(), |v| l.u_at(v), &wide, &mut self.s.edges, &mut self.s.left);
+        edge_points_near(img, rows, |v| r.u_at(v), &wide, &mut self.s.edges, &mut self.s.right);
+        // A window that covers the blur: three widths each side of the edge, flanks beyond.
+        let mut widths: Vec<f32> = self.s.left.iter().chain(self.s.right.iter()).map(|e| e.width_px).collect();
+        if !widths.is_empty() {
+            let mid = widths.len() / 2;
+            widths.select_nth_unstable_by(mid, f32::total_cmp);
+            let half = ((3.0 * widths[mid]).ceil() as usize).clamp(self.params.edges.half_window, 10);
+            self.window = (half, self.params.edges.flank.max(half));
+        }
         let floor = self.params.reject_floor_px.max(1.0);
-        let pl = Path::fit(&self.s.left, &mut self.s.keep, floor).ok_or(ExtractError::EdgesNotFound {
-            left: self.s.left.len(),
-            right: self.s.right.len(),
-            need: 8,
-        })?;
-        let pr = Path::fit(&self.s.right, &mut self.s.keep, floor).ok_or(ExtractError::EdgesNotFound {
-            left: self.s.left.len(),
-            right: self.s.right.len(),
-            need: 8,
-        })?;
+        let too_few = |s: &Scratch| ExtractError::EdgesNotFound { left: s.left.len(), right: s.right.len(), need: 8 };
+        let pl = Path::fit(&self.s.left, &mut self.s.keep, floor).ok_or_else(|| too_few(&self.s))?;
+        let pr = Path::fit(&self.s.right, &mut self.s.keep, floor).ok_or_else(|| too_few(&self.s))?;
         self.refine(img, cam, (pl, pr), false)
     }
 
-    /// Edge points near the predicted paths, their fits, and the axis plane.
+    /// Edge points near the predicted paths, their fits and checks, and the axis plane.
     fn refine(
         &mut self,
-        img: &GrayView,
+        img: &ImageView,
         cam: &CameraModel,
         paths: (Path, Path),
         tracked: bool,
     ) -> Result<AxisFit, ExtractError> {
         let p = self.params;
+        let edges = EdgeParams { half_window: self.window.0, flank: self.window.1, ..p.edges };
         let rows = match p.roi.and_then(|r| r.clamp(img)) {
             Some(r) => r.v0..r.v1,
             None => 0..img.height(),
         };
         let s = &mut self.s;
-        edge_points_near(img, rows.clone(), |v| paths.0.u_at(v), &p.edges, &mut s.segment, &mut s.left);
-        edge_points_near(img, rows, |v| paths.1.u_at(v), &p.edges, &mut s.segment, &mut s.right);
+        edge_points_near(img, rows.clone(), |v| paths.0.u_at(v), &edges, &mut s.edges, &mut s.left);
+        edge_points_near(img, rows, |v| paths.1.u_at(v), &edges, &mut s.edges, &mut s.right);
         let need = p.min_points;
         if s.left.len() < need || s.right.len() < need {
             return Err(ExtractError::EdgesNotFound { left: s.left.len(), right: s.right.len(), need });
         }
         let candidates = s.left.len() + s.right.len();
-        let mut steps: Vec<f32> = s.left.iter().chain(s.right.iter()).map(|e| e.step.abs()).collect();
-        let mid = steps.len() / 2;
-        let contrast = if steps.is_empty() {
-            0.0
-        } else {
-            steps.select_nth_unstable_by(mid, f32::total_cmp);
-            f64::from(steps[mid])
+        let median = |mut v: Vec<f32>| -> f64 {
+            if v.is_empty() {
+                return 0.0;
+            }
+            let mid = v.len() / 2;
+            v.select_nth_unstable_by(mid, f32::total_cmp);
+            f64::from(v[mid])
         };
+        let contrast = median(s.left.iter().chain(s.right.iter()).map(|e| e.step).collect());
+        let edge_width_px = median(s.left.iter().chain(s.right.iter()).map(|e| e.width_px).collect());
 
         // Paths for the next frame, from this frame's points.
         let next =
             (Path::fit(&s.left, &mut s.keep, p.reject_floor_px), Path::fit(&s.right, &mut s.keep, p.reject_floor_px));
 
         let mut fits = [None, None];
+        let mut inlier_rows: [Vec<i64>; 2] = [Vec::new(), Vec::new()];
         for (side, edges) in [&s.left, &s.right].into_iter().enumerate() {
             s.pts.clear();
             for e in edges.iter() {
-                s.pts.push(cam.intrinsics.undistort_pixel(e.u, e.v).ok_or(ExtractError::Undistort)?);
+                let (u, v) = cam.intrinsics.undistort_pixel(e.u, e.v).ok_or(ExtractError::Undistort)?;
+                // The left edge has the pile on its right, the right edge on its left.
+                s.pts.push((u, v, f64::from(e.contrast_term[side])));
             }
             fits[side] = robust_line(&s.pts, &mut s.keep, &p);
+            inlier_rows[side] =
+                edges.iter().zip(s.keep.iter()).filter(|(_, k)| **k).map(|(e, _)| e.v.round() as i64).collect();
         }
         let [Some(fl), Some(fr)] = fits else {
             return Err(ExtractError::EdgesNotFound { left: s.left.len(), right: s.right.len(), need });
@@ -338,6 +497,24 @@ impl Extractor {
         if rms > p.max_rms_px {
             return Err(ExtractError::PoorFit { rms_px: rms, limit_px: p.max_rms_px });
         }
+        for (fit, side) in [(&fl, "left"), (&fr, "right")] {
+            if fit.bend.0 > p.max_bend_px.max(fit.bend.1) {
+                return Err(ExtractError::Bends { side, offset_px: fit.bend.0 });
+            }
+        }
+        // Both edges must be seen over the same rows: one pile, not a pile's edge and something
+        // beside it.
+        let coverage = {
+            let (a, b) = (&inlier_rows[0], &inlier_rows[1]);
+            let first = a.first().copied().unwrap_or(0).min(b.first().copied().unwrap_or(0));
+            let last = a.last().copied().unwrap_or(0).max(b.last().copied().unwrap_or(0));
+            let step = p.edges.row_step.max(1) as i64;
+            let both = a.iter().filter(|v| b.binary_search(v).is_ok()).count();
+            both as f64 / (((last - first) / step + 1) as f64).max(1.0)
+        };
+        if coverage < p.min_coverage {
+            return Err(ExtractError::Coverage { share: 100.0 * coverage });
+        }
         // The interior: the ray through the middle of the silhouette at its middle row.
         let v_mid = 0.5 * (fl.v0 + fr.v0);
         if fr.u_at(v_mid) <= fl.u_at(v_mid) + 2.0 {
@@ -348,11 +525,29 @@ impl Extractor {
         let interior = cam.cam_from_hull.transpose() * (k_inv * Vec3::new(u_mid, v_mid, 1.0));
         let (l1, l2) = (fl.line(), fr.line());
         let normal = axis_normal(cam, &l1, &l2, &interior).ok_or(ExtractError::Geometry)?;
+        let half_angle_rad = {
+            let orient = |n: Vec3| {
+                let u = n.normalize();
+                if u.dot(&interior) < 0.0 {
+                    -u
+                } else {
+                    u
+                }
+            };
+            let (a, b) = (orient(cam.plane_normal_in_hull(&l1)), orient(cam.plane_normal_in_hull(&l2)));
+            0.5 * (std::f64::consts::PI - a.dot(&b).clamp(-1.0, 1.0).acos())
+        };
 
+        // What residuals cannot show: a bias along each edge that changes over its length
+        // (background, tone curve, blur), taken as a linear trend of ±bias end to end.
+        let bias = p.bias_floor_px + p.bias_per_width * edge_width_px;
         // First-order propagation: numeric Jacobian of the normal w.r.t. (k, b0) of both fits.
         let mut cov = Mat3::zeros();
         for (fit, other, left_side) in [(&fl, &fr, true), (&fr, &fl, false)] {
-            for (dk, db, var) in [(1e-6, 0.0, fit.var_k), (0.0, 1e-3, fit.var_b0)] {
+            let length = (fit.span.1 - fit.span.0).abs().max(1.0);
+            let var_k = fit.var_k + (2.0 * bias / length).powi(2);
+            let var_b0 = fit.var_b0 + bias * bias;
+            for (dk, db, var) in [(1e-6, 0.0, var_k), (0.0, 1e-3, var_b0)] {
                 let moved = fit.with(dk, db);
                 let (a, b) = if left_side { (moved, other.line()) } else { (other.line(), moved) };
                 let n = axis_normal(cam, &a, &b, &interior).ok_or(ExtractError::Geometry)?;
@@ -373,11 +568,14 @@ impl Extractor {
             residual_rms_px: rms,
             contrast,
             tracked,
+            half_angle_rad,
+            coverage,
+            edge_width_px,
         })
     }
 }
 
 /// One frame without tracking state (tests and tools).
-pub fn extract_axis(img: &GrayView, cam: &CameraModel, p: &ExtractParams) -> Result<AxisFit, ExtractError> {
+pub fn extract_axis(img: &ImageView, cam: &CameraModel, p: &ExtractParams) -> Result<AxisFit, ExtractError> {
     Extractor::new(ExtractParams { track: false, ..*p }).extract(img, cam)
 }

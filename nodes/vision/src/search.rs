@@ -1,12 +1,17 @@
-//! The full search, on start-up and when the pile is lost: the two longest near-vertical edges
-//! of the image (or of the operator's region), found by a vote over sampled rows.
+//! The full search, on start-up and when the pile is lost: the pile's two silhouette edges among
+//! the near-vertical lines of the image (or of the operator's region), found by a vote over
+//! sampled rows.
 //!
 //! The pile's silhouette edges run the whole visible height; occluders, waves, glints and the
 //! platform give steps too, but short or scattered ones. Each sampled row contributes its
-//! strongest local steps, every one votes for the near-vertical lines through it, and the two
-//! best-supported lines far enough apart are the pile.
+//! strongest local steps (colour differences in colour frames), every one votes for the
+//! near-vertical lines through it, and the best-supported lines are the candidates. Two edges
+//! belong to one pile when they are seen together over the same rows: a pair is scored by the
+//! rows where both have a step (a far tower beside the pile, or a sleeve over its top, shares
+//! only a few rows with the pile's other edge). Of two coaxial pairs stacked one above the other
+//! (a hammer's sleeve on the pile), the lower and narrower one is the pile.
 
-use crate::edges::GrayView;
+use crate::image::ImageView;
 
 /// A line `u = u_mid + k·(v − v_mid)` in distorted pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,12 +38,12 @@ pub struct Roi {
 }
 
 impl Roi {
-    pub fn full(img: &GrayView) -> Self {
+    pub fn full(img: &ImageView) -> Self {
         Self { u0: 0, v0: 0, u1: img.width(), v1: img.height() }
     }
 
     /// The region clamped to the image; `None` when empty.
-    pub fn clamp(self, img: &GrayView) -> Option<Self> {
+    pub fn clamp(self, img: &ImageView) -> Option<Self> {
         let r = Self { u0: self.u0, v0: self.v0, u1: self.u1.min(img.width()), v1: self.v1.min(img.height()) };
         (r.u1 > r.u0 + 16 && r.v1 > r.v0 + 16).then_some(r)
     }
@@ -65,9 +70,21 @@ impl Default for SearchParams {
     }
 }
 
-/// The left and right silhouette edges of the pile, roughly, or `None` when fewer than two
-/// well-supported near-vertical lines exist.
-pub fn find_pile(img: &GrayView, roi: Roi, p: &SearchParams) -> Option<(RoughLine, RoughLine)> {
+/// A pair of candidate lines: the rows where both are supported and where they sit.
+#[derive(Debug, Clone, Copy)]
+struct PairCandidate {
+    left: RoughLine,
+    right: RoughLine,
+    /// Sampled rows where both lines have a step.
+    both: u32,
+    /// Mean sampled-row index of those rows (larger is lower in the image).
+    mean_row: f64,
+    width: f64,
+}
+
+/// The left and right silhouette edges of the pile, roughly, or `None` when no two
+/// well-supported near-vertical lines are seen together over enough rows.
+pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLine, RoughLine)> {
     let v_mid = (roi.v0 + roi.v1) as f64 / 2.0;
     let bin_px = 3.0;
     // Slopes a bin apart at the region's top and bottom rows, so a line's votes fall in one bin.
@@ -80,25 +97,33 @@ pub fn find_pile(img: &GrayView, roi: Roi, p: &SearchParams) -> Option<(RoughLin
     let u_lo = roi.u0 as f64 - half_span;
     let bins = (((roi.u1 - roi.u0) as f64 + 2.0 * half_span) / bin_px).ceil() as usize + 1;
     let mut acc = vec![0u32; slopes.len() * bins];
-    let mut peaks: Vec<(i16, usize)> = Vec::with_capacity(64);
-    let mut rows_used = 0u32;
+    let (width, nc) = (roi.u1 - roi.u0, img.channels());
+    let mut seg: Vec<f32> = Vec::new();
+    let mut diff: Vec<f32> = vec![0.0; width];
+    // Per sampled row: its row and its steps' columns (kept to score pairs afterwards).
+    let mut row_peaks: Vec<(f64, Vec<usize>)> = Vec::new();
+    let mut peaks: Vec<(f32, usize)> = Vec::with_capacity(64);
     for v in (roi.v0..roi.v1).step_by(p.row_step.max(1)) {
-        let row = &img.row(v)[roi.u0..roi.u1];
+        img.mean_rows(v, v, roi.u0, width, &mut seg);
+        // The two-pixel colour difference: the sum over channels of |x(i+2) − x(i)|.
+        diff.iter_mut().for_each(|d| *d = 0.0);
+        for ch in 0..nc {
+            let row = &seg[ch * width..(ch + 1) * width];
+            for i in 0..width.saturating_sub(2) {
+                diff[i + 1] += (row[i + 2] - row[i]).abs();
+            }
+        }
         peaks.clear();
-        // Local maxima of the two-pixel difference magnitude.
-        let mut prev = 0i16;
-        let mut cur = 0i16;
-        for i in 1..row.len().saturating_sub(1) {
-            let next = (i16::from(row[(i + 2).min(row.len() - 1)]) - i16::from(row[i])).abs();
-            if cur >= p.min_step && cur >= prev && cur > next {
+        // Local maxima of the difference.
+        let min_step = f32::from(p.min_step);
+        for i in 2..width.saturating_sub(2) {
+            let (prev, cur, next) = (diff[i - 1], diff[i], diff[i + 1]);
+            if cur >= min_step && cur >= prev && cur > next {
                 peaks.push((cur, i + roi.u0));
             }
-            prev = cur;
-            cur = next;
         }
-        peaks.sort_unstable_by_key(|p| std::cmp::Reverse(p.0));
+        peaks.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
         peaks.truncate(p.per_row);
-        rows_used += 1;
         let dv = v as f64 - v_mid;
         for &(_, u) in &peaks {
             for (si, k) in slopes.iter().enumerate() {
@@ -108,14 +133,16 @@ pub fn find_pile(img: &GrayView, roi: Roi, p: &SearchParams) -> Option<(RoughLin
                 }
             }
         }
+        row_peaks.push((v as f64, peaks.iter().map(|p| p.1).collect()));
     }
+    let rows_used = row_peaks.len() as u32;
     if rows_used < 4 {
         return None;
     }
     // The best lines, each suppressing its neighbourhood (± 3 bins, any slope).
     let mut lines: Vec<RoughLine> = Vec::new();
     let mut taken = vec![false; bins];
-    for _ in 0..6 {
+    for _ in 0..10 {
         let mut best = (0u32, 0usize, 0usize);
         for si in 0..slopes.len() {
             for b in 0..bins {
@@ -127,7 +154,7 @@ pub fn find_pile(img: &GrayView, roi: Roi, p: &SearchParams) -> Option<(RoughLin
         }
         let (votes, si, b) = best;
         // A pile edge is seen in a good share of the sampled rows.
-        if votes < (rows_used / 5).max(3) {
+        if votes < (rows_used / 8).max(3) {
             break;
         }
         lines.push(RoughLine { u_mid: u_lo + (b as f64 + 0.5) * bin_px, k: slopes[si], v_mid, votes });
@@ -135,27 +162,72 @@ pub fn find_pile(img: &GrayView, roi: Roi, p: &SearchParams) -> Option<(RoughLin
             *t = true;
         }
     }
-    // The two best-supported lines that are far enough apart and nearly parallel.
-    let mut best: Option<(u32, RoughLine, RoughLine)> = None;
+    // Which sampled rows support each line: a step within 1.5 bins of it.
+    let support: Vec<Vec<bool>> = lines
+        .iter()
+        .map(|l| {
+            row_peaks
+                .iter()
+                .map(|(v, us)| us.iter().any(|&u| (u as f64 + 0.5 - l.u_at(*v)).abs() <= 1.5 * bin_px))
+                .collect()
+        })
+        .collect();
+    let mut pairs: Vec<PairCandidate> = Vec::new();
     for (i, a) in lines.iter().enumerate() {
-        for b in lines.iter().skip(i + 1) {
+        for (j, b) in lines.iter().enumerate().skip(i + 1) {
             let (l, r) = if a.u_mid < b.u_mid { (a, b) } else { (b, a) };
-            if r.u_mid - l.u_mid < p.min_width_px || (l.k - r.k).abs() > 0.1 || (r.u_mid - l.u_mid).abs() < 4.0 * bin_px
-            {
+            let width = r.u_mid - l.u_mid;
+            if width < p.min_width_px.max(4.0 * bin_px) || (l.k - r.k).abs() > 0.1 {
                 continue;
             }
-            let score = a.votes.min(b.votes);
-            if best.as_ref().is_none_or(|(s, _, _)| score > *s) {
-                best = Some((score, *l, *r));
+            let rows: Vec<usize> = (0..row_peaks.len()).filter(|&k| support[i][k] && support[j][k]).collect();
+            if rows.is_empty() {
+                continue;
             }
+            let mean_row = rows.iter().sum::<usize>() as f64 / rows.len() as f64;
+            pairs.push(PairCandidate { left: *l, right: *r, both: rows.len() as u32, mean_row, width });
         }
     }
-    best.map(|(_, l, r)| (l, r))
+    let best = pairs.iter().max_by_key(|c| c.both)?;
+    if best.both < (rows_used / 10).max(3) {
+        return None;
+    }
+    // A narrower pair below on the same axis (the pile under a sleeve or a ring) is the pile,
+    // when it is seen over a fair share of the rows.
+    let centre = |c: &PairCandidate| 0.5 * (c.left.u_mid + c.right.u_mid);
+    let stacked = pairs
+        .iter()
+        .filter(|c| {
+            c.width < best.width * 0.97
+                && c.mean_row > best.mean_row + 0.15 * rows_used as f64
+                && (centre(c) - centre(best)).abs() < 0.2 * best.width
+                && c.both * 10 >= best.both * 3
+        })
+        .max_by_key(|c| c.both);
+    let chosen = stacked.unwrap_or(best);
+    Some((chosen.left, chosen.right))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pile_under_a_wider_sleeve_is_the_pile() {
+        let (w, h) = (400, 800);
+        let mut img = vec![60u8; w * h];
+        for v in 0..h {
+            let row = &mut img[v * w..(v + 1) * w];
+            if v < 500 {
+                row[100..300].fill(200); // the sleeve, over the top, taller than the pile's part
+            } else {
+                row[140..260].fill(170); // the pile below it
+            }
+        }
+        let view = ImageView::gray(&img, w, h, w).unwrap();
+        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
+        assert!((l.u_at(600.0) - 140.0).abs() < 3.0 && (r.u_at(600.0) - 260.0).abs() < 3.0, "{l:?} {r:?}");
+    }
 
     #[test]
     fn finds_two_long_edges_among_short_ones() {
@@ -170,7 +242,7 @@ mod tests {
                 row[40..60].fill(30);
             }
         }
-        let view = GrayView::new(&img, w, h, w).unwrap();
+        let view = ImageView::gray(&img, w, h, w).unwrap();
         let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
         assert!((l.u_at(400.0) - 130.0).abs() < 3.0, "{l:?}");
         assert!((r.u_at(400.0) - 270.0).abs() < 3.0, "{r:?}");

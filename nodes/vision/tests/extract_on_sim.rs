@@ -5,8 +5,8 @@
 
 use opencv::core::{Mat, Point2f, Vector};
 use plumb_model::camera::Intrinsics;
-use plumb_sim::{render_gray, Scene};
-use plumb_vision::{extract_axis, ExtractError, ExtractParams, GrayView};
+use plumb_sim::{render_frame, Scene};
+use plumb_vision::{extract_axis, ExtractError, ExtractParams, ImageView};
 
 fn scene(dist: [f64; 5]) -> Scene {
     let mut t: plumb_sim::scene::SceneToml = toml::from_str(
@@ -46,8 +46,8 @@ fn check(dist: [f64; 5], tol_rad: f64) {
         let cam = &scene.cameras[i].model;
         let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
         let mut img = vec![0u8; w * h];
-        assert!(render_gray(&scene, cam, &scene.global_from_hull(), &mut img, w));
-        let view = GrayView::new(&img, w, h, w).unwrap();
+        assert!(render_frame(&scene, cam, 0.0, &mut img, w));
+        let view = ImageView::gray(&img, w, h, w).unwrap();
         let fit = extract_axis(&view, cam, &ExtractParams::default()).unwrap();
         let truth = true_axis_normal(&scene, i);
         let err = fit.normal_hull.cross(&truth).norm();
@@ -74,10 +74,10 @@ fn a_blank_frame_is_an_error_not_a_measurement() {
     let scene = scene([0.0; 5]);
     let cam = &scene.cameras[0].model;
     let img = vec![90u8; 2048 * 4096];
-    let view = GrayView::new(&img, 2048, 4096, 2048).unwrap();
+    let view = ImageView::gray(&img, 2048, 4096, 2048).unwrap();
     let r = extract_axis(&view, cam, &ExtractParams::default());
     assert!(matches!(r, Err(ExtractError::NotFound)), "{r:?}");
-    assert!(GrayView::new(&img[..100], 2048, 4096, 2048).is_none());
+    assert!(ImageView::gray(&img[..100], 2048, 4096, 2048).is_none());
 }
 
 #[test]

@@ -32,22 +32,35 @@ pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
 pub fn record(
     dataset: &Path,
     scene_path: Option<&Path>,
-    seconds: f64,
-    rate_hz: f64,
+    (seconds, rate_hz): (f64, f64),
     attitude_log: Option<plumb_sensors::Protocol>,
+    gyro_hz: f64,
 ) -> Result<ExitCode> {
     for (name, v) in [("--seconds", seconds), ("--rate", rate_hz)] {
         if !(v.is_finite() && v > 0.0) {
             bail!("{name} must be a positive number, got {v}");
         }
     }
+    if !(gyro_hz.is_finite() && gyro_hz >= 0.0) {
+        bail!("--gyro-hz must be ≥ 0, got {gyro_hz}");
+    }
     let scene = load_scene(scene_path)?;
     let attitude_hz = scene.sensor.rate_hz;
     std::fs::create_dir_all(dataset.join("frames")).with_context(|| format!("creating {}", dataset.display()))?;
+    let output = scene.optics.output;
     let mut rig = Rig {
         cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
         attitude: Default::default(),
+        // A Bayer mosaic is stored as a grey PNG: the rig says what it is.
+        pixel_formats: match output {
+            plumb_sim::Output::Bayer(_) => {
+                let f = plumb_runtime::config::sim_pixel_format(output);
+                scene.cameras.iter().map(|c| (c.name.clone(), f)).collect()
+            }
+            _ => Default::default(),
+        },
     };
+    rig.attitude.signs = scene.sensor.signs;
     if let Some(p) = attitude_log {
         rig.attitude.protocol = protocol_name(p).into();
         rig.attitude.latency_ms = scene.sensor.latency_ms;
@@ -60,17 +73,19 @@ pub fn record(
     let mut renderers: Vec<Renderer> = scene.cameras.iter().map(|_| Renderer::new()).collect();
     for k in 0..frames {
         let t = T0_NS + k as i64 * period;
-        let r_sg = scene.vessel_at((t - T0_NS) as f64 / 1e9).global_from_hull();
+        let t_s = (t - T0_NS) as f64 / 1e9;
+        let bpp = output.bytes_per_pixel();
+        let colour = if bpp == 3 { image::ExtendedColorType::Rgb8 } else { image::ExtendedColorType::L8 };
         for (c, cam) in scene.cameras.iter().enumerate() {
             let (w, h) = (cam.model.intrinsics.width, cam.model.intrinsics.height);
-            let mut img = vec![0u8; (w * h) as usize];
-            renderers[c].render(&scene, &cam.model, c, &r_sg, k as u64, &mut img, w as usize);
+            let mut img = vec![0u8; (w * h) as usize * bpp];
+            renderers[c].render(&scene, &cam.model, c, t_s, k as u64, &mut img, w as usize * bpp);
             let file = format!("frames/{}_{k:06}.png", cam.name);
             let path = dataset.join(&file);
             let out =
                 std::io::BufWriter::new(std::fs::File::create(&path).with_context(|| format!("{}", path.display()))?);
             PngEncoder::new_with_quality(out, CompressionType::Fast, FilterType::Sub)
-                .write_image(&img, w, h, image::ExtendedColorType::L8)
+                .write_image(&img, w, h, colour)
                 .with_context(|| format!("writing {}", path.display()))?;
             writeln!(csv, "{t},{},{file}", cam.name)?;
         }
@@ -102,6 +117,30 @@ pub fn record(
             }
         }
         j += 1;
+    }
+    // A gyro compass beside a sensor that gives no heading: $HEHDT lines in the same log, on
+    // their own grid (not the sensor's), with the sensor's noise.
+    if attitude_log == Some(plumb_sensors::Protocol::Tss1) && gyro_hz > 0.0 {
+        let step = 1e9 / gyro_hz;
+        let mut j = 0i64;
+        let mut hdt = Vec::new();
+        loop {
+            let t = first + 31_000_000 + (j as f64 * step).round() as i64;
+            if t > last {
+                break;
+            }
+            let e = plumb_sim::sensor_reading(&scene, (t - T0_NS) as f64 / 1e9, &mut noise);
+            hdt.push((t + latency_ns, plumb_sensors::write_hdt(e.yaw_deg)));
+            j += 1;
+        }
+        // Merge both streams in arrival order, as one port would carry them.
+        let mut all: Vec<(i64, String)> = lines
+            .lines()
+            .filter_map(|l| l.split_once('\t').and_then(|(t, s)| Some((t.parse().ok()?, s.to_string()))))
+            .chain(hdt)
+            .collect();
+        all.sort_by_key(|(t, _)| *t);
+        lines = all.into_iter().map(|(t, s)| format!("{t}\t{s}\n")).collect();
     }
     match attitude_log {
         None => std::fs::write(dataset.join("attitude.csv"), format!("t_ns,roll_deg,pitch_deg,yaw_deg\n{lines}"))?,

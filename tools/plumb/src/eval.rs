@@ -1,19 +1,34 @@
 //! `plumb eval SCENES…`: accuracy of plumb's extraction and of the naive baseline (Canny +
 //! HoughLinesP midline + Eq. 4) on simulated scenes, frame by frame, through the same fusion
-//! math as the pipeline, with the true attitude (a moving scene is seen at 10 Hz).
+//! checks as the pipeline, with the true attitude (a moving scene is seen at 10 Hz). It prints,
+//! per scene, the share of pairs that are ok, the errors of the ok ones, and how honest σ is
+//! (the share within 3σ, the median σ); with `--max-deg` it fails when a scene misses a target,
+//! so CI can hold the accuracy line.
 
 use anyhow::{Context, Result};
-use plumb_fusion::solve::{measure, Interpolated, Pair};
+use plumb_fusion::solve::{measure, null_unless_ok, Interpolated, Pair, RadiusHistory, SolveParams};
 use plumb_model::angles::wrap_diff_half_turn_deg;
 use plumb_model::{PileAngles, Vec3};
-use plumb_shm_types::{axis_status, measurement_status, AxisObservation};
-use plumb_sim::{Renderer, Scene};
+use plumb_shm_types::{axis_status, fixed_text, measurement_status, AxisObservation};
+use plumb_sim::{Output, Renderer, Scene};
 use plumb_vision::baseline::baseline_plane;
-use plumb_vision::{ExtractParams, Extractor, GrayView};
+use plumb_vision::{ExtractParams, Extractor, ImageView, Layout};
 use serde_json::json;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
+
+/// What a scene must reach for `--max-deg` (and the shares beside it) to pass.
+#[derive(Debug, Clone, Copy)]
+pub struct Targets {
+    /// Largest |verticality error| of an ok pair, degrees.
+    pub max_deg: Option<f64>,
+    /// Smallest share of pairs that are ok.
+    pub min_ok: f64,
+    /// Smallest share of ok pairs within 3σ of the truth.
+    pub min_within_3_sigma: f64,
+}
 
 /// Errors of one method on one scene.
 #[derive(Debug, Default)]
@@ -25,18 +40,27 @@ struct Stats {
     max_roll: f64,
     max_pitch: f64,
     seconds: f64,
+    /// σ of each ok pair, and how many were within 3σ.
+    sigmas: Vec<f64>,
+    within_3_sigma: usize,
+    by_status: BTreeMap<String, usize>,
 }
 
 impl Stats {
-    fn add(&mut self, got: Option<PileAngles>, truth: &PileAngles) {
+    fn add(&mut self, got: Option<(PileAngles, f64)>, truth: &PileAngles, status: String) {
         self.total += 1;
-        let Some(a) = got else { return };
+        *self.by_status.entry(status).or_default() += 1;
+        let Some((a, sigma)) = got else { return };
         self.ok += 1;
         let dv = a.verticality_deg - truth.verticality_deg;
         self.max_v = self.max_v.max(dv.abs());
         self.sum_sq_v += dv * dv;
         self.max_roll = self.max_roll.max(wrap_diff_half_turn_deg(a.roll_deg, truth.roll_deg).abs());
         self.max_pitch = self.max_pitch.max(wrap_diff_half_turn_deg(a.pitch_deg, truth.pitch_deg).abs());
+        if sigma.is_finite() {
+            self.sigmas.push(sigma);
+            self.within_3_sigma += usize::from(dv.abs() <= 3.0 * sigma);
+        }
     }
     fn rms_v(&self) -> f64 {
         if self.ok == 0 {
@@ -45,61 +69,168 @@ impl Stats {
             (self.sum_sq_v / self.ok as f64).sqrt()
         }
     }
+    fn ok_share(&self) -> f64 {
+        self.ok as f64 / self.total.max(1) as f64
+    }
+    fn within_share(&self) -> f64 {
+        if self.sigmas.is_empty() {
+            f64::NAN
+        } else {
+            self.within_3_sigma as f64 / self.sigmas.len() as f64
+        }
+    }
+    fn median_sigma(&self) -> f64 {
+        let mut s = self.sigmas.clone();
+        s.sort_by(f64::total_cmp);
+        s.get(s.len() / 2).copied().unwrap_or(f64::NAN)
+    }
+    fn ms_per_frame(&self) -> f64 {
+        1e3 * self.seconds / (2 * self.total.max(1)) as f64
+    }
+    fn statuses(&self) -> String {
+        self.by_status.iter().map(|(k, v)| format!("{v} {k}")).collect::<Vec<_>>().join(", ")
+    }
+    /// Why the scene misses the targets, if it does.
+    fn misses(&self, t: &Targets) -> Vec<String> {
+        let mut why = Vec::new();
+        if let Some(max) = t.max_deg {
+            if self.ok > 0 && self.max_v > max {
+                why.push(format!("max |Δvert| {:.5}° > {max}°", self.max_v));
+            }
+            if self.ok_share() < t.min_ok {
+                why.push(format!("{:.0}% ok < {:.0}%", 100.0 * self.ok_share(), 100.0 * t.min_ok));
+            }
+            if self.ok > 0 && self.within_share() < t.min_within_3_sigma {
+                why.push(format!(
+                    "{:.0}% within 3σ < {:.0}%",
+                    100.0 * self.within_share(),
+                    100.0 * t.min_within_3_sigma
+                ));
+            }
+        }
+        why
+    }
     fn json(&self) -> serde_json::Value {
         json!({
             "frames_ok": self.ok, "frames": self.total,
             "max_abs_verticality_deg": self.max_v, "rms_verticality_deg": self.rms_v(),
             "max_abs_roll_deg": self.max_roll, "max_abs_pitch_deg": self.max_pitch,
-            "ms_per_frame": 1e3 * self.seconds / (2 * self.total.max(1)) as f64,
+            "within_3_sigma": self.within_share(), "median_sigma_deg": self.median_sigma(),
+            "by_status": self.by_status,
+            "ms_per_frame": self.ms_per_frame(),
         })
     }
 }
 
-pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool, verbose: bool) -> Result<ExitCode> {
-    let mut rows = Vec::new();
-    for path in &scenes {
-        let scene = Scene::from_file(path)?;
-        let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().to_string());
-        let truth = scene.truth();
-        let cams: Vec<_> = scene.cameras.iter().map(|c| c.model).collect();
-        let mut renderers = [Renderer::new(), Renderer::new()];
-        let mut extractors = [Extractor::new(ExtractParams::default()), Extractor::new(ExtractParams::default())];
-        let mut bufs: Vec<Vec<u8>> =
-            cams.iter().map(|c| vec![0u8; (c.intrinsics.width * c.intrinsics.height) as usize]).collect();
-        let (mut ours, mut base) = (Stats::default(), Stats::default());
-        for f in 0..frames {
-            // A moving scene is seen at 10 Hz with its true attitude: this measures the vision;
-            // the attitude sensor's part is measured by record → replay.
-            let r_sg = scene.vessel_at(f as f64 * 0.1).global_from_hull();
-            let mut pair = Pair { exposure_ns: f as i64, obs: vec![None, None], arrived_mono_ns: 0 };
-            let mut base_normals = [None, None];
-            for c in 0..2 {
-                let cam = &cams[c];
-                let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
-                renderers[c].render(&scene, cam, c, &r_sg, f as u64, &mut bufs[c], w);
-                let view = GrayView::new(&bufs[c], w, h, w).context("frame buffer")?;
-                let t0 = Instant::now();
-                let fit = extractors[c].extract(&view, cam);
-                ours.seconds += t0.elapsed().as_secs_f64();
-                let mut obs =
-                    AxisObservation { camera: c as u32, exposure_ns: f as i64, seq: f as u64, ..Default::default() };
-                match fit {
-                    Ok(fit) => {
-                        obs.plane_normal_hull = fit.normal_hull.into();
-                        obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
-                        obs.inliers = fit.inliers as u32;
-                        obs.residual_rms_px = fit.residual_rms_px;
-                    }
-                    Err(e) => {
-                        if verbose {
-                            eprintln!("{name} frame {f} camera {c}: plumb: {e}");
-                        }
-                        obs.status = axis_status::EDGES_NOT_FOUND;
-                    }
+/// The extractor's layout for what the simulator renders.
+fn layout_of(output: Output) -> Layout {
+    match output {
+        Output::Gray => Layout::Gray,
+        Output::Rgb => Layout::Rgb,
+        Output::Bayer(cell) => Layout::Bayer(cell),
+    }
+}
+
+/// Writes what the extractor saw in one frame: `DIR/NAME_fFRAME_cCAMERA.csv` with each edge
+/// point (distorted and undistorted pixels, step, flank levels, width) and its residual from the
+/// fitted line, for looking at an edge's structure along its length.
+fn dump_edges(
+    dir: &std::path::Path,
+    tag: &str,
+    ex: &Extractor,
+    cam: &plumb_model::camera::CameraModel,
+    (lines, truth): (Option<[plumb_model::plane::ImageLine; 2]>, Option<[Vec3; 2]>),
+) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut csv =
+        String::from("side,u,v,u_undist,v_undist,step,level_left,level_right,width_px,residual_px,true_residual_px\n");
+    for (side, points) in ex.edge_points().iter().enumerate() {
+        for e in points.iter() {
+            let Some((x, y)) = cam.intrinsics.undistort_pixel(e.u, e.v) else { continue };
+            let r = lines.map_or(f64::NAN, |l| {
+                let l = l[side];
+                if l.a.abs() > 1e-12 {
+                    x + (l.b * y + l.c) / l.a
+                } else {
+                    f64::NAN
                 }
-                pair.obs[c] = Some(obs);
+            });
+            let t = truth.map_or(f64::NAN, |l| x + (l[side].y * y + l[side].z) / l[side].x);
+            writeln!(
+                csv,
+                "{side},{:.4},{:.1},{x:.4},{y:.4},{:.2},{:.2},{:.2},{:.3},{r:.4},{t:.4}",
+                e.u, e.v, e.step, e.levels[0], e.levels[1], e.width_px
+            )?;
+        }
+    }
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join(format!("{tag}.csv")), csv)?;
+    Ok(())
+}
+
+/// One scene, `frames` pairs: plumb's statistics and the baseline's (when run).
+fn eval_scene(
+    scene: &Scene,
+    name: &str,
+    frames: usize,
+    (baseline, verbose): (bool, bool),
+    dump: Option<&std::path::Path>,
+) -> Result<(Stats, Stats)> {
+    let truth = scene.truth();
+    let cams: Vec<_> = scene.cameras.iter().map(|c| c.model).collect();
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let output = scene.optics.output;
+    let bpp = output.bytes_per_pixel();
+    let mut renderers = [Renderer::new(), Renderer::new()];
+    let mut extractors = [Extractor::new(ExtractParams::default()), Extractor::new(ExtractParams::default())];
+    let mut bufs: Vec<Vec<u8>> =
+        cams.iter().map(|c| vec![0u8; (c.intrinsics.width * c.intrinsics.height) as usize * bpp]).collect();
+    let (mut ours, mut base) = (Stats::default(), Stats::default());
+    let params = SolveParams::default();
+    let mut radii = RadiusHistory::new(15);
+    for f in 0..frames {
+        // A moving scene is seen at 10 Hz with its true attitude: this measures the vision;
+        // the attitude sensor's part is measured by record → replay.
+        let t_s = f as f64 * 0.1;
+        let r_sg = scene.vessel_at(t_s).global_from_hull();
+        let mut pair = Pair { exposure_ns: f as i64, obs: vec![None, None], arrived_mono_ns: 0 };
+        let mut base_normals = [None, None];
+        for c in 0..2 {
+            let cam = &cams[c];
+            let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+            renderers[c].render(scene, cam, c, t_s, f as u64, &mut bufs[c], w * bpp);
+            let view = ImageView::new(&bufs[c], w, h, w * bpp, layout_of(output)).context("frame buffer")?;
+            let t0 = Instant::now();
+            let fit = extractors[c].extract(&view, cam);
+            ours.seconds += t0.elapsed().as_secs_f64();
+            if let Some(dir) = dump {
+                let truth = plumb_sim::render::true_edge_lines(scene, cam, &r_sg);
+                let lines = fit.as_ref().ok().map(|f| f.edge_lines);
+                dump_edges(dir, &format!("{name}_f{f:03}_c{c}"), &extractors[c], cam, (lines, truth))?;
+            }
+            let mut obs =
+                AxisObservation { camera: c as u32, exposure_ns: f as i64, seq: f as u64, ..Default::default() };
+            match fit {
+                Ok(fit) => {
+                    obs.plane_normal_hull = fit.normal_hull.into();
+                    obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
+                    obs.inliers = fit.inliers as u32;
+                    obs.residual_rms_px = fit.residual_rms_px;
+                    obs.half_angle_rad = fit.half_angle_rad;
+                    obs.coverage = fit.coverage;
+                }
+                Err(e) => {
+                    if verbose {
+                        eprintln!("{name} frame {f} camera {c}: plumb: {e}");
+                    }
+                    obs.status = if e.is_not_found() { axis_status::PILE_NOT_FOUND } else { axis_status::POOR_FIT };
+                    obs.detail = fixed_text(&e.to_string());
+                }
+            }
+            pair.obs[c] = Some(obs);
+            if baseline {
                 let t0 = Instant::now();
-                base_normals[c] = match baseline_plane(&view, cam, &bufs[c]) {
+                base_normals[c] = match baseline_plane(&view, cam) {
                     Ok(n) => Some(n),
                     Err(e) => {
                         if verbose {
@@ -110,39 +241,111 @@ pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool, verbose: bool) -
                 };
                 base.seconds += t0.elapsed().as_secs_f64();
             }
-            let att = Interpolated { global_from_hull: Some(r_sg), status: measurement_status::OK, trace: None };
-            let m = measure(&pair, &cams, &att, 5f64.to_radians().sin());
-            let got = (m.status == measurement_status::OK).then_some(PileAngles {
+        }
+        // The pipeline's own checks, in its order: the pair, the history of radii, then angles
+        // only when ok.
+        let mut m = measure(&pair, &cams, &Interpolated::exact(r_sg), &params);
+        let narrow = pair
+            .obs
+            .iter()
+            .flatten()
+            .zip(&cams)
+            .map(|(o, c)| 2.0 * o.half_angle_rad * c.intrinsics.fx)
+            .fold(f64::INFINITY, f64::min);
+        radii.check(&mut m, narrow, &params);
+        null_unless_ok(&mut m);
+        let status = measurement_status::name(m.status, names.get(m.status_camera as usize).map(String::as_str));
+        if verbose && m.status != measurement_status::OK {
+            eprintln!("{name} frame {f}: {status}: {}", plumb_shm_types::text_of(&m.detail));
+        }
+        let got = (m.status == measurement_status::OK).then_some((
+            PileAngles {
                 verticality_deg: m.verticality_deg,
                 roll_deg: m.roll_deg,
                 pitch_deg: m.pitch_deg,
                 inclination_deg: m.inclination_deg,
                 azimuth_deg: m.azimuth_deg,
-            });
-            ours.add(got, &truth);
+            },
+            m.sigma_deg,
+        ));
+        if verbose {
+            if let Some((a, s)) = &got {
+                eprintln!(
+                    "{name} frame {f}: ok, Δvert {:+.5}°, σ {:.5}°",
+                    a.verticality_deg - truth.verticality_deg,
+                    s
+                );
+            }
+        }
+        ours.add(got, &truth, status);
+        if baseline {
             let got_base = match base_normals {
-                [Some(a), Some(b)] => PileAngles::from_axis_global(&(r_sg * Vec3::cross(&a, &b))),
+                [Some(a), Some(b)] => {
+                    PileAngles::from_axis_global(&(r_sg * Vec3::cross(&a, &b))).map(|a| (a, f64::NAN))
+                }
                 _ => None,
             };
-            base.add(got_base, &truth);
+            let status = if got_base.is_some() { "ok" } else { "not found" };
+            base.add(got_base, &truth, status.into());
         }
-        rows.push((name, truth, ours, base));
+    }
+    Ok((ours, base))
+}
+
+pub fn run(
+    scenes: Vec<PathBuf>,
+    frames: usize,
+    (json_out, verbose, baseline): (bool, bool, bool),
+    targets: Targets,
+    dump: Option<PathBuf>,
+) -> Result<ExitCode> {
+    let mut rows = Vec::new();
+    for path in &scenes {
+        let scene = Scene::from_file(path)?;
+        let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().to_string());
+        let (ours, base) = eval_scene(&scene, &name, frames, (baseline, verbose), dump.as_deref())?;
+        rows.push((name, scene.truth(), ours, base));
+    }
+    let mut missed = Vec::new();
+    for (name, _, ours, _) in &rows {
+        for why in ours.misses(&targets) {
+            missed.push(format!("{name}: {why}"));
+        }
     }
     if json_out {
         let out: Vec<_> = rows
             .iter()
-            .map(|(n, t, o, b)| json!({ "scene": n, "truth": t, "plumb": o.json(), "baseline": b.json() }))
+            .map(|(n, t, o, b)| {
+                let mut row = json!({ "scene": n, "truth": t, "plumb": o.json() });
+                if baseline {
+                    row["baseline"] = b.json();
+                }
+                row
+            })
             .collect();
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!(
-            "{:<20} {:<9} {:>9} {:>12} {:>12} {:>11} {:>11} {:>9}",
-            "scene", "method", "ok/total", "max|Δvert|°", "rms Δvert°", "max|Δroll|°", "max|Δpitch|°", "ms/frame"
+            "{:<26} {:<9} {:>9} {:>12} {:>11} {:>11} {:>12} {:>9} {:>10} {:>9}",
+            "scene",
+            "method",
+            "ok/total",
+            "max|Δvert|°",
+            "rms Δvert°",
+            "max|Δroll|°",
+            "max|Δpitch|°",
+            "≤3σ",
+            "median σ°",
+            "ms/frame"
         );
         for (name, _, ours, base) in &rows {
-            for (method, s) in [("plumb", ours), ("baseline", base)] {
+            let methods: Vec<(&str, &Stats)> =
+                if baseline { vec![("plumb", ours), ("baseline", base)] } else { vec![("plumb", ours)] };
+            for (method, s) in methods {
+                let within =
+                    if s.sigmas.is_empty() { "-".to_string() } else { format!("{:.0}%", 100.0 * s.within_share()) };
                 println!(
-                    "{:<20} {:<9} {:>9} {:>12.5} {:>12.5} {:>11.5} {:>11.5} {:>9.1}",
+                    "{:<26} {:<9} {:>9} {:>12.5} {:>11.5} {:>11.5} {:>12.5} {:>9} {:>10.5} {:>9.1}",
                     name,
                     method,
                     format!("{}/{}", s.ok, s.total),
@@ -150,10 +353,22 @@ pub fn run(scenes: Vec<PathBuf>, frames: usize, json_out: bool, verbose: bool) -
                     s.rms_v(),
                     s.max_roll,
                     s.max_pitch,
-                    1e3 * s.seconds / (2 * s.total.max(1)) as f64
+                    within,
+                    s.median_sigma(),
+                    s.ms_per_frame()
                 );
+            }
+            if ours.ok < ours.total {
+                println!("{:<26}   statuses: {}", "", ours.statuses());
             }
         }
     }
-    Ok(ExitCode::SUCCESS)
+    if missed.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        for m in &missed {
+            eprintln!("plumb eval: {m}");
+        }
+        Ok(ExitCode::FAILURE)
+    }
 }

@@ -87,9 +87,24 @@ enum Command {
         /// Machine-readable output on stdout.
         #[arg(long)]
         json: bool,
-        /// Say on stderr why a frame gave no measurement.
+        /// Say on stderr why a frame gave no measurement, and each frame's error and σ.
         #[arg(long)]
         verbose: bool,
+        /// Skip the baseline (Canny + HoughLinesP), which takes ~0.3 s a frame.
+        #[arg(long)]
+        no_baseline: bool,
+        /// Fail (exit 1) when a scene's largest |verticality error| of an ok pair exceeds this,
+        /// or fewer than --min-ok of its pairs are ok, or fewer than --min-3sigma of its ok
+        /// pairs lie within 3σ of the truth.
+        #[arg(long)]
+        max_deg: Option<f64>,
+        #[arg(long, default_value_t = 0.95)]
+        min_ok: f64,
+        #[arg(long = "min-3sigma", default_value_t = 0.90)]
+        min_within_3_sigma: f64,
+        /// Write each frame's edge points and residuals as CSV into this folder.
+        #[arg(long)]
+        dump: Option<PathBuf>,
     },
     /// The built-in simulator: preview a scene, record a dataset, render calibration views.
     Sim {
@@ -177,7 +192,15 @@ pub fn main() -> ExitCode {
         }
         Command::Report { dir, json } => report::run(&dir, json),
         Command::Status { pipeline, listen_s, json } => status::run(pipeline, listen_s, json),
-        Command::Eval { scenes, frames, json, verbose } => eval::run(scenes, frames, json, verbose),
+        Command::Eval { scenes, frames, json, verbose, no_baseline, max_deg, min_ok, min_within_3_sigma, dump } => {
+            eval::run(
+                scenes,
+                frames,
+                (json, verbose, !no_baseline),
+                eval::Targets { max_deg, min_ok, min_within_3_sigma },
+                dump,
+            )
+        }
     };
     match result {
         Ok(code) => code,

@@ -28,6 +28,10 @@ pub enum SimCommand {
         /// [sensor] sets the rate, noise, bias and latency.
         #[arg(long)]
         attitude_log: Option<String>,
+        /// With a protocol that carries no heading (tss1): a gyro compass's `$HEHDT` lines at
+        /// this rate in the same log (0 = none: the heading is then unknown).
+        #[arg(long, default_value_t = 10.0)]
+        gyro_hz: f64,
     },
     /// Render one frame of a scene to a PNG, to look at it.
     Preview {
@@ -221,6 +225,7 @@ fn write_campaign(
     let rig = plumb_runtime::Rig {
         cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
         attitude: Default::default(),
+        pixel_formats: Default::default(),
     };
     std::fs::write(dir.join("truth.toml"), rig.to_toml())
         .with_context(|| format!("writing {}/truth.toml", dir.display()))?;
@@ -257,28 +262,33 @@ pub fn run(cmd: SimCommand) -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        SimCommand::Record { dataset, scene, seconds, rate, attitude_log } => {
+        SimCommand::Record { dataset, scene, seconds, rate, attitude_log, gyro_hz } => {
             let protocol = attitude_log
                 .map(|p| p.parse::<plumb_sensors::Protocol>())
                 .transpose()
                 .map_err(|e| anyhow::anyhow!("--attitude-log: {e}"))?;
-            crate::dataset::record(&dataset, scene.as_deref(), seconds, rate, protocol)
+            crate::dataset::record(&dataset, scene.as_deref(), (seconds, rate), protocol, gyro_hz)
         }
         SimCommand::Preview { scene, camera, shrink, out } => {
             let s = Scene::from_file(&scene)?;
             let cam = s.camera(&camera).with_context(|| format!("{}: no camera {camera:?}", scene.display()))?;
             let index = s.cameras.iter().position(|c| c.name == camera).unwrap_or(0);
             let (w, h) = (cam.model.intrinsics.width, cam.model.intrinsics.height);
-            let mut img = vec![0u8; (w * h) as usize];
-            let visible = Renderer::new().render(&s, &cam.model, index, &s.global_from_hull(), 0, &mut img, w as usize);
-            let gray = image::GrayImage::from_raw(w, h, img).context("image buffer")?;
-            let shrink = shrink.max(1);
-            let gray = if shrink > 1 {
-                image::imageops::resize(&gray, w / shrink, h / shrink, image::imageops::FilterType::Triangle)
+            let bpp = s.optics.output.bytes_per_pixel();
+            let mut img = vec![0u8; (w * h) as usize * bpp];
+            let visible = Renderer::new().render(&s, &cam.model, index, 0.0, 0, &mut img, w as usize * bpp);
+            let full = if bpp == 3 {
+                image::DynamicImage::ImageRgb8(image::RgbImage::from_raw(w, h, img).context("image buffer")?)
             } else {
-                gray
+                image::DynamicImage::ImageLuma8(image::GrayImage::from_raw(w, h, img).context("image buffer")?)
             };
-            gray.save(&out).with_context(|| format!("writing {}", out.display()))?;
+            let shrink = shrink.max(1);
+            let shown = if shrink > 1 {
+                full.resize_exact(w / shrink, h / shrink, image::imageops::FilterType::Triangle)
+            } else {
+                full
+            };
+            shown.save(&out).with_context(|| format!("writing {}", out.display()))?;
             println!(
                 "{} ({camera}): {}×{} → {}{}",
                 scene.display(),

@@ -1,0 +1,208 @@
+//! A borrowed frame in any of the layouts cameras deliver: 8-bit grey, RGB, or a Bayer mosaic
+//! (demosaiced on the fly, only where the extractor looks). Row segments come out averaged over
+//! a few rows and split into channels, so edge code is one loop over 1 or 3 channels.
+
+/// How a frame's bytes hold its pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    Gray,
+    /// 3 bytes a pixel, R G B.
+    Rgb,
+    /// One byte a pixel through a colour filter array: the colour (0 = R, 1 = G, 2 = B) of the
+    /// top-left 2×2 cell, row-major (`[0, 1, 1, 2]` is RGGB).
+    Bayer([u8; 4]),
+}
+
+impl Layout {
+    pub fn bytes_per_pixel(self) -> usize {
+        match self {
+            Self::Rgb => 3,
+            _ => 1,
+        }
+    }
+
+    /// Channels the extractor sees: 1 for grey, 3 for colour.
+    pub fn channels(self) -> usize {
+        match self {
+            Self::Gray => 1,
+            _ => 3,
+        }
+    }
+}
+
+/// A borrowed image: `height` rows of `stride` bytes, `width` pixels of them used.
+#[derive(Debug, Clone, Copy)]
+pub struct ImageView<'a> {
+    data: &'a [u8],
+    width: usize,
+    height: usize,
+    stride: usize,
+    layout: Layout,
+}
+
+/// The weight of a 3×3 neighbour in the bilinear demosaic: centre 1, edges ½, corners ¼.
+const BAYER_W: [[f32; 3]; 3] = [[0.25, 0.5, 0.25], [0.5, 1.0, 0.5], [0.25, 0.5, 0.25]];
+
+impl<'a> ImageView<'a> {
+    /// Wraps a buffer; `None` when it is too short for the stated size or the size is empty.
+    pub fn new(data: &'a [u8], width: usize, height: usize, stride: usize, layout: Layout) -> Option<Self> {
+        let row_bytes = width.checked_mul(layout.bytes_per_pixel())?;
+        let needed = if height == 0 { 0 } else { stride.checked_mul(height - 1)?.checked_add(row_bytes)? };
+        (width > 0 && height > 0 && stride >= row_bytes && data.len() >= needed).then_some(Self {
+            data,
+            width,
+            height,
+            stride,
+            layout,
+        })
+    }
+
+    /// An 8-bit grey image.
+    pub fn gray(data: &'a [u8], width: usize, height: usize, stride: usize) -> Option<Self> {
+        Self::new(data, width, height, stride, Layout::Gray)
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+
+    pub fn channels(&self) -> usize {
+        self.layout.channels()
+    }
+
+    /// The bytes of row `v` (`v < height`).
+    fn bytes(&self, v: usize) -> &'a [u8] {
+        let start = v * self.stride;
+        &self.data[start..start + self.width * self.layout.bytes_per_pixel()]
+    }
+
+    /// Channel `c` at (u, v) of a Bayer frame, bilinear from the 3×3 neighbours of that colour
+    /// (mirrored at the borders, which keeps the filter's parity).
+    fn bayer_at(&self, cell: [u8; 4], u: usize, v: usize, c: u8) -> f32 {
+        let mirror = |x: usize, d: usize, n: usize| -> usize {
+            let x = (x + d) as isize - 1;
+            let m = if x < 0 {
+                -x
+            } else if x >= n as isize {
+                2 * n as isize - 2 - x
+            } else {
+                x
+            };
+            (m.max(0) as usize).min(n - 1)
+        };
+        let (mut sum, mut weight) = (0.0f32, 0.0f32);
+        for (j, wrow) in BAYER_W.iter().enumerate() {
+            let vv = mirror(v, j, self.height);
+            let row = self.bytes(vv);
+            for (i, w) in wrow.iter().enumerate() {
+                let uu = mirror(u, i, self.width);
+                if cell[(vv % 2) * 2 + uu % 2] == c {
+                    sum += w * f32::from(row[uu]);
+                    weight += w;
+                }
+            }
+        }
+        if weight > 0.0 {
+            sum / weight
+        } else {
+            0.0
+        }
+    }
+
+    /// Adds row `v`, columns `lo..lo + n`, into `acc` (channel-major: `acc[c·n + i]`).
+    pub fn add_row(&self, v: usize, lo: usize, n: usize, acc: &mut [f32]) {
+        let row = self.bytes(v);
+        match self.layout {
+            Layout::Gray => {
+                for (a, &x) in acc[..n].iter_mut().zip(&row[lo..lo + n]) {
+                    *a += f32::from(x);
+                }
+            }
+            Layout::Rgb => {
+                let px = &row[3 * lo..3 * (lo + n)];
+                for (i, p) in px.chunks_exact(3).enumerate() {
+                    acc[i] += f32::from(p[0]);
+                    acc[n + i] += f32::from(p[1]);
+                    acc[2 * n + i] += f32::from(p[2]);
+                }
+            }
+            Layout::Bayer(cell) => {
+                for i in 0..n {
+                    for c in 0..3u8 {
+                        acc[c as usize * n + i] += self.bayer_at(cell, lo + i, v, c);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The mean of rows `r0..=r1` over columns `lo..lo + n`, channel-major, into `out`.
+    pub fn mean_rows(&self, r0: usize, r1: usize, lo: usize, n: usize, out: &mut Vec<f32>) {
+        out.clear();
+        out.resize(self.channels() * n, 0.0);
+        for r in r0..=r1.min(self.height - 1) {
+            self.add_row(r, lo, n, out);
+        }
+        let k = (r1.min(self.height - 1) + 1 - r0) as f32;
+        out.iter_mut().for_each(|x| *x /= k.max(1.0));
+    }
+
+    /// Luma (Rec. 601) of row `v` over its width, into `out`: what a grey tool sees.
+    pub fn luma_row(&self, v: usize, out: &mut Vec<f32>) {
+        let n = self.width;
+        let mut acc = vec![0.0f32; self.channels() * n];
+        self.add_row(v, 0, n, &mut acc);
+        out.clear();
+        if self.channels() == 1 {
+            out.extend_from_slice(&acc);
+        } else {
+            out.extend((0..n).map(|i| 0.299 * acc[i] + 0.587 * acc[n + i] + 0.114 * acc[2 * n + i]));
+        }
+    }
+
+    /// The frame as contiguous 8-bit grey (luma), for tools that only take grey (the baseline).
+    pub fn to_gray(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.width * self.height);
+        let mut row = Vec::new();
+        for v in 0..self.height {
+            self.luma_row(v, &mut row);
+            out.extend(row.iter().map(|x| (x + 0.5) as u8));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_layout_reads_the_same_colours() {
+        // A 4×4 image: colour (u·10, v·10, 100) at each pixel.
+        let (w, h) = (4usize, 4usize);
+        let colour = |u: usize, v: usize, c: usize| [u as u8 * 10, v as u8 * 10, 100][c];
+        let rgb: Vec<u8> =
+            (0..h).flat_map(|v| (0..w).flat_map(move |u| (0..3).map(move |c| colour(u, v, c)))).collect();
+        let view = ImageView::new(&rgb, w, h, 3 * w, Layout::Rgb).unwrap();
+        let mut out = Vec::new();
+        view.mean_rows(1, 2, 1, 2, &mut out);
+        assert_eq!(out, vec![10.0, 20.0, 15.0, 15.0, 100.0, 100.0]);
+        // RGGB mosaic of the same image: inside, the bilinear demosaic of a linear ramp is exact.
+        let cell = [0u8, 1, 1, 2];
+        let raw: Vec<u8> =
+            (0..h).flat_map(|v| (0..w).map(move |u| colour(u, v, cell[(v % 2) * 2 + u % 2] as usize))).collect();
+        let bayer = ImageView::new(&raw, w, h, w, Layout::Bayer(cell)).unwrap();
+        bayer.mean_rows(1, 2, 1, 2, &mut out);
+        assert_eq!(out, vec![10.0, 20.0, 15.0, 15.0, 100.0, 100.0]);
+        assert!(ImageView::new(&rgb[..10], w, h, 3 * w, Layout::Rgb).is_none());
+        assert!(ImageView::new(&rgb, w, h, w, Layout::Rgb).is_none(), "stride shorter than a row");
+    }
+}
