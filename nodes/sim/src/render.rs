@@ -456,7 +456,7 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
         for _ in 0..n {
             let along = (f64::from(rng.unit()) - 0.5) * 4.0 * scene.pile_radius_mm;
             let up_mm = f64::from(rng.unit()).powi(2) * 4000.0;
-            let radius = 300.0 + 1200.0 * f64::from(rng.unit());
+            let radius = 200.0 + 600.0 * f64::from(rng.unit());
             let toward = (centre_g - scene.pile_base_global_mm).try_normalize(1e-9).unwrap_or_else(Vec3::y);
             let side = Vec3::z().cross(&toward).try_normalize(1e-9).unwrap_or_else(Vec3::x);
             let p_g =

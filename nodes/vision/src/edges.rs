@@ -50,12 +50,6 @@ pub struct EdgePoint {
     pub levels: [f32; 2],
     /// The edge's spread: the RMS width of the step's derivative, px (blur, defocus).
     pub width_px: f32,
-    /// The contrast term of a shading bias, with the right (`[0]`) or the left (`[1]`) side as
-    /// the pile: `c_in·(c_in − c_out) / |c_in − c_out|²`. A pile's shading that curves within the
-    /// window near its limb biases the area method by a constant over the step, so by a multiple
-    /// of this; the line fit takes that multiple out (it flips sign where the background turns
-    /// from brighter to darker than the pile, at the horizon).
-    pub contrast_term: [f32; 2],
 }
 
 /// Buffers for edge location, reused from row to row.
@@ -259,12 +253,6 @@ pub fn edge_points_near(
             step: step.abs(),
             levels: [luma(&left[..nc]), luma(&right[..nc])],
             width_px,
-            contrast_term: {
-                let dd = norm * norm;
-                let right_dot: f32 = (0..nc).map(|ch| right[ch] * d[ch]).sum();
-                let left_dot: f32 = (0..nc).map(|ch| left[ch] * d[ch]).sum();
-                [right_dot / dd, -left_dot / dd]
-            },
         });
     }
 }

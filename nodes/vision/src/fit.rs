@@ -8,7 +8,7 @@
 use crate::edges::{edge_points_near, EdgeParams, EdgePoint, EdgeScratch};
 use crate::image::ImageView;
 use crate::search::{find_pile, Roi, SearchParams};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 use plumb_model::camera::CameraModel;
 use plumb_model::plane::{axis_plane_from_tangents, ImageLine};
 use plumb_model::{Mat3, Vec3};
@@ -191,135 +191,185 @@ impl LineFit {
     }
 }
 
-/// A line's least squares: the coefficients `[b0, k, β]`, the centring `(v0, z0)`, and the
-/// inverse normal matrix.
-type LineSolution = ([f64; 3], (f64, f64), Matrix3<f64>);
+/// One undistorted edge point and the stretch of its edge it belongs to.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    u: f64,
+    v: f64,
+    /// The stretch of the edge with one background and one paint (see [`stretches`]).
+    stretch: usize,
+}
 
-/// Least squares of `u = b0 + k·(v − v0) + β·(z − z0)` (β only when `with_z`). `None` when
-/// singular.
-fn solve_line(pts: &[(f64, f64, f64)], keep: &[bool], with_z: bool) -> Option<LineSolution> {
+/// Most stretches an edge is cut into.
+const STRETCHES: usize = 3;
+
+/// Cuts an edge (its points in row order, with their flanks' luma, outside then inside) into at
+/// most three stretches where the levels on both sides stay the same, at the rows where they
+/// change most (the horizon, a painted band): binary segmentation on the levels, each cut
+/// worth at least `min_change` grey levels, each stretch at least 40 points.
+///
+/// Why: an edge locator's bias depends on the levels across the edge (a camera's tone curve
+/// bends a blurred step; a pile's shading curves near its limb), so it is constant along a
+/// stretch and jumps between stretches, where the contrast changes and often flips sign. A
+/// line with one intercept per stretch and one slope keeps those jumps out of the slope.
+fn stretches(levels: &[(f32, f32)], min_change: f32) -> Vec<usize> {
+    let n = levels.len();
+    let mut cuts: Vec<usize> = Vec::new();
+    let mut spans = vec![(0usize, n)];
+    const MIN: usize = 40;
+    while cuts.len() + 1 < STRETCHES {
+        let mut best: Option<(f32, usize, usize)> = None;
+        for (si, &(a, b)) in spans.iter().enumerate() {
+            if b - a < 2 * MIN {
+                continue;
+            }
+            // Prefix sums of both levels over the span.
+            let mut pre = vec![(0.0f64, 0.0f64); b - a + 1];
+            for (i, l) in levels[a..b].iter().enumerate() {
+                pre[i + 1] = (pre[i].0 + f64::from(l.0), pre[i].1 + f64::from(l.1));
+            }
+            for m in a + MIN..=b - MIN {
+                let (n1, n2) = ((m - a) as f64, (b - m) as f64);
+                let (l1, l2) = (pre[m - a], (pre[b - a].0 - pre[m - a].0, pre[b - a].1 - pre[m - a].1));
+                let d = ((l1.0 / n1 - l2.0 / n2).powi(2) + (l1.1 / n1 - l2.1 / n2).powi(2)).sqrt() as f32;
+                // Weighted so a cut near the middle of a long span wins over one at an end.
+                let score = d * ((n1 * n2) / (n1 + n2)).sqrt() as f32;
+                if d >= min_change && best.is_none_or(|(s, _, _)| score > s) {
+                    best = Some((score, si, m));
+                }
+            }
+        }
+        let Some((_, si, m)) = best else { break };
+        let (a, b) = spans.remove(si);
+        spans.push((a, m));
+        spans.push((m, b));
+        cuts.push(m);
+    }
+    cuts.sort_unstable();
+    (0..n).map(|i| cuts.iter().filter(|c| i >= **c).count()).collect()
+}
+
+/// A line's least squares: `[b0, k, δ₁, δ₂]` (the offsets of stretches 1 and 2 from stretch
+/// 0), the row centring, and the inverse normal matrix.
+struct Solution {
+    coef: Vector4<f64>,
+    v0: f64,
+    inv: Matrix4<f64>,
+}
+
+impl Solution {
+    fn design(&self, q: &Sample) -> Vector4<f64> {
+        let s = |j: usize| f64::from(u8::from(q.stretch == j));
+        Vector4::new(1.0, q.v - self.v0, s(1), s(2))
+    }
+    fn residual(&self, q: &Sample) -> f64 {
+        q.u - self.coef.dot(&self.design(q))
+    }
+}
+
+/// Least squares of `u = b0 + k·(v − v0) + δ(stretch)`. `None` when singular.
+fn solve_line(pts: &[Sample], keep: &[bool]) -> Option<Solution> {
     let kept = || pts.iter().zip(keep).filter(|(_, k)| **k).map(|(q, _)| *q);
     let n = kept().count();
-    if n < 3 {
+    if n < 4 {
         return None;
     }
-    let (sv, sz) = kept().fold((0.0, 0.0), |(a, b), (_, v, z)| (a + v, b + z));
-    let (v0, z0) = (sv / n as f64, sz / n as f64);
-    let (mut a, mut b) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
-    for (u, v, z) in kept() {
-        let x = Vector3::new(1.0, v - v0, if with_z { z - z0 } else { 0.0 });
+    let v0 = kept().map(|q| q.v).sum::<f64>() / n as f64;
+    let mut sol = Solution { coef: Vector4::zeros(), v0, inv: Matrix4::identity() };
+    let (mut a, mut b) = (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros());
+    for q in kept() {
+        let x = sol.design(&q);
         a += x * x.transpose();
-        b += x * u;
+        b += x * q.u;
     }
-    if !with_z {
-        a[(2, 2)] = 1.0;
-    }
-    let inv = a.try_inverse()?;
-    let c = inv * b;
-    Some(([c[0], c[1], c[2]], (v0, z0), inv))
-}
-
-/// Whether the contrast term can be told from the row: it must vary, and not only along v.
-fn contrast_term_usable(pts: &[(f64, f64, f64)], keep: &[bool]) -> bool {
-    let kept: Vec<(f64, f64)> = pts.iter().zip(keep).filter(|(_, k)| **k).map(|(q, _)| (q.1, q.2)).collect();
-    let n = kept.len() as f64;
-    if n < 10.0 {
-        return false;
-    }
-    let (mv, mz) = (kept.iter().map(|q| q.0).sum::<f64>() / n, kept.iter().map(|q| q.1).sum::<f64>() / n);
-    let (mut svv, mut szz, mut svz) = (0.0, 0.0, 0.0);
-    for (v, z) in &kept {
-        svv += (v - mv).powi(2);
-        szz += (z - mz).powi(2);
-        svz += (v - mv) * (z - mz);
-    }
-    let sd_z = (szz / n).sqrt();
-    let corr = svz / (svv * szz).sqrt().max(1e-300);
-    sd_z > 0.02 && corr.abs() < 0.98
-}
-
-/// Fits an edge's line `u = k·v + b` to its points `(u, v, z)` (undistorted, in row order),
-/// with the contrast term `z` taken out when it varies and its effect is significant (a
-/// shading bias, see [`EdgePoint::contrast_term`]; with no such bias the plain line is
-/// steadier), rejecting outliers in a few rounds. The parameter variances allow for correlated
-/// neighbours (Newey–West).
-fn robust_line(pts: &[(f64, f64, f64)], keep: &mut Vec<bool>, p: &ExtractParams) -> Option<LineFit> {
-    let plain = robust_line_with(pts, keep, p, false)?;
-    let mut with_z_keep = keep.clone();
-    if !contrast_term_usable(pts, keep) {
-        return Some(plain.0);
-    }
-    match robust_line_with(pts, &mut with_z_keep, p, true) {
-        Some((fit, Some(t))) if t.abs() >= 3.0 => {
-            *keep = with_z_keep;
-            Some(fit)
+    // A stretch without points has no offset.
+    for j in 1..STRETCHES {
+        if a[(1 + j, 1 + j)] == 0.0 {
+            a[(1 + j, 1 + j)] = 1.0;
         }
-        _ => Some(plain.0),
+    }
+    sol.inv = a.try_inverse()?;
+    sol.coef = sol.inv * b;
+    Some(sol)
+}
+
+/// Fits an edge's line `u = k·v + b` to its points (undistorted, in row order), rejecting
+/// outliers in a few rounds. Where the edge has stretches (see [`stretches`]), their offsets
+/// are taken out when they are significant (|t| ≥ 3) and small (a bias, not another object's
+/// edge: under 0.75 px); otherwise the plain line, which is steadier. The parameter variances
+/// allow for correlated neighbours (batch means over 16 blocks).
+fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> Option<LineFit> {
+    let plain: Vec<Sample> = pts.iter().map(|q| Sample { stretch: 0, ..*q }).collect();
+    let (fit, _) = robust_line_with(&plain, keep, p)?;
+    if pts.iter().all(|q| q.stretch == 0) {
+        return Some(fit);
+    }
+    let mut trial = keep.clone();
+    match robust_line_with(pts, &mut trial, p) {
+        Some((cut, offsets))
+            if offsets.iter().any(|(d, t)| t.abs() >= 3.0 && d.abs() < 0.75)
+                && offsets.iter().all(|(d, _)| d.abs() < 0.75) =>
+        {
+            *keep = trial;
+            Some(cut)
+        }
+        _ => Some(fit),
     }
 }
 
-/// One robust fit, with or without the contrast term; with it, also β's t-statistic.
-fn robust_line_with(
-    pts: &[(f64, f64, f64)],
-    keep: &mut Vec<bool>,
-    p: &ExtractParams,
-    with_z: bool,
-) -> Option<(LineFit, Option<f64>)> {
+/// One robust fit; its line, and each stretch's offset with its t-statistic.
+fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> Option<(LineFit, Vec<(f64, f64)>)> {
     keep.clear();
     keep.resize(pts.len(), true);
     let mut fit = None;
     for _round in 0..6 {
-        let (c, (v0, z0), inv) = solve_line(pts, keep, with_z)?;
-        let model = |v: f64, z: f64| c[0] + c[1] * (v - v0) + if with_z { c[2] * (z - z0) } else { 0.0 };
+        let sol = solve_line(pts, keep)?;
         let kept = || pts.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| *q);
         let n = kept().count();
-        let ss: f64 = kept().map(|(u, v, z)| (u - model(v, z)).powi(2)).sum();
+        let ss: f64 = kept().map(|q| sol.residual(&q).powi(2)).sum();
         let rms = (ss / n as f64).sqrt();
-        fit = Some((c, (v0, z0), inv, n, rms));
-        let sigma = robust_sigma(kept().map(|(u, v, z)| u - model(v, z)), rms);
+        let sigma = robust_sigma(kept().map(|q| sol.residual(&q)), rms);
         let limit = (p.reject_sigma * sigma).max(p.reject_floor_px);
         let mut changed = false;
-        for (&(u, v, z), kp) in pts.iter().zip(keep.iter_mut()) {
-            let inside = (u - model(v, z)).abs() <= limit;
+        for (q, kp) in pts.iter().zip(keep.iter_mut()) {
+            let inside = sol.residual(q).abs() <= limit;
             changed |= inside != *kp;
             *kp = inside;
         }
+        fit = Some((sol, n, rms));
         if !changed {
             break;
         }
     }
-    let (c, (v0, z0), inv, n, rms) = fit?;
-    let inl: Vec<(f64, f64, f64)> = pts.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| *q).collect();
-    if inl.len() < 3 {
+    let (sol, n, rms) = fit?;
+    let inl: Vec<Sample> = pts.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| *q).collect();
+    if inl.len() < 4 {
         return None;
     }
-    let zc = |z: f64| if with_z { z - z0 } else { 0.0 };
-    let res: Vec<f64> = inl.iter().map(|(u, v, z)| u - (c[0] + c[1] * (v - v0) + c[2] * zc(*z))).collect();
-    // The sandwich (XᵀX)⁻¹ · S · (XᵀX)⁻¹, S the long-run covariance of xᵢ·rᵢ.
-    let lags = (inl.len() / 4).clamp(5, 400);
-    let psi: Vec<Vector3<f64>> =
-        inl.iter().zip(&res).map(|((_, v, z), r)| Vector3::new(1.0, v - v0, zc(*z)) * *r).collect();
-    let mut meat = Matrix3::<f64>::zeros();
-    for x in &psi {
-        meat += x * x.transpose();
-    }
-    let diag = meat;
-    for l in 1..=lags.min(psi.len().saturating_sub(1)) {
-        let w = 1.0 - l as f64 / (lags + 1) as f64;
-        let mut c_l = Matrix3::<f64>::zeros();
-        for i in 0..psi.len() - l {
-            c_l += psi[i] * psi[i + l].transpose();
+    let res: Vec<f64> = inl.iter().map(|q| sol.residual(q)).collect();
+    // The sandwich (XᵀX)⁻¹ · S · (XᵀX)⁻¹, S from batch means: the sums of xᵢ·rᵢ over 16
+    // blocks of neighbours, so correlation within a block counts in full.
+    let block = inl.len().div_ceil(16).max(1);
+    let (mut meat, mut diag) = (Matrix4::<f64>::zeros(), Matrix4::<f64>::zeros());
+    for (qs, rs) in inl.chunks(block).zip(res.chunks(block)) {
+        let mut sum = Vector4::<f64>::zeros();
+        for (q, r) in qs.iter().zip(rs) {
+            let x = sol.design(q) * *r;
+            sum += x;
+            diag += x * x.transpose();
         }
-        meat += (c_l + c_l.transpose()) * w;
+        meat += sum * sum.transpose();
     }
-    // Never below a quarter of the plain (independent) variance: Bartlett can undershoot.
-    let cov = inv * meat * inv;
-    let independent = inv * diag * inv;
-    let var_k = cov[(1, 1)].max(0.25 * independent[(1, 1)]);
-    let var_b0 = cov[(0, 0)].max(0.25 * independent[(0, 0)]);
-    let t_beta = with_z.then(|| c[2] / cov[(2, 2)].max(0.25 * independent[(2, 2)]).sqrt().max(1e-300));
-    // The true edge carries no shading bias: at z = 0, not at the mean contrast term.
-    let b0 = c[0] - if with_z { c[2] * z0 } else { 0.0 };
+    // Never below the plain (independent) variance.
+    let cov = sol.inv * meat * sol.inv;
+    let independent = sol.inv * diag * sol.inv;
+    let var = |i: usize| cov[(i, i)].max(independent[(i, i)]);
+    let used: Vec<usize> = (1..STRETCHES).filter(|j| inl.iter().any(|q| q.stretch == *j)).collect();
+    let offsets = used.iter().map(|&j| (sol.coef[1 + j], sol.coef[1 + j] / var(1 + j).sqrt().max(1e-300))).collect();
+    // The intercept of the whole edge: the stretches' offsets averaged by their points.
+    let mean_offset =
+        inl.iter().map(|q| if q.stretch > 0 { sol.coef[1 + q.stretch] } else { 0.0 }).sum::<f64>() / inl.len() as f64;
+    let b0 = sol.coef[0] + mean_offset;
     // Straightness: the mean residual of each quarter of the inliers.
     let mut bend = (0.0f64, 0.0f64);
     let q = inl.len() / 4;
@@ -333,8 +383,9 @@ fn robust_line_with(
             }
         }
     }
-    let span = (inl.first().map_or(0.0, |q| q.1), inl.last().map_or(0.0, |q| q.1));
-    Some((LineFit { k: c[1], b0, v0, var_k, var_b0, inliers: n, rms, span, bend }, t_beta))
+    let span = (inl.first().map_or(0.0, |q| q.v), inl.last().map_or(0.0, |q| q.v));
+    let line = LineFit { k: sol.coef[1], b0, v0: sol.v0, var_k: var(1), var_b0: var(0), inliers: n, rms, span, bend };
+    Some((line, offsets))
 }
 
 /// The axis plane of one frame, in the hull frame, with the quality of its fits.
@@ -371,7 +422,7 @@ struct Scratch {
     edges: EdgeScratch,
     left: Vec<EdgePoint>,
     right: Vec<EdgePoint>,
-    pts: Vec<(f64, f64, f64)>,
+    pts: Vec<Sample>,
     keep: Vec<bool>,
 }
 
@@ -477,10 +528,17 @@ impl Extractor {
         let mut inlier_rows: [Vec<i64>; 2] = [Vec::new(), Vec::new()];
         for (side, edges) in [&s.left, &s.right].into_iter().enumerate() {
             s.pts.clear();
-            for e in edges.iter() {
+            // The left edge has the pile on its right, the right edge on its left.
+            let levels: Vec<(f32, f32)> = edges
+                .iter()
+                .map(|e| if side == 0 { (e.levels[0], e.levels[1]) } else { (e.levels[1], e.levels[0]) })
+                .collect();
+            let steps: Vec<f32> = edges.iter().map(|e| e.step).collect();
+            let min_change = (0.15 * median(steps) as f32).max(12.0);
+            let cut = stretches(&levels, min_change);
+            for (e, stretch) in edges.iter().zip(cut) {
                 let (u, v) = cam.intrinsics.undistort_pixel(e.u, e.v).ok_or(ExtractError::Undistort)?;
-                // The left edge has the pile on its right, the right edge on its left.
-                s.pts.push((u, v, f64::from(e.contrast_term[side])));
+                s.pts.push(Sample { u, v, stretch });
             }
             fits[side] = robust_line(&s.pts, &mut s.keep, &p);
             inlier_rows[side] =

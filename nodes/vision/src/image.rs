@@ -135,10 +135,47 @@ impl<'a> ImageView<'a> {
                 }
             }
             Layout::Bayer(cell) => {
-                for i in 0..n {
-                    for c in 0..3u8 {
-                        acc[c as usize * n + i] += self.bayer_at(cell, lo + i, v, c);
+                if v == 0 || v + 1 >= self.height {
+                    for i in 0..n {
+                        for c in 0..3u8 {
+                            acc[c as usize * n + i] += self.bayer_at(cell, lo + i, v, c);
+                        }
                     }
+                    return;
+                }
+                // Inside: each pixel's own colour, and the others from its 4 (edges) or 4
+                // (corners) or 2 (a row's or a column's) neighbours of that colour.
+                let (up, mid, down) = (self.bytes(v - 1), row, self.bytes(v + 1));
+                let px = |r: &[u8], u: usize| f32::from(r[u]);
+                for i in 0..n {
+                    let u = lo + i;
+                    if u == 0 || u + 1 >= self.width {
+                        for c in 0..3u8 {
+                            acc[c as usize * n + i] += self.bayer_at(cell, u, v, c);
+                        }
+                        continue;
+                    }
+                    let own = cell[(v % 2) * 2 + u % 2] as usize;
+                    let row_other = cell[(v % 2) * 2 + (u + 1) % 2] as usize;
+                    let col_other = cell[((v + 1) % 2) * 2 + u % 2] as usize;
+                    let cross = 0.25 * (px(up, u) + px(down, u) + px(mid, u - 1) + px(mid, u + 1));
+                    let diag = 0.25 * (px(up, u - 1) + px(up, u + 1) + px(down, u - 1) + px(down, u + 1));
+                    let horiz = 0.5 * (px(mid, u - 1) + px(mid, u + 1));
+                    let vert = 0.5 * (px(up, u) + px(down, u));
+                    let mut rgb = [0.0f32; 3];
+                    rgb[own] = px(mid, u);
+                    if own == 1 {
+                        // A green site: R and B from its row and its column.
+                        rgb[row_other] = horiz;
+                        rgb[col_other] = vert;
+                    } else {
+                        // A red or blue site: green from the cross, the other from the corners.
+                        rgb[1] = cross;
+                        rgb[2 - own] = diag;
+                    }
+                    acc[i] += rgb[0];
+                    acc[n + i] += rgb[1];
+                    acc[2 * n + i] += rgb[2];
                 }
             }
         }

@@ -70,6 +70,39 @@ impl Default for SearchParams {
     }
 }
 
+/// Whether a line is a silhouette edge rather than a thin object (a wire, a mast, a far tower):
+/// over the rows that support it, the colour difference across it at ±32 px must keep at least
+/// 30% of the difference at ±4 px (median over up to 24 rows). Too few rows to tell: yes.
+fn is_silhouette_edge(img: &ImageView, line: &RoughLine, rows: &[f64], min_step: f32) -> bool {
+    let nc = img.channels();
+    let mut ratios = Vec::new();
+    let mut seg = Vec::new();
+    let step = (rows.len() / 24).max(1);
+    for &v in rows.iter().step_by(step) {
+        let u = line.u_at(v).round() as i64;
+        let (lo, hi) = (u - 34, u + 34);
+        if lo < 0 || hi >= img.width() as i64 {
+            continue;
+        }
+        let vi = v as usize;
+        img.mean_rows(vi, vi, lo as usize, 69, &mut seg);
+        // Mean colour of 5 px centred at offset d from the line.
+        let at =
+            |d: i64, c: usize| -> f32 { (0..5).map(|k| seg[c * 69 + (34 + d - 2 + k) as usize]).sum::<f32>() / 5.0 };
+        let dist = |a: i64, b: i64| -> f32 { (0..nc).map(|c| (at(a, c) - at(b, c)).powi(2)).sum::<f32>().sqrt() };
+        let near = dist(-4, 4);
+        if near >= min_step {
+            ratios.push(dist(-32, 32) / near);
+        }
+    }
+    if ratios.len() < 4 {
+        return true;
+    }
+    let mid = ratios.len() / 2;
+    ratios.select_nth_unstable_by(mid, f32::total_cmp);
+    ratios[mid] >= 0.3
+}
+
 /// A pair of candidate lines: the rows where both are supported and where they sit.
 #[derive(Debug, Clone, Copy)]
 struct PairCandidate {
@@ -172,9 +205,25 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
                 .collect()
         })
         .collect();
+    // A wire, a mast or a far tower is a thin line: a step near it but the same background on
+    // both sides further out. A silhouette edge is a step at every scale up to the pile's width.
+    let edge_like: Vec<bool> = lines
+        .iter()
+        .zip(&support)
+        .map(|(l, sup)| {
+            let rows: Vec<f64> = row_peaks.iter().zip(sup).filter(|(_, s)| **s).map(|(r, _)| r.0).collect();
+            is_silhouette_edge(img, l, &rows, f32::from(p.min_step))
+        })
+        .collect();
     let mut pairs: Vec<PairCandidate> = Vec::new();
     for (i, a) in lines.iter().enumerate() {
+        if !edge_like[i] {
+            continue;
+        }
         for (j, b) in lines.iter().enumerate().skip(i + 1) {
+            if !edge_like[j] {
+                continue;
+            }
             let (l, r) = if a.u_mid < b.u_mid { (a, b) } else { (b, a) };
             let width = r.u_mid - l.u_mid;
             if width < p.min_width_px.max(4.0 * bin_px) || (l.k - r.k).abs() > 0.1 {
@@ -211,6 +260,24 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wires_are_not_pile_edges() {
+        let (w, h) = (500, 800);
+        let mut img = vec![200u8; w * h];
+        for v in 0..h {
+            let row = &mut img[v * w..(v + 1) * w];
+            row[150..350].fill(120); // the pile, over 3/4 of the height
+            if v < 200 {
+                row[150..350].fill(200);
+            }
+            row[60..66].fill(30); // two dark wires the whole height, wider apart than the pile
+            row[420..424].fill(40);
+        }
+        let view = ImageView::gray(&img, w, h, w).unwrap();
+        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
+        assert!((l.u_at(600.0) - 150.0).abs() < 3.0 && (r.u_at(600.0) - 350.0).abs() < 3.0, "{l:?} {r:?}");
+    }
 
     #[test]
     fn the_pile_under_a_wider_sleeve_is_the_pile() {
