@@ -196,6 +196,12 @@ fn a_sensor_dropout_shows_in_the_status_at_once() {
     assert!(first > 5 && statuses[first - 1].1 == "ok", "{statuses:?}");
     let gap: Vec<_> = statuses.iter().skip(first).take_while(|(_, s)| s != "ok").collect();
     assert!(gap.len() >= 10, "1.5 s of silence at 10 Hz: {gap:?}");
+    // First held from the last sample (within attitude_stale_ms), then too old to use.
+    assert_eq!(gap[0].1, "attitude_extrapolated", "{gap:?}");
+    assert!(gap.iter().any(|(_, s)| s == "attitude_stale"), "{gap:?}");
+    for l in lines.iter().filter(|l| l["status"] != "ok") {
+        assert!(l["verticality_deg"].is_null() && l["status_detail"].is_string(), "{l}");
+    }
     // It recovers once the sensor is back.
     assert!(statuses.iter().any(|(t, s)| *t > resumed + 200_000_000 && s == "ok"), "{statuses:?}");
 }

@@ -221,14 +221,20 @@ impl Summary {
             let e = &mut self.errors;
             e.entry("verticality_deg").or_default().add(dv);
             e.entry("inclination_deg").or_default().add(m.inclination_deg - t.inclination_deg);
-            e.entry("roll_deg").or_default().add(wrap_diff_half_turn_deg(m.roll_deg, t.roll_deg));
-            e.entry("pitch_deg").or_default().add(wrap_diff_half_turn_deg(m.pitch_deg, t.pitch_deg));
+            // Without a heading, roll, pitch and azimuth are relative to the hull, not the truth's frame.
+            let global = m.flags & measurement_flags::NO_HEADING == 0;
+            if global {
+                e.entry("roll_deg").or_default().add(wrap_diff_half_turn_deg(m.roll_deg, t.roll_deg));
+                e.entry("pitch_deg").or_default().add(wrap_diff_half_turn_deg(m.pitch_deg, t.pitch_deg));
+            }
             let l = m.latest_sample_deg;
             e.entry("latest_sample.verticality_deg").or_default().add(l[0] - t.verticality_deg);
-            e.entry("latest_sample.roll_deg").or_default().add(wrap_diff_half_turn_deg(l[1], t.roll_deg));
-            e.entry("latest_sample.pitch_deg").or_default().add(wrap_diff_half_turn_deg(l[2], t.pitch_deg));
+            if global {
+                e.entry("latest_sample.roll_deg").or_default().add(wrap_diff_half_turn_deg(l[1], t.roll_deg));
+                e.entry("latest_sample.pitch_deg").or_default().add(wrap_diff_half_turn_deg(l[2], t.pitch_deg));
+            }
             // The lean direction is only defined for a pile that leans.
-            if t.inclination_deg > 0.05 {
+            if t.inclination_deg > 0.05 && global {
                 e.entry("azimuth_deg").or_default().add(wrap_diff_deg(m.azimuth_deg, t.azimuth_deg));
             }
         }

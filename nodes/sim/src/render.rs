@@ -308,8 +308,9 @@ impl Stroke {
     }
 }
 
-/// Renders the noise-free linear image of camera `cam` into `out` (row-major, `width` pixels a
-/// row, linear RGB). Returns `false` when the camera cannot see the pile.
+/// Renders the scene's light as it reaches camera `cam` into `out` (row-major, `width` pixels a
+/// row, linear RGB), before the optics (see [`optics`], which is linear: it is applied to the
+/// planes the output needs). Returns `false` when the camera cannot see the pile.
 pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, out: &mut [Rgb]) -> bool {
     let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
     if w == 0 || out.len() < w * h {
@@ -587,19 +588,6 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
             }
         }
     }
-    blur(scene, out, w, h);
-    if look.vignetting > 0.0 {
-        let (cx, cy) = (w as f32 / 2.0, h as f32 / 2.0);
-        let r2max = cx * cx + cy * cy;
-        for (v, row) in out.chunks_mut(w).take(h).enumerate() {
-            let dy = v as f32 - cy;
-            for (u, px) in row.iter_mut().enumerate() {
-                let dx = u as f32 - cx;
-                let f = 1.0 - look.vignetting * (dx * dx + dy * dy) / r2max;
-                *px = px.map(|c| c * f);
-            }
-        }
-    }
     visible
 }
 
@@ -688,11 +676,11 @@ fn psf_kernel(scene: &Scene) -> Option<(Vec<f32>, usize)> {
     Some((k, n))
 }
 
-/// The look's point-spread function over the linear image: its kernel (2-D, on two threads),
-/// then the Gaussian (separable).
-fn blur(scene: &Scene, img: &mut [Rgb], w: usize, h: usize) {
+/// The optics after the scene's light: the look's point-spread function (its kernel, 2-D on
+/// two threads, then the Gaussian, separable) and vignetting, on one linear plane.
+fn optics(scene: &Scene, plane: &mut [f32], w: usize, h: usize) {
     if let Some((kernel, n)) = psf_kernel(scene) {
-        let src = img.to_vec();
+        let src = plane.to_vec();
         let r = n / 2;
         let taps: Vec<(i64, i64, f32)> = kernel
             .iter()
@@ -701,21 +689,18 @@ fn blur(scene: &Scene, img: &mut [Rgb], w: usize, h: usize) {
             .map(|(i, k)| ((i % n) as i64 - r as i64, (i / n) as i64 - r as i64, *k))
             .collect();
         let half = h / 2 * w;
-        let (top, bottom) = img.split_at_mut(half.min(img.len()));
-        let work = |rows: &mut [Rgb], first_row: usize| {
+        let (top, bottom) = plane.split_at_mut(half.min(plane.len()));
+        let work = |rows: &mut [f32], first_row: usize| {
             for (j, row) in rows.chunks_mut(w).enumerate() {
                 let v = (first_row + j) as i64;
-                row.fill([0.0; 3]);
+                row.fill(0.0);
                 for &(dx, dy, k) in &taps {
                     // out(u, v) += k · in(u − dx, v − dy), clamped at the borders.
                     let sv = (v - dy).clamp(0, h as i64 - 1) as usize;
                     let srow = &src[sv * w..(sv + 1) * w];
                     for (u, px) in row.iter_mut().enumerate() {
                         let su = (u as i64 - dx).clamp(0, w as i64 - 1) as usize;
-                        let s = srow[su];
-                        px[0] += k * s[0];
-                        px[1] += k * s[1];
-                        px[2] += k * s[2];
+                        *px += k * srow[su];
                     }
                 }
             }
@@ -725,16 +710,18 @@ fn blur(scene: &Scene, img: &mut [Rgb], w: usize, h: usize) {
             work(bottom, h / 2);
         });
     }
-    let sigma = scene.look.blur_sigma_px;
-    if sigma > 0.0 {
-        let mut plane = vec![0.0f32; w * h];
-        for c in 0..3 {
-            for (p, x) in plane.iter_mut().zip(img.iter()) {
-                *p = x[c];
-            }
-            gaussian_blur(&mut plane, w, h, sigma);
-            for (x, p) in img.iter_mut().zip(plane.iter()) {
-                x[c] = *p;
+    if scene.look.blur_sigma_px > 0.0 {
+        gaussian_blur(plane, w, h, scene.look.blur_sigma_px);
+    }
+    let vignetting = scene.look.vignetting;
+    if vignetting > 0.0 {
+        let (cx, cy) = (w as f32 / 2.0, h as f32 / 2.0);
+        let r2max = cx * cx + cy * cy;
+        for (v, row) in plane.chunks_mut(w).take(h).enumerate() {
+            let dy = v as f32 - cy;
+            for (u, px) in row.iter_mut().enumerate() {
+                let dx = u as f32 - cx;
+                *px *= 1.0 - vignetting * (dx * dx + dy * dy) / r2max;
             }
         }
     }
@@ -809,9 +796,8 @@ fn tone_table(gamma: f32) -> Vec<u8> {
 /// adds fresh sensor noise to every frame, then the tone curve, quantisation, and a Bayer
 /// mosaic or JPEG.
 pub struct Renderer {
-    /// The noise-free linear image: RGB, or its luma for grey output.
-    clean_rgb: Vec<Rgb>,
-    clean_gray: Vec<f32>,
+    /// The noise-free linear image after the optics: its luma for grey output, else R, G, B.
+    planes: Vec<Vec<f32>>,
     key: Option<(usize, Vec<u64>)>,
     visible: bool,
     noise: NoiseTable,
@@ -835,14 +821,7 @@ const EXPOSURE_SAMPLES: usize = 5;
 
 impl Renderer {
     pub fn new() -> Self {
-        Self {
-            clean_rgb: Vec::new(),
-            clean_gray: Vec::new(),
-            key: None,
-            visible: false,
-            noise: NoiseTable::new(),
-            tone: Vec::new(),
-        }
+        Self { planes: Vec::new(), key: None, visible: false, noise: NoiseTable::new(), tone: Vec::new() }
     }
 
     /// Renders frame `frame_seq` of camera `camera` (its index, for the noise stream) at `t_s`
@@ -876,24 +855,30 @@ impl Renderer {
         let poses: Vec<Mat3> = times.iter().map(|t| scene.vessel_at(*t).global_from_hull()).collect();
         let bits: Vec<u64> =
             poses.iter().flat_map(|p| p.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>()).collect();
-        if self.key.as_ref() != Some(&(camera, bits.clone())) || self.clean_rgb.len() != w * h {
-            self.clean_rgb.resize(w * h, [0.0; 3]);
-            self.visible = render_clean(scene, cam, &poses[0], &mut self.clean_rgb);
+        if self.key.as_ref() != Some(&(camera, bits.clone())) || self.planes.first().is_none_or(|p| p.len() != w * h) {
+            let mut light = vec![[0.0f32; 3]; w * h];
+            self.visible = render_clean(scene, cam, &poses[0], &mut light);
             if poses.len() > 1 {
                 let mut sub = vec![[0.0f32; 3]; w * h];
                 for p in &poses[1..] {
                     render_clean(scene, cam, p, &mut sub);
-                    for (a, b) in self.clean_rgb.iter_mut().zip(&sub) {
+                    for (a, b) in light.iter_mut().zip(&sub) {
                         for k in 0..3 {
                             a[k] += b[k];
                         }
                     }
                 }
                 let n = poses.len() as f32;
-                self.clean_rgb.iter_mut().for_each(|a| *a = a.map(|x| x / n));
+                light.iter_mut().for_each(|a| *a = a.map(|x| x / n));
             }
-            if output == Output::Gray {
-                self.clean_gray = self.clean_rgb.iter().map(|c| luma(*c)).collect();
+            // The optics are linear: a grey frame needs them on its luma only.
+            self.planes = if output == Output::Gray {
+                vec![light.iter().map(|c| luma(*c)).collect()]
+            } else {
+                (0..3).map(|c| light.iter().map(|x| x[c]).collect()).collect()
+            };
+            for plane in &mut self.planes {
+                optics(scene, plane, w, h);
             }
             self.key = Some((camera, bits));
             self.tone = tone_table(scene.look.gamma);
@@ -907,27 +892,30 @@ impl Renderer {
             let n = if sigma > 0.0 { sigma * noise[(rng.next() >> 48) as usize] } else { 0.0 };
             tone[((x + n) * 4.0 + 0.5).clamp(0.0, 1024.0) as usize]
         };
+        let planes = &self.planes;
         match output {
             Output::Gray => {
                 for (v, dst) in out.chunks_mut(stride).take(h).enumerate() {
-                    for (d, s) in dst.iter_mut().zip(&self.clean_gray[v * w..(v + 1) * w]) {
+                    for (d, s) in dst.iter_mut().zip(&planes[0][v * w..(v + 1) * w]) {
                         *d = level(*s);
                     }
                 }
             }
             Output::Rgb => {
                 for (v, dst) in out.chunks_mut(stride).take(h).enumerate() {
-                    for (d, s) in dst.chunks_exact_mut(3).zip(&self.clean_rgb[v * w..(v + 1) * w]) {
-                        d[0] = level(s[0]);
-                        d[1] = level(s[1]);
-                        d[2] = level(s[2]);
+                    let row = v * w..(v + 1) * w;
+                    let (r, g, b) = (&planes[0][row.clone()], &planes[1][row.clone()], &planes[2][row]);
+                    for (u, d) in dst.chunks_exact_mut(3).take(w).enumerate() {
+                        d[0] = level(r[u]);
+                        d[1] = level(g[u]);
+                        d[2] = level(b[u]);
                     }
                 }
             }
             Output::Bayer(cell) => {
                 for (v, dst) in out.chunks_mut(stride).take(h).enumerate() {
-                    for (u, (d, s)) in dst.iter_mut().zip(&self.clean_rgb[v * w..(v + 1) * w]).enumerate() {
-                        *d = level(s[cell[(v % 2) * 2 + u % 2] as usize]);
+                    for (u, d) in dst.iter_mut().take(w).enumerate() {
+                        *d = level(planes[cell[(v % 2) * 2 + u % 2] as usize][v * w + u]);
                     }
                 }
             }
