@@ -287,6 +287,40 @@ fn live_sources_with_flipped_signs() {
         })
     }));
 
+    // UDP: TSS1, and the heading from a gyro compass on a second input of the attitude node.
+    let sb = Sandbox::new("signsgyro");
+    let signs = [1.0, 1.0, -1.0];
+    let (port, gyro) = {
+        let free = || std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        (free(), free())
+    };
+    let keys = format!(
+        "source = \"udp\"\nlisten = \"127.0.0.1:{port}\"\nheading = {{ source = \"udp\", listen = \"127.0.0.1:{gyro}\" }}"
+    );
+    let path = tilted_pipeline(&sb, &keys, "tss1", signs, None);
+    report.push(live(&sb, &path, "udp tss1 + udp gyro", |stop| {
+        std::thread::spawn(move || {
+            let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+            let e = device(signs);
+            for i in 0.. {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                for line in plumb_sensors::write_sentence(Protocol::Tss1, &e, 0.0, 0.0) {
+                    let _ = s.send_to(format!("{line}\r\n").as_bytes(), ("127.0.0.1", port));
+                }
+                // The gyro at 10 Hz.
+                if i % 2 == 0 {
+                    let _ = s.send_to(
+                        format!("{}\r\n", plumb_sensors::write_hdt(e.yaw_deg)).as_bytes(),
+                        ("127.0.0.1", gyro),
+                    );
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        })
+    }));
+
     // TCP: TSS1 with a gyro compass's $HEHDT on the same stream.
     let sb = Sandbox::new("signstcp");
     let signs = [-1.0, 1.0, -1.0];

@@ -484,7 +484,10 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
     // The cameras must see one pile: the radius each implies, against each other and the
     // configured diameter.
     let mut inconsistent = None;
-    match implied_radii([obs[0], obs[1]], cameras) {
+    // An observation without an apparent size (an integrator's own extractor may not give it)
+    // cannot be checked this way.
+    let sized = obs.iter().all(|o| o.half_angle_rad > 0.0);
+    match implied_radii([obs[0], obs[1]], cameras).filter(|_| sized) {
         Some((radii, widths)) => {
             m.cameras[0].radius_mm = radii[0];
             m.cameras[1].radius_mm = radii[1];
@@ -497,7 +500,8 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
                 }
             }
         }
-        None => inconsistent = Some("the axis planes do not give one pile in front of both cameras".into()),
+        None if sized => inconsistent = Some("the axis planes do not give one pile in front of both cameras".into()),
+        None => {}
     }
     let Some(r) = att.global_from_hull else {
         let (status, detail) = match inconsistent {

@@ -296,9 +296,10 @@ fn solve_line(pts: &[Sample], keep: &[bool]) -> Option<Solution> {
 /// Fits an edge's line `u = k·v + b` to its points (undistorted, in row order), rejecting
 /// outliers in a few rounds. Where the edge has stretches (see [`stretches`]), their offsets
 /// are taken out when they are significant (|t| ≥ 3) and small (a bias, not another object's
-/// edge: under 0.75 px); otherwise the plain line, which is steadier. The parameter variances
-/// allow for correlated neighbours (batch means over 16 blocks).
-fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> Option<LineFit> {
+/// edge: under `max_offset_px`, which grows with the blur); otherwise the plain line, which is
+/// steadier. The parameter variances allow for correlated neighbours (batch means over 16
+/// blocks).
+fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offset_px: f64) -> Option<LineFit> {
     let plain: Vec<Sample> = pts.iter().map(|q| Sample { stretch: 0, ..*q }).collect();
     let (fit, _) = robust_line_with(&plain, keep, p)?;
     if pts.iter().all(|q| q.stretch == 0) {
@@ -307,8 +308,7 @@ fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> Optio
     let mut trial = keep.clone();
     match robust_line_with(pts, &mut trial, p) {
         Some((cut, offsets))
-            if offsets.iter().any(|(d, t)| t.abs() >= 3.0 && d.abs() < 0.75)
-                && offsets.iter().all(|(d, _)| d.abs() < 0.75) =>
+            if offsets.iter().any(|(_, t)| t.abs() >= 3.0) && offsets.iter().all(|(d, _)| d.abs() < max_offset_px) =>
         {
             *keep = trial;
             Some(cut)
@@ -540,7 +540,8 @@ impl Extractor {
                 let (u, v) = cam.intrinsics.undistort_pixel(e.u, e.v).ok_or(ExtractError::Undistort)?;
                 s.pts.push(Sample { u, v, stretch });
             }
-            fits[side] = robust_line(&s.pts, &mut s.keep, &p);
+            // A tone curve's bias grows with the blur: at most about ½·σ per unit of log contrast.
+            fits[side] = robust_line(&s.pts, &mut s.keep, &p, (1.2 * edge_width_px).max(1.0));
             inlier_rows[side] =
                 edges.iter().zip(s.keep.iter()).filter(|(_, k)| **k).map(|(e, _)| e.v.round() as i64).collect();
         }
