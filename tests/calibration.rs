@@ -162,5 +162,10 @@ fn a_rig_calibrated_by_the_tools_measures_within_a_fiftieth_of_a_degree() {
         assert!(e < 0.02, "{angle}: max error {e}° with the calibrated rig");
     }
     assert_eq!(summary["by_status"]["ok"], 10, "{summary}");
+    // The rig carries each camera's orientation uncertainty, and σ covers the calibration's error.
+    let rig_text = std::fs::read_to_string(&rig).unwrap();
+    assert_eq!(rig_text.matches("sigma_rotation_deg").count(), 2, "{rig_text}");
+    let within = summary["sigma"]["within_3_sigma"].as_f64().unwrap();
+    assert!(within >= 0.9, "{within} of the measurements within 3σ: {summary}");
     assert!(sb.leftovers().is_empty());
 }

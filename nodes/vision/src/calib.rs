@@ -28,6 +28,55 @@ pub struct PoseFit {
     pub residuals_px: Vec<f64>,
     /// The targets' spread off their best-fit plane relative to their spread in it (0 = coplanar).
     pub planarity: f64,
+    /// 1σ of the camera's orientation, radians (the largest over the axes), from the residuals:
+    /// what the rig's `sigma_rotation_deg` carries into the measurement's σ.
+    pub rotation_sigma_rad: f64,
+}
+
+/// 1σ of a pose's orientation from its targets: the Gauss–Newton covariance
+/// `σ²·(JᵀJ)⁻¹` of a small rotation ω and shift δt applied to the camera
+/// (`X_cam = exp(ω)·R·X + t + δt`), with σ² the residuals' variance per coordinate (over
+/// 2N − 6 degrees of freedom, and not below 0.05 px). The largest σ over the rotation's axes.
+fn rotation_sigma(camera: &CameraModel, targets: &[(Vec3, (f64, f64))], residuals_px: &[f64]) -> Option<f64> {
+    let n = targets.len();
+    if n < 4 {
+        return None;
+    }
+    let project = |params: &[f64; 6], p: &Vec3| -> Option<(f64, f64)> {
+        let w = Vec3::new(params[0], params[1], params[2]);
+        let turn = nalgebra::Rotation3::from_scaled_axis(w).into_inner();
+        let x =
+            turn * (camera.cam_from_hull * p + camera.t_cam_from_hull_mm) + Vec3::new(params[3], params[4], params[5]);
+        if x.z <= 0.0 {
+            return None;
+        }
+        let k = &camera.intrinsics;
+        Some(k.distort_pixel(k.fx * x.x / x.z + k.cx, k.fy * x.y / x.z + k.cy))
+    };
+    let mut jtj = nalgebra::Matrix6::<f64>::zeros();
+    let steps = [1e-7, 1e-7, 1e-7, 1e-3, 1e-3, 1e-3];
+    for (p, _) in targets {
+        let base = project(&[0.0; 6], p)?;
+        let mut rows = [[0.0f64; 6]; 2];
+        for (j, h) in steps.iter().enumerate() {
+            let mut q = [0.0; 6];
+            q[j] = *h;
+            let moved = project(&q, p)?;
+            rows[0][j] = (moved.0 - base.0) / h;
+            rows[1][j] = (moved.1 - base.1) / h;
+        }
+        for r in rows {
+            let v = nalgebra::Vector6::from_row_slice(&r);
+            jtj += v * v.transpose();
+        }
+    }
+    let ss: f64 = residuals_px.iter().map(|r| r * r).sum();
+    let dof = (2 * n).saturating_sub(6).max(1) as f64;
+    let var = (ss / dof).max(0.05f64.powi(2));
+    let cov = jtj.try_inverse()? * var;
+    let rot = cov.fixed_view::<3, 3>(0, 0).into_owned();
+    let worst = rot.symmetric_eigenvalues().max();
+    worst.is_finite().then(|| worst.max(0.0).sqrt())
 }
 
 /// `X_cam = R·X_hull + t` from hull-frame target centres (mm) and their pixel centres.
@@ -59,7 +108,7 @@ pub fn pose_from_targets(intrinsics: &Intrinsics, targets: &[(Vec3, (f64, f64))]
     }
     let t = Vec3::new(*tvec.at::<f64>(0)?, *tvec.at::<f64>(1)?, *tvec.at::<f64>(2)?);
     let camera = CameraModel::new(*intrinsics, r, t)?;
-    let residuals_px = targets
+    let residuals_px: Vec<f64> = targets
         .iter()
         .map(|(p, (u, v))| camera.project(p).map_or(f64::INFINITY, |q| (q.x - u).hypot(q.y - v)))
         .collect();
@@ -71,5 +120,8 @@ pub fn pose_from_targets(intrinsics: &Intrinsics, targets: &[(Vec3, (f64, f64))]
     let mut ev: Vec<f64> = cov.symmetric_eigenvalues().iter().map(|v| v.max(0.0).sqrt()).collect();
     ev.sort_by(f64::total_cmp);
     let planarity = if ev[2] > 0.0 { ev[0] / ev[2] } else { 0.0 };
-    Ok(PoseFit { camera, residuals_px, planarity })
+    let mut camera = camera;
+    let rotation_sigma_rad = rotation_sigma(&camera, targets, &residuals_px).unwrap_or(0.0);
+    camera.rotation_sigma_rad = rotation_sigma_rad;
+    Ok(PoseFit { camera, residuals_px, planarity, rotation_sigma_rad })
 }

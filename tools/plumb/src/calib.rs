@@ -514,8 +514,9 @@ pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
     }
     let r: Vec<String> = (0..9).map(|i| format!("{:.9}", cam.cam_from_hull[(i / 3, i % 3)])).collect();
     let t = &cam.t_cam_from_hull_mm;
+    let sigma_deg = fit.rotation_sigma_rad.to_degrees();
     let table = format!(
-        "[cameras.{name}]\nwidth = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\nR_hull_cam = [{}]\nt_hull_cam_mm = [{:.3}, {:.3}, {:.3}]\n",
+        "[cameras.{name}]\nwidth = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\nR_hull_cam = [{}]\nt_hull_cam_mm = [{:.3}, {:.3}, {:.3}]\n# 1σ of the orientation from the targets' residuals: it goes into every measurement's σ\nsigma_rotation_deg = {sigma_deg:.6}\n",
         k.width, k.height, k.fx, k.fy, k.cx, k.cy, k.dist, r.join(", "), t.x, t.y, t.z
     );
     std::fs::write(&out, &table).with_context(|| format!("writing {}", out.display()))?;
@@ -524,6 +525,7 @@ pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
             "camera": name,
             "R_hull_cam": (0..9).map(|i| cam.cam_from_hull[(i / 3, i % 3)]).collect::<Vec<_>>(),
             "t_hull_cam_mm": [t.x, t.y, t.z],
+            "sigma_rotation_deg": sigma_deg,
             "residuals_px": targets.iter().zip(&fit.residuals_px).map(|((id, _, _), r)| serde_json::json!({ "id": id, "px": r })).collect::<Vec<_>>(),
             "warnings": warnings,
         });
@@ -535,6 +537,7 @@ pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
         for w in &warnings {
             eprintln!("warning: {w}");
         }
+        println!("orientation 1σ {sigma_deg:.4}° (sigma_rotation_deg, from the residuals)");
         println!("wrote {} ({name})", out.display());
     }
     Ok(ExitCode::SUCCESS)
