@@ -887,10 +887,16 @@ impl Renderer {
         let mut rng = Rng::new(scene.look.seed ^ (frame_seq.wrapping_mul(0x1000_0001)) ^ ((camera as u64) << 56));
         let tone = &self.tone;
         let noise = &self.noise.0;
-        // Linear level (+ noise) → 8 bits through the tone curve; `as` saturates.
+        // Linear level (+ noise) → 8 bits through the tone curve; `as` saturates (and, with a
+        // linear curve, rounds: the table is only needed for a real curve).
+        let linear = scene.look.gamma == 1.0;
         let mut level = |x: f32| -> u8 {
             let n = if sigma > 0.0 { sigma * noise[(rng.next() >> 48) as usize] } else { 0.0 };
-            tone[((x + n) * 4.0 + 0.5).clamp(0.0, 1024.0) as usize]
+            if linear {
+                (x + n + 0.5) as u8
+            } else {
+                tone[((x + n) * 4.0 + 0.5).clamp(0.0, 1024.0) as usize]
+            }
         };
         let planes = &self.planes;
         match output {

@@ -198,9 +198,13 @@ pub fn edge_points_near(
         let (r0, r1) = (v.saturating_sub(half), (v + half).min(img.height() - 1));
         img.mean_rows(r0, r1, lo, n, &mut s.segment);
         let seg = &s.segment;
+        let centre = c as usize - lo;
+        let margin = hw + fl;
+        let (from, to) = (centre.saturating_sub(p.search_px).max(margin), (centre + p.search_px).min(n - margin - 1));
+        // The gradient only where a step is looked for (and one beyond, for its local maxima).
         s.grad.clear();
         s.grad.resize(n, 0.0);
-        for i in 1..n - 1 {
+        for i in from.saturating_sub(1).max(1)..=(to + 1).min(n - 2) {
             let mut g = 0.0f32;
             for ch in 0..nc {
                 let d = seg[ch * n + i + 1] - seg[ch * n + i - 1];
@@ -208,15 +212,7 @@ pub fn edge_points_near(
             }
             s.grad[i] = g.sqrt();
         }
-        let centre = c as usize - lo;
-        let margin = hw + fl;
-        let Some(i) = step_near(
-            &s.grad,
-            centre.saturating_sub(p.search_px).max(margin),
-            (centre + p.search_px).min(n - margin - 1),
-            centre,
-            p,
-        ) else {
+        let Some(i) = step_near(&s.grad, from, to, centre, p) else {
             continue;
         };
         // The colour difference between the flanks: the direction to project on.
@@ -227,13 +223,19 @@ pub fn edge_points_near(
             left[ch] = row[i - hw - fl..i - hw].iter().sum::<f32>() / fl as f32;
             right[ch] = row[i + hw + 1..=i + hw + fl].iter().sum::<f32>() / fl as f32;
         }
-        let d: Vec<f32> = (0..nc).map(|ch| right[ch] - left[ch]).collect();
+        let d = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
         let norm = d.iter().map(|x| x * x).sum::<f32>().sqrt();
         if norm < p.min_contrast {
             continue;
         }
+        // The profile on the colour difference, over the window and its flanks (a grey
+        // frame's own levels, signed so the step rises).
+        let (a, b) = (i - hw - fl, i + hw + fl);
         s.proj.clear();
-        s.proj.extend((0..n).map(|x| (0..nc).map(|ch| d[ch] * seg[ch * n + x]).sum::<f32>() / norm));
+        s.proj.resize(n, 0.0);
+        for x in a..=b {
+            s.proj[x] = (0..nc).map(|ch| d[ch] * seg[ch * n + x]).sum::<f32>() / norm;
+        }
         let Some((u, step, residual)) = subpixel_edge(&s.proj, i, p) else { continue };
         if residual > p.max_flank_residual * step.abs() {
             continue;

@@ -267,30 +267,48 @@ impl Solution {
     }
 }
 
-/// Least squares of `u = b0 + k·(v − v0) + δ(stretch)`. `None` when singular.
+/// Least squares of `u = b0 + k·(v − v0) + δ(stretch)`, from per-stretch sums (the stretch
+/// indicators are orthogonal, so the normal matrix needs no per-point products). `None` when
+/// singular.
 fn solve_line(pts: &[Sample], keep: &[bool]) -> Option<Solution> {
-    let kept = || pts.iter().zip(keep).filter(|(_, k)| **k).map(|(q, _)| *q);
-    let n = kept().count();
-    if n < 4 {
+    // Per stretch: n, Σv, Σv², Σu, Σuv.
+    let mut sums = [[0.0f64; 5]; STRETCHES];
+    for (q, _) in pts.iter().zip(keep).filter(|(_, k)| **k) {
+        let t = &mut sums[q.stretch.min(STRETCHES - 1)];
+        t[0] += 1.0;
+        t[1] += q.v;
+        t[2] += q.v * q.v;
+        t[3] += q.u;
+        t[4] += q.u * q.v;
+    }
+    let total = |i: usize| sums.iter().map(|t| t[i]).sum::<f64>();
+    let n = total(0);
+    if n < 4.0 {
         return None;
     }
-    let v0 = kept().map(|q| q.v).sum::<f64>() / n as f64;
-    let mut sol = Solution { coef: Vector4::zeros(), v0, inv: Matrix4::identity() };
-    let (mut a, mut b) = (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros());
-    for q in kept() {
-        let x = sol.design(&q);
-        a += x * x.transpose();
-        b += x * q.u;
-    }
-    // A stretch without points has no offset.
+    let v0 = total(1) / n;
+    // Centred: Σx = 0 over all, Σx² and Σxu about v0, and per stretch Σx, Σu.
+    let sxx = total(2) - n * v0 * v0;
+    let sxu = total(4) - v0 * total(3);
+    let mut a = Matrix4::<f64>::zeros();
+    let mut b = Vector4::<f64>::zeros();
+    a[(0, 0)] = n;
+    a[(1, 1)] = sxx;
+    b[0] = total(3);
+    b[1] = sxu;
     for j in 1..STRETCHES {
-        if a[(1 + j, 1 + j)] == 0.0 {
-            a[(1 + j, 1 + j)] = 1.0;
-        }
+        let t = sums[j];
+        let sx = t[1] - t[0] * v0;
+        a[(0, 1 + j)] = t[0];
+        a[(1 + j, 0)] = t[0];
+        a[(1, 1 + j)] = sx;
+        a[(1 + j, 1)] = sx;
+        // A stretch without points has no offset.
+        a[(1 + j, 1 + j)] = if t[0] > 0.0 { t[0] } else { 1.0 };
+        b[1 + j] = t[3];
     }
-    sol.inv = a.try_inverse()?;
-    sol.coef = sol.inv * b;
-    Some(sol)
+    let inv = a.try_inverse()?;
+    Some(Solution { coef: inv * b, v0, inv })
 }
 
 /// Fits an edge's line `u = k·v + b` to its points (undistorted, in row order), rejecting
@@ -301,6 +319,8 @@ fn solve_line(pts: &[Sample], keep: &[bool]) -> Option<Solution> {
 /// blocks).
 fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offset_px: f64) -> Option<LineFit> {
     let plain: Vec<Sample> = pts.iter().map(|q| Sample { stretch: 0, ..*q }).collect();
+    keep.clear();
+    keep.resize(pts.len(), true);
     let (fit, _) = robust_line_with(&plain, keep, p)?;
     if pts.iter().all(|q| q.stretch == 0) {
         return Some(fit);
@@ -319,16 +339,31 @@ fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offs
 
 /// One robust fit; its line, and each stretch's offset with its t-statistic.
 fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> Option<(LineFit, Vec<(f64, f64)>)> {
-    keep.clear();
-    keep.resize(pts.len(), true);
+    if keep.len() != pts.len() {
+        keep.clear();
+        keep.resize(pts.len(), true);
+    }
     let mut fit = None;
+    let mut abs_res: Vec<f64> = Vec::with_capacity(pts.len());
     for _round in 0..6 {
         let sol = solve_line(pts, keep)?;
-        let kept = || pts.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| *q);
-        let n = kept().count();
-        let ss: f64 = kept().map(|q| sol.residual(&q).powi(2)).sum();
-        let rms = (ss / n as f64).sqrt();
-        let sigma = robust_sigma(kept().map(|q| sol.residual(&q)), rms);
+        // One pass for the kept points' residuals, one to update who is kept.
+        abs_res.clear();
+        let mut ss = 0.0;
+        for (q, _) in pts.iter().zip(keep.iter()).filter(|(_, k)| **k) {
+            let r = sol.residual(q);
+            ss += r * r;
+            abs_res.push(r.abs());
+        }
+        let n = abs_res.len();
+        let rms = (ss / n.max(1) as f64).sqrt();
+        let mid = n / 2;
+        let sigma = if n == 0 {
+            rms
+        } else {
+            abs_res.select_nth_unstable_by(mid, f64::total_cmp);
+            (1.4826 * abs_res[mid]).min(rms)
+        };
         let limit = (p.reject_sigma * sigma).max(p.reject_floor_px);
         let mut changed = false;
         for (q, kp) in pts.iter().zip(keep.iter_mut()) {

@@ -184,6 +184,21 @@ impl<'a> ImageView<'a> {
     /// The mean of rows `r0..=r1` over columns `lo..lo + n`, channel-major, into `out`.
     pub fn mean_rows(&self, r0: usize, r1: usize, lo: usize, n: usize, out: &mut Vec<f32>) {
         out.clear();
+        if self.layout == Layout::Gray {
+            // The hot path of grey frames: integer sums, one conversion.
+            let rows = r0..=r1.min(self.height - 1);
+            let k = rows.clone().count().max(1) as f32;
+            let mut sums = [0u32; 128];
+            if n <= sums.len() {
+                for r in rows {
+                    for (acc, &x) in sums[..n].iter_mut().zip(&self.bytes(r)[lo..lo + n]) {
+                        *acc += u32::from(x);
+                    }
+                }
+                out.extend(sums[..n].iter().map(|s| *s as f32 / k));
+                return;
+            }
+        }
         out.resize(self.channels() * n, 0.0);
         for r in r0..=r1.min(self.height - 1) {
             self.add_row(r, lo, n, out);

@@ -108,3 +108,19 @@ fn undistortion_agrees_with_opencv() {
         assert!((ours.1 - f64::from(theirs.y)).abs() < 1e-2, "{ours:?} vs {theirs:?}");
     }
 }
+
+#[test]
+fn the_next_frame_is_tracked_not_searched_again() {
+    let scene = scene([-0.08, 0.12, 2e-4, -1e-4, 0.0]);
+    let cam = &scene.cameras[0].model;
+    let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+    let mut img = vec![0u8; w * h];
+    assert!(render_frame(&scene, cam, 0.0, &mut img, w));
+    let view = ImageView::gray(&img, w, h, w).unwrap();
+    let mut ex = plumb_vision::Extractor::new(ExtractParams::default());
+    let first = ex.extract(&view, cam).unwrap();
+    assert!(!first.tracked);
+    let second = ex.extract(&view, cam).unwrap();
+    assert!(second.tracked, "the second frame is tracked from the first");
+    assert!((second.normal_hull - first.normal_hull).norm() < 1e-6);
+}
