@@ -8,7 +8,7 @@
 use crate::edges::{edge_points_near, EdgeParams, EdgePoint, EdgeScratch};
 use crate::image::ImageView;
 use crate::search::{find_pile, Roi, SearchParams};
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+use nalgebra::{Matrix3, Vector3};
 use plumb_model::camera::CameraModel;
 use plumb_model::plane::{axis_plane_from_tangents, ImageLine};
 use plumb_model::{Mat3, Vec3};
@@ -52,7 +52,8 @@ pub struct ExtractParams {
     /// A fit whose inlier RMS exceeds this is not trusted.
     pub max_rms_px: f64,
     /// A quarter of an edge whose mean residual is further than this from the line (and than
-    /// its own noise allows) means the edge is not straight: not one cylinder's.
+    /// its own noise allows, plus a quarter of the edge's width: biases along a blurred or
+    /// compressed edge vary by that much) means the edge is not straight: not one cylinder's.
     pub max_bend_px: f64,
     /// The share of the silhouette's rows where both edges must be seen.
     pub min_coverage: f64,
@@ -75,7 +76,7 @@ impl Default for ExtractParams {
             reject_sigma: 3.0,
             reject_floor_px: 0.3,
             max_rms_px: 1.0,
-            max_bend_px: 0.3,
+            max_bend_px: 0.5,
             min_coverage: 0.02,
             bias_floor_px: 0.015,
             bias_per_width: 0.03,
@@ -191,20 +192,27 @@ impl LineFit {
     }
 }
 
-/// One undistorted edge point and the stretch of its edge it belongs to.
+/// One undistorted edge point, its weight, and the stretch of its edge it belongs to.
 #[derive(Debug, Clone, Copy)]
 struct Sample {
     u: f64,
     v: f64,
+    /// Relative weight: the squared step across the edge over the edge's median (the area
+    /// method's noise, and its biases, go as 1/step), within [0.1, 3].
+    w: f64,
     /// The stretch of the edge with one background and one paint (see [`stretches`]).
     stretch: usize,
 }
 
-/// Most stretches an edge is cut into.
-const STRETCHES: usize = 3;
+/// Most stretches an edge is cut into: sky and sea, painted bands, a ring.
+const STRETCHES: usize = 6;
+/// Parameters of a line fit: intercept, slope, and an offset per stretch after the first.
+const PARAMS: usize = STRETCHES + 1;
+type Mat = nalgebra::SMatrix<f64, PARAMS, PARAMS>;
+type Vector = nalgebra::SVector<f64, PARAMS>;
 
 /// Cuts an edge (its points in row order, with their flanks' luma, outside then inside) into at
-/// most three stretches where the levels on both sides stay the same, at the rows where they
+/// most six stretches where the levels on both sides stay the same, at the rows where they
 /// change most (the horizon, a painted band): binary segmentation on the levels, each cut
 /// worth at least `min_change` grey levels, each stretch at least 40 points.
 ///
@@ -249,55 +257,57 @@ fn stretches(levels: &[(f32, f32)], min_change: f32) -> Vec<usize> {
     (0..n).map(|i| cuts.iter().filter(|c| i >= **c).count()).collect()
 }
 
-/// A line's least squares: `[b0, k, δ₁, δ₂]` (the offsets of stretches 1 and 2 from stretch
-/// 0), the row centring, and the inverse normal matrix.
+/// A line's weighted least squares: `[b0, k, δ₁, …]` (the offsets of stretches 1… from
+/// stretch 0), the row centring, and the inverse normal matrix.
 struct Solution {
-    coef: Vector4<f64>,
+    coef: Vector,
     v0: f64,
-    inv: Matrix4<f64>,
+    inv: Mat,
 }
 
 impl Solution {
-    fn design(&self, q: &Sample) -> Vector4<f64> {
-        let s = |j: usize| f64::from(u8::from(q.stretch == j));
-        Vector4::new(1.0, q.v - self.v0, s(1), s(2))
+    fn design(&self, q: &Sample) -> Vector {
+        let mut x = Vector::zeros();
+        x[0] = 1.0;
+        x[1] = q.v - self.v0;
+        if q.stretch > 0 && q.stretch < STRETCHES {
+            x[1 + q.stretch] = 1.0;
+        }
+        x
     }
     fn residual(&self, q: &Sample) -> f64 {
-        q.u - self.coef.dot(&self.design(q))
+        let offset = if q.stretch > 0 && q.stretch < STRETCHES { self.coef[1 + q.stretch] } else { 0.0 };
+        q.u - self.coef[0] - self.coef[1] * (q.v - self.v0) - offset
     }
 }
 
-/// Least squares of `u = b0 + k·(v − v0) + δ(stretch)`, from per-stretch sums (the stretch
-/// indicators are orthogonal, so the normal matrix needs no per-point products). `None` when
-/// singular.
+/// Weighted least squares of `u = b0 + k·(v − v0) + δ(stretch)`, from per-stretch sums (the
+/// stretch indicators are orthogonal, so the normal matrix needs no per-point products).
+/// `None` when singular.
 fn solve_line(pts: &[Sample], keep: &[bool]) -> Option<Solution> {
-    // Per stretch: n, Σv, Σv², Σu, Σuv.
+    // Per stretch: Σw, Σwv, Σwv², Σwu, Σwuv.
     let mut sums = [[0.0f64; 5]; STRETCHES];
     for (q, _) in pts.iter().zip(keep).filter(|(_, k)| **k) {
         let t = &mut sums[q.stretch.min(STRETCHES - 1)];
-        t[0] += 1.0;
-        t[1] += q.v;
-        t[2] += q.v * q.v;
-        t[3] += q.u;
-        t[4] += q.u * q.v;
+        t[0] += q.w;
+        t[1] += q.w * q.v;
+        t[2] += q.w * q.v * q.v;
+        t[3] += q.w * q.u;
+        t[4] += q.w * q.u * q.v;
     }
     let total = |i: usize| sums.iter().map(|t| t[i]).sum::<f64>();
     let n = total(0);
-    if n < 4.0 {
+    if keep.iter().filter(|k| **k).count() < 4 || n <= 0.0 {
         return None;
     }
     let v0 = total(1) / n;
-    // Centred: Σx = 0 over all, Σx² and Σxu about v0, and per stretch Σx, Σu.
-    let sxx = total(2) - n * v0 * v0;
-    let sxu = total(4) - v0 * total(3);
-    let mut a = Matrix4::<f64>::zeros();
-    let mut b = Vector4::<f64>::zeros();
+    // Centred: Σwx = 0 over all, Σwx² and Σwxu about v0, and per stretch Σwx, Σwu.
+    let (mut a, mut b) = (Mat::zeros(), Vector::zeros());
     a[(0, 0)] = n;
-    a[(1, 1)] = sxx;
+    a[(1, 1)] = total(2) - n * v0 * v0;
     b[0] = total(3);
-    b[1] = sxu;
-    for j in 1..STRETCHES {
-        let t = sums[j];
+    b[1] = total(4) - v0 * total(3);
+    for (j, t) in sums.iter().enumerate().skip(1) {
         let sx = t[1] - t[0] * v0;
         a[(0, 1 + j)] = t[0];
         a[(1 + j, 0)] = t[0];
@@ -347,16 +357,17 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
     let mut abs_res: Vec<f64> = Vec::with_capacity(pts.len());
     for _round in 0..6 {
         let sol = solve_line(pts, keep)?;
-        // One pass for the kept points' residuals, one to update who is kept.
+        // One pass for the kept points' standardised residuals (√w·r), one to update who is kept.
         abs_res.clear();
-        let mut ss = 0.0;
+        let (mut ss, mut sw) = (0.0, 0.0);
         for (q, _) in pts.iter().zip(keep.iter()).filter(|(_, k)| **k) {
             let r = sol.residual(q);
-            ss += r * r;
-            abs_res.push(r.abs());
+            ss += q.w * r * r;
+            sw += q.w;
+            abs_res.push(r.abs() * q.w.sqrt());
         }
         let n = abs_res.len();
-        let rms = (ss / n.max(1) as f64).sqrt();
+        let rms = (ss / sw.max(1e-300)).sqrt();
         let mid = n / 2;
         let sigma = if n == 0 {
             rms
@@ -367,7 +378,7 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
         let limit = (p.reject_sigma * sigma).max(p.reject_floor_px);
         let mut changed = false;
         for (q, kp) in pts.iter().zip(keep.iter_mut()) {
-            let inside = sol.residual(q).abs() <= limit;
+            let inside = sol.residual(q).abs() * q.w.sqrt() <= limit;
             changed |= inside != *kp;
             *kp = inside;
         }
@@ -382,14 +393,14 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
         return None;
     }
     let res: Vec<f64> = inl.iter().map(|q| sol.residual(q)).collect();
-    // The sandwich (XᵀX)⁻¹ · S · (XᵀX)⁻¹, S from batch means: the sums of xᵢ·rᵢ over 16
+    // The sandwich (XᵀWX)⁻¹ · S · (XᵀWX)⁻¹, S from batch means: the sums of wᵢ·xᵢ·rᵢ over 16
     // blocks of neighbours, so correlation within a block counts in full.
     let block = inl.len().div_ceil(16).max(1);
-    let (mut meat, mut diag) = (Matrix4::<f64>::zeros(), Matrix4::<f64>::zeros());
+    let (mut meat, mut diag) = (Mat::zeros(), Mat::zeros());
     for (qs, rs) in inl.chunks(block).zip(res.chunks(block)) {
-        let mut sum = Vector4::<f64>::zeros();
+        let mut sum = Vector::zeros();
         for (q, r) in qs.iter().zip(rs) {
-            let x = sol.design(q) * *r;
+            let x = sol.design(q) * (q.w * *r);
             sum += x;
             diag += x * x.transpose();
         }
@@ -401,9 +412,13 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
     let var = |i: usize| cov[(i, i)].max(independent[(i, i)]);
     let used: Vec<usize> = (1..STRETCHES).filter(|j| inl.iter().any(|q| q.stretch == *j)).collect();
     let offsets = used.iter().map(|&j| (sol.coef[1 + j], sol.coef[1 + j] / var(1 + j).sqrt().max(1e-300))).collect();
-    // The intercept of the whole edge: the stretches' offsets averaged by their points.
-    let mean_offset =
-        inl.iter().map(|q| if q.stretch > 0 { sol.coef[1 + q.stretch] } else { 0.0 }).sum::<f64>() / inl.len() as f64;
+    // The intercept of the whole edge: the stretches' offsets averaged by their weights.
+    let sw: f64 = inl.iter().map(|q| q.w).sum();
+    let mean_offset = inl
+        .iter()
+        .map(|q| if q.stretch > 0 && q.stretch < STRETCHES { q.w * sol.coef[1 + q.stretch] } else { 0.0 })
+        .sum::<f64>()
+        / sw.max(1e-300);
     let b0 = sol.coef[0] + mean_offset;
     // Straightness: the mean residual of each quarter of the inliers.
     let mut bend = (0.0f64, 0.0f64);
@@ -568,12 +583,13 @@ impl Extractor {
                 .iter()
                 .map(|e| if side == 0 { (e.levels[0], e.levels[1]) } else { (e.levels[1], e.levels[0]) })
                 .collect();
-            let steps: Vec<f32> = edges.iter().map(|e| e.step).collect();
-            let min_change = (0.15 * median(steps) as f32).max(12.0);
+            let min_change = (0.15 * median(edges.iter().map(|e| e.step).collect()) as f32).max(12.0);
             let cut = stretches(&levels, min_change);
+            let typical = median(edges.iter().map(|e| e.step).collect()).max(1e-3);
             for (e, stretch) in edges.iter().zip(cut) {
                 let (u, v) = cam.intrinsics.undistort_pixel(e.u, e.v).ok_or(ExtractError::Undistort)?;
-                s.pts.push(Sample { u, v, stretch });
+                let w = (f64::from(e.step) / typical).powi(2).clamp(0.1, 3.0);
+                s.pts.push(Sample { u, v, w, stretch });
             }
             // A tone curve's bias grows with the blur: at most about ½·σ per unit of log contrast.
             fits[side] = robust_line(&s.pts, &mut s.keep, &p, (1.2 * edge_width_px).max(1.0));
@@ -592,7 +608,7 @@ impl Extractor {
             return Err(ExtractError::PoorFit { rms_px: rms, limit_px: p.max_rms_px });
         }
         for (fit, side) in [(&fl, "left"), (&fr, "right")] {
-            if fit.bend.0 > p.max_bend_px.max(fit.bend.1) {
+            if fit.bend.0 > (p.max_bend_px + 0.25 * edge_width_px).max(fit.bend.1) {
                 return Err(ExtractError::Bends { side, offset_px: fit.bend.0 });
             }
         }
