@@ -347,6 +347,64 @@ fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offs
     }
 }
 
+/// An edge's line, straight over its whole length: the two halves of its points, fitted on
+/// their own, must agree on the slope (within 4σ of their difference, or `min_bend_px` over a
+/// quarter of the edge: biases along a blurred or compressed edge bend it by a few tenths of a
+/// pixel, smoothly). Where they do not, something else's edge runs along the pile's over part of
+/// its height (a wire hanging beside the limb, dark like the pile, or a sleeve's edge nearly in
+/// line): the end of the edge that is further off its line is dropped, an eighth at a time, down
+/// to five eighths of the points. `Err` with how far the edge bends when it stays bent.
+fn straight_line(
+    pts: &[Sample],
+    keep: &mut Vec<bool>,
+    p: &ExtractParams,
+    (max_offset_px, min_bend_px): (f64, f64),
+) -> Result<Option<LineFit>, f64> {
+    let mut lo = 0usize;
+    let mut hi = pts.len();
+    let eighth = pts.len() / 8;
+    let mut sub_keep = Vec::new();
+    for _trim in 0..=3 {
+        let part = &pts[lo..hi];
+        let Some(fit) = robust_line(part, &mut sub_keep, p, max_offset_px) else { return Ok(None) };
+        let half = part.len() / 2;
+        let (mut ka, mut kb) = (Vec::new(), Vec::new());
+        let halves = (
+            robust_line(&part[..half], &mut ka, p, max_offset_px),
+            robust_line(&part[half..], &mut kb, p, max_offset_px),
+        );
+        let (Some(a), Some(b)) = halves else {
+            // Too few points in a half to tell: take the whole.
+            keep.clear();
+            keep.resize(pts.len(), false);
+            keep[lo..hi].copy_from_slice(&sub_keep);
+            return Ok(Some(fit));
+        };
+        let dk = a.k - b.k;
+        let sigma = (a.var_k + b.var_k).sqrt();
+        let quarter = 0.25 * (fit.span.1 - fit.span.0).abs();
+        let bend_px = dk.abs() * quarter;
+        if dk.abs() <= 4.0 * sigma || bend_px < min_bend_px {
+            keep.clear();
+            keep.resize(pts.len(), false);
+            keep[lo..hi].copy_from_slice(&sub_keep);
+            return Ok(Some(fit));
+        }
+        if eighth < 4 || _trim == 3 {
+            return Err(bend_px);
+        }
+        // Drop the eighth at the end that is further off the whole's line.
+        let off =
+            |q: &[Sample]| q.iter().map(|s| (s.u - fit.u_at(s.v)).abs() * s.w).sum::<f64>() / q.len().max(1) as f64;
+        if off(&part[..eighth]) > off(&part[part.len() - eighth..]) {
+            lo += eighth;
+        } else {
+            hi -= eighth;
+        }
+    }
+    Ok(None)
+}
+
 /// One robust fit; its line, and each stretch's offset with its t-statistic.
 fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> Option<(LineFit, Vec<(f64, f64)>)> {
     if keep.len() != pts.len() {
@@ -534,7 +592,14 @@ impl Extractor {
         let too_few = |s: &Scratch| ExtractError::EdgesNotFound { left: s.left.len(), right: s.right.len(), need: 8 };
         let pl = Path::fit(&self.s.left, &mut self.s.keep, floor).ok_or_else(|| too_few(&self.s))?;
         let pr = Path::fit(&self.s.right, &mut self.s.keep, floor).ok_or_else(|| too_few(&self.s))?;
-        self.refine(img, cam, (pl, pr), false)
+        // The wide pass's paths are good to a pixel or so; a refine from them picks the steps
+        // near them, then once more from its own paths, as a tracked frame would: in a faint
+        // or compressed edge the step nearest a prediction depends on how good it is.
+        self.refine(img, cam, (pl, pr), false)?;
+        match self.track {
+            Some(paths) => self.refine(img, cam, paths, false),
+            None => Err(ExtractError::NotFound),
+        }
     }
 
     /// Edge points near the predicted paths, their fits and checks, and the axis plane.
@@ -592,7 +657,13 @@ impl Extractor {
                 s.pts.push(Sample { u, v, w, stretch });
             }
             // A tone curve's bias grows with the blur: at most about ½·σ per unit of log contrast.
-            fits[side] = robust_line(&s.pts, &mut s.keep, &p, (1.2 * edge_width_px).max(1.0));
+            let limits = ((1.2 * edge_width_px).max(1.0), (0.3 + 0.3 * edge_width_px).max(0.6));
+            fits[side] = match straight_line(&s.pts, &mut s.keep, &p, limits) {
+                Ok(fit) => fit,
+                Err(offset_px) => {
+                    return Err(ExtractError::Bends { side: if side == 0 { "left" } else { "right" }, offset_px })
+                }
+            };
             inlier_rows[side] =
                 edges.iter().zip(s.keep.iter()).filter(|(_, k)| **k).map(|(e, _)| e.v.round() as i64).collect();
         }
