@@ -505,6 +505,9 @@ pub struct PileMeasurement {
     pub axis_global: [f64; 3],
     /// Unit pile axis, hull frame (same orientation before R_sg).
     pub axis_hull: [f64; 3],
+    /// The axis line's point nearest the hull origin, hull frame, mm: where the pile stands
+    /// relative to the vessel.
+    pub axis_point_hull_mm: [f64; 3],
     /// 1σ of the verticality, degrees.
     pub sigma_deg: f64,
     /// The attitude used (R_sg as Euler), degrees.
@@ -535,6 +538,7 @@ impl Default for PileMeasurement {
             azimuth_deg: 0.0,
             axis_global: [0.0; 3],
             axis_hull: [0.0; 3],
+            axis_point_hull_mm: [f64::NAN; 3],
             sigma_deg: 0.0,
             attitude_deg: [0.0; 3],
             latest_sample_deg: [0.0; 3],

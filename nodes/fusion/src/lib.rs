@@ -20,7 +20,7 @@ use plumb_shm_types::{
     axis_status, measurement_status, names, AttitudeSample, AxisObservation, PileMeasurement, Stage, NO_CAMERA,
 };
 use serde::Deserialize;
-use solve::{AttitudeBuffer, Pairing, RadiusHistory, SolveParams};
+use solve::{AttitudeBuffer, Pairing, PileHistory, SolveParams};
 use std::time::Duration;
 
 #[derive(Debug, Deserialize)]
@@ -137,7 +137,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
         radius_tolerance_px: p.radius_tolerance_px,
         pile_diameter_mm: p.pile_diameter_mm,
     };
-    let mut radii = RadiusHistory::new(15);
+    let mut radii = PileHistory::new(15);
     let mut seq = 0u64;
     let mut error: Option<anyhow::Error> = None;
     let mut counts = [0u64; measurement_status::ALL.len()];

@@ -376,10 +376,11 @@ impl Default for SolveParams {
     }
 }
 
-/// The pile's radius implied by each camera (mm): the distance from the camera to the axis line
-/// (where the two axis planes meet) times the sine of the camera's apparent half-angle; and the
-/// apparent width of the pile in each image, px.
-pub fn implied_radii(obs: [&AxisObservation; 2], cameras: &[CameraModel]) -> Option<([f64; 2], [f64; 2])> {
+/// The pile as the two cameras see it together: the radius each implies (mm: the distance
+/// from the camera to the axis line, where the two axis planes meet, times the sine of the
+/// camera's apparent half-angle), the pile's apparent width in each image (px), and the axis
+/// line's point nearest the hull origin (hull frame, mm).
+pub fn implied_radii(obs: [&AxisObservation; 2], cameras: &[CameraModel]) -> Option<([f64; 2], [f64; 2], Vec3)> {
     let (c0, c1) = (cameras.first()?, cameras.get(1)?);
     let (n0, n1) = (Vec3::from(obs[0].plane_normal_hull), Vec3::from(obs[1].plane_normal_hull));
     let (p0, p1) = (c0.centre_in_hull_mm(), c1.centre_in_hull_mm());
@@ -394,7 +395,7 @@ pub fn implied_radii(obs: [&AxisObservation; 2], cameras: &[CameraModel]) -> Opt
         radii[i] = d * o.half_angle_rad.sin();
         widths[i] = 2.0 * o.half_angle_rad * cameras[i].intrinsics.fx;
     }
-    (radii.iter().chain(&widths).all(|v| v.is_finite() && *v > 0.0)).then_some((radii, widths))
+    (radii.iter().chain(&widths).all(|v| v.is_finite() && *v > 0.0)).then_some((radii, widths, point))
 }
 
 /// Whether two radii agree within the share `tolerance`, or `tolerance_px` of apparent width
@@ -488,9 +489,10 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
     // cannot be checked this way.
     let sized = obs.iter().all(|o| o.half_angle_rad > 0.0);
     match implied_radii([obs[0], obs[1]], cameras).filter(|_| sized) {
-        Some((radii, widths)) => {
+        Some((radii, widths, point)) => {
             m.cameras[0].radius_mm = radii[0];
             m.cameras[1].radius_mm = radii[1];
+            m.axis_point_hull_mm = point.into();
             let narrow = widths[0].min(widths[1]);
             if !radii_agree(radii[0], radii[1], narrow, p) {
                 inconsistent = Some(format!("diameter {:.0} mm vs {:.0} mm", 2.0 * radii[0], 2.0 * radii[1]));
@@ -585,19 +587,22 @@ pub fn null_unless_ok(m: &mut PileMeasurement) {
     }
     m.axis_global = [f64::NAN; 3];
     m.axis_hull = [f64::NAN; 3];
+    m.axis_point_hull_mm = [f64::NAN; 3];
     m.latest_sample_deg = [f64::NAN; 3];
 }
 
-/// The pile's implied radius over recent measurements: one that jumps away from their median is
-/// not the pile seen before (another edge was taken), so it is flagged.
+/// The pile over recent measurements, its radius and where its axis is in the hull frame: a
+/// measurement whose radius jumps away from their median, or whose axis moved by more than half
+/// the radius (and 250 mm), is not the pile seen before (another edge was taken), so it is
+/// flagged.
 #[derive(Debug)]
-pub struct RadiusHistory {
-    recent: VecDeque<f64>,
+pub struct PileHistory {
+    recent: VecDeque<(f64, Vec3)>,
     len: usize,
 }
 
-impl RadiusHistory {
-    /// Fewest radii before the check applies.
+impl PileHistory {
+    /// Fewest measurements before the check applies.
     const MIN: usize = 5;
 
     pub fn new(len: usize) -> Self {
@@ -605,7 +610,7 @@ impl RadiusHistory {
     }
 
     /// Checks a measurement whose cameras agreed (status ok, or an attitude status) against the
-    /// history, flags it `INCONSISTENT_FRAMES` when its radius jumped, and remembers it.
+    /// history, flags it `INCONSISTENT_FRAMES` when the pile jumped, and remembers it.
     pub fn check(&mut self, m: &mut PileMeasurement, widths_px: f64, p: &SolveParams) {
         let vision_ok = matches!(
             m.status,
@@ -615,27 +620,33 @@ impl RadiusHistory {
                 | measurement_status::NO_ATTITUDE
         );
         let radius = 0.5 * (m.cameras[0].radius_mm + m.cameras[1].radius_mm);
-        if !vision_ok || !radius.is_finite() {
+        let point = Vec3::from(m.axis_point_hull_mm);
+        if !vision_ok || !radius.is_finite() || !point.iter().all(|v| v.is_finite()) {
             return;
         }
         if self.recent.len() >= Self::MIN {
-            let mut sorted: Vec<f64> = self.recent.iter().copied().collect();
-            sorted.sort_by(f64::total_cmp);
-            let median = sorted[sorted.len() / 2];
-            if !radii_agree(radius, median, widths_px, p) {
+            let median = |f: &dyn Fn(&(f64, Vec3)) -> f64| {
+                let mut v: Vec<f64> = self.recent.iter().map(f).collect();
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let r = median(&|e| e.0);
+            let at = Vec3::new(median(&|e| e.1.x), median(&|e| e.1.y), median(&|e| e.1.z));
+            let moved = (point - at).norm();
+            let n = self.recent.len();
+            if !radii_agree(radius, r, widths_px, p) {
                 m.status = measurement_status::INCONSISTENT_FRAMES;
-                m.detail = fixed_text(&format!(
-                    "diameter {:.0} mm, {:.0} mm in the last {} frames",
-                    2.0 * radius,
-                    2.0 * median,
-                    sorted.len()
-                ));
+                m.detail =
+                    fixed_text(&format!("diameter {:.0} mm, {:.0} mm in the last {n} frames", 2.0 * radius, 2.0 * r));
+            } else if moved > (0.5 * r).max(250.0) {
+                m.status = measurement_status::INCONSISTENT_FRAMES;
+                m.detail = fixed_text(&format!("the axis moved {moved:.0} mm against the last {n} frames"));
             }
         }
         if self.recent.len() == self.len {
             self.recent.pop_front();
         }
-        self.recent.push_back(radius);
+        self.recent.push_back((radius, point));
     }
 }
 
@@ -840,11 +851,11 @@ mod tests {
     }
 
     #[test]
-    fn a_radius_that_jumps_against_the_recent_ones_is_flagged() {
+    fn a_pile_that_jumps_against_the_recent_ones_is_flagged() {
         let p = SolveParams::default();
-        let mut h = RadiusHistory::new(15);
+        let mut h = PileHistory::new(15);
         let at = |r: f64| {
-            let mut m = PileMeasurement::default();
+            let mut m = PileMeasurement { axis_point_hull_mm: [0.0, 30_000.0, 0.0], ..PileMeasurement::default() };
             m.cameras[0].radius_mm = r;
             m.cameras[1].radius_mm = r;
             m
@@ -860,6 +871,11 @@ mod tests {
         let mut back = at(2503.0);
         h.check(&mut back, 800.0, &p);
         assert_eq!(back.status, measurement_status::OK);
+        // The same radius, but the axis a metre and a half away.
+        let mut moved = at(2503.0);
+        moved.axis_point_hull_mm = [1500.0, 30_000.0, 0.0];
+        h.check(&mut moved, 800.0, &p);
+        assert_eq!(moved.status, measurement_status::INCONSISTENT_FRAMES, "{}", text_of(&moved.detail));
     }
 
     #[test]

@@ -80,6 +80,7 @@ pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
         "azimuth_deg": num(m.azimuth_deg),
         "axis_global": m.axis_global.iter().map(|v| num(*v)).collect::<Vec<_>>(),
         "axis_hull": m.axis_hull.iter().map(|v| num(*v)).collect::<Vec<_>>(),
+        "axis_point_hull_mm": m.axis_point_hull_mm.iter().map(|v| num(*v)).collect::<Vec<_>>(),
         "sigma_deg": num(m.sigma_deg),
         "status": measurement_status::name(m.status, camera),
         "status_detail": if m.status == measurement_status::OK { Value::Null } else { json!(text_of(&m.detail)) },

@@ -6,7 +6,7 @@
 //! so CI can hold the accuracy line.
 
 use anyhow::{Context, Result};
-use plumb_fusion::solve::{measure, null_unless_ok, Interpolated, Pair, RadiusHistory, SolveParams};
+use plumb_fusion::solve::{measure, null_unless_ok, Interpolated, Pair, PileHistory, SolveParams};
 use plumb_model::angles::wrap_diff_half_turn_deg;
 use plumb_model::{PileAngles, Vec3};
 use plumb_shm_types::{axis_status, fixed_text, measurement_status, AxisObservation};
@@ -187,7 +187,7 @@ fn eval_scene(
         cams.iter().map(|c| vec![0u8; (c.intrinsics.width * c.intrinsics.height) as usize * bpp]).collect();
     let (mut ours, mut base) = (Stats::default(), Stats::default());
     let params = SolveParams::default();
-    let mut radii = RadiusHistory::new(15);
+    let mut radii = PileHistory::new(15);
     for f in 0..frames {
         // A moving scene is seen at 10 Hz with its true attitude: this measures the vision;
         // the attitude sensor's part is measured by record → replay.
