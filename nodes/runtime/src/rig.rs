@@ -355,6 +355,25 @@ mod tests {
     }
 
     #[test]
+    fn signs_apply_once_on_each_axis() {
+        let truth = EulerDeg::new(2.4, -1.7, 33.0);
+        let reference = EulerDeg::new(0.5, 0.2, 10.0);
+        for axis in 0..3 {
+            let mut signs = [1.0; 3];
+            signs[axis] = -1.0;
+            let raw = EulerDeg::new(truth.roll_deg * signs[0], truth.pitch_deg * signs[1], truth.yaw_deg * signs[2]);
+            for reference in [None, Some(reference)] {
+                let flipped = AttitudeSetup { signs, reference, ..AttitudeSetup::default() };
+                let straight = AttitudeSetup { reference, ..AttitudeSetup::default() };
+                let d = (flipped.global_from_reading(&raw) - straight.global_from_reading(&truth)).norm();
+                assert!(d < 1e-12, "axis {axis}, reference {reference:?}: {d}");
+                // Applied twice, or not at all, it would be this far off.
+                assert!((straight.global_from_reading(&raw) - straight.global_from_reading(&truth)).norm() > 1e-3);
+            }
+        }
+    }
+
+    #[test]
     fn a_missing_key_is_named() {
         let broken = RIG.replacen("fx = 7360.27\n", "", 1);
         let e = Rig::from_toml_str(&broken, "rig.toml").unwrap_err().to_string();
