@@ -12,6 +12,7 @@
 //! | `inconsistent_frames` | `cameras_and_frames_that_disagree` (the pile changes size) |
 //! | `degenerate_geometry` | `planes_that_meet_at_too_small_an_angle` |
 //! | `no_attitude` | `no_attitude_at_all` |
+//! | `imprecise` | `a_sigma_over_the_limit` |
 //! | `attitude_extrapolated`, `attitude_stale` | `udp.rs`: `a_sensor_dropout_shows_in_the_status_at_once` |
 //!
 //! Not-ok measurements carry no angles (`null`), and name what failed.
@@ -221,5 +222,20 @@ fn no_attitude_at_all() {
     for l in &lines {
         assert_eq!(l["status"], "no_attitude", "{l}");
         check_not_ok(l);
+    }
+}
+
+#[test]
+fn a_sigma_over_the_limit() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("imprecise");
+    // Every check passes, but fusion asks for a σ no measurement has.
+    let lines =
+        live(&sb, |t| t.replace("pair_tolerance_ms = 20.0", "pair_tolerance_ms = 20.0\nmax_sigma_deg = 0.00001"), "3");
+    assert!(lines.len() >= 10, "{}", lines.len());
+    for l in &lines {
+        assert_eq!(l["status"], "imprecise", "{l}");
+        check_not_ok(l);
+        assert!(l["status_detail"].as_str().unwrap().contains("over the limit"), "{l}");
     }
 }

@@ -368,14 +368,16 @@ pub mod measurement_status {
     /// The cameras disagree: the pile's radius implied by each camera differs (or differs from
     /// the configured diameter), or an axis plane misses the other camera's view of the pile.
     pub const INCONSISTENT_CAMERAS: u32 = 9;
-    /// The pile's implied radius jumped against the recent measurements.
+    /// The pile's implied radius, or its axis's place, jumped against the recent measurements.
     pub const INCONSISTENT_FRAMES: u32 = 10;
+    /// Every check passed, but σ is over the fusion node's `max_sigma_deg`: too imprecise to act on.
+    pub const IMPRECISE: u32 = 11;
     /// Not a measurement: every camera's source has ended and fusion has flushed; nothing
     /// follows. The sink finishes the run on it.
     pub const END_OF_STREAM: u32 = 100;
 
     /// Every status a measurement can carry, for docs and tests.
-    pub const ALL: [u32; 11] = [
+    pub const ALL: [u32; 12] = [
         OK,
         ATTITUDE_STALE,
         ATTITUDE_EXTRAPOLATED,
@@ -387,6 +389,7 @@ pub mod measurement_status {
         BAD_FRAME,
         INCONSISTENT_CAMERAS,
         INCONSISTENT_FRAMES,
+        IMPRECISE,
     ];
 
     /// The status as written in `measurements.jsonl` (INTERFACES.md §5); `camera` names the
@@ -405,6 +408,7 @@ pub mod measurement_status {
             BAD_FRAME => format!("bad_frame:{cam}"),
             INCONSISTENT_CAMERAS => "inconsistent_cameras".into(),
             INCONSISTENT_FRAMES => "inconsistent_frames".into(),
+            IMPRECISE => "imprecise".into(),
             END_OF_STREAM => "end_of_stream".into(),
             other => format!("unknown_status_{other}"),
         }

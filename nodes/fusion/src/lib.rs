@@ -6,8 +6,9 @@
 //! failed and where: a camera's observation (`camera_lost`, `bad_frame`, `pile_not_found`,
 //! `poor_fit`, each `:camera`), nearly parallel planes (`degenerate_geometry`), cameras that do
 //! not see one pile of one radius (`inconsistent_cameras`), a radius that jumped against the
-//! recent frames (`inconsistent_frames`), or the attitude (`no_attitude`, `attitude_stale`,
-//! `attitude_extrapolated`). A measurement that is not ok carries no angles.
+//! recent frames (`inconsistent_frames`), the attitude (`no_attitude`, `attitude_stale`,
+//! `attitude_extrapolated`), or a σ over `max_sigma_deg` (`imprecise`). A measurement that is
+//! not ok carries no angles.
 
 pub mod solve;
 pub mod viz;
@@ -48,6 +49,13 @@ struct Params {
     /// ... or pixels of apparent width in the narrower view, whichever is more.
     #[serde(default = "default_radius_tolerance_px")]
     radius_tolerance_px: f64,
+    /// A measurement whose σ is over this is `imprecise`, degrees.
+    #[serde(default = "default_max_sigma")]
+    max_sigma_deg: f64,
+}
+
+fn default_max_sigma() -> f64 {
+    SolveParams::default().max_sigma_deg
 }
 
 fn default_radius_tolerance() -> f64 {
@@ -127,6 +135,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
     if let Some(d) = p.pile_diameter_mm.filter(|d| !(d.is_finite() && *d > 0.0)) {
         anyhow::bail!("node {}: pile_diameter_mm must be positive, got {d}", spec.name);
     }
+    if !(p.max_sigma_deg.is_finite() && p.max_sigma_deg > 0.0) {
+        anyhow::bail!("node {}: max_sigma_deg must be positive, got {}", spec.name, p.max_sigma_deg);
+    }
     if !(p.radius_tolerance.is_finite() && p.radius_tolerance > 0.0 && p.radius_tolerance_px.is_finite()) {
         anyhow::bail!("node {}: radius_tolerance must be > 0 and radius_tolerance_px finite", spec.name);
     }
@@ -136,6 +147,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
         radius_tolerance: p.radius_tolerance,
         radius_tolerance_px: p.radius_tolerance_px,
         pile_diameter_mm: p.pile_diameter_mm,
+        max_sigma_deg: p.max_sigma_deg,
     };
     let mut radii = PileHistory::new(15);
     let mut seq = 0u64;

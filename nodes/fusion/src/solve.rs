@@ -362,6 +362,8 @@ pub struct SolveParams {
     pub radius_tolerance_px: f64,
     /// The pile's diameter when known (mm): each camera's implied radius must match it too.
     pub pile_diameter_mm: Option<f64>,
+    /// A measurement whose σ is over this (degrees) is `imprecise`, not ok.
+    pub max_sigma_deg: f64,
 }
 
 impl Default for SolveParams {
@@ -372,6 +374,7 @@ impl Default for SolveParams {
             radius_tolerance: 0.015,
             radius_tolerance_px: 2.5,
             pile_diameter_mm: None,
+            max_sigma_deg: 0.05,
         }
     }
 }
@@ -564,6 +567,10 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
             };
             fail(&mut m, att.status, why.into());
         }
+        None if !(m.sigma_deg <= p.max_sigma_deg) => {
+            let why = format!("σ {:.3}° over the limit {:.3}°", m.sigma_deg, p.max_sigma_deg);
+            fail(&mut m, measurement_status::IMPRECISE, why);
+        }
         None => m.status = measurement_status::OK,
     }
     m
@@ -615,6 +622,7 @@ impl PileHistory {
         let vision_ok = matches!(
             m.status,
             measurement_status::OK
+                | measurement_status::IMPRECISE
                 | measurement_status::ATTITUDE_EXTRAPOLATED
                 | measurement_status::ATTITUDE_STALE
                 | measurement_status::NO_ATTITUDE
@@ -814,6 +822,11 @@ mod tests {
         assert_eq!(m.status, measurement_status::INCONSISTENT_CAMERAS);
         let m = measure(&pair_of(&obs), &cams, &att, &SolveParams { pile_diameter_mm: Some(5010.0), ..p });
         assert_eq!(m.status, measurement_status::OK, "within the tolerance");
+        // Every check passes, but σ is over the limit.
+        let noisy = Interpolated { variance_factor: 1.0, ..att };
+        let loose = SolveParams { attitude_sigma_rad: [0.1f64.to_radians(); 3], ..p };
+        let m = measure(&pair_of(&obs), &cams, &noisy, &loose);
+        assert_eq!(m.status, measurement_status::IMPRECISE, "{}", text_of(&m.detail));
 
         let none = Interpolated {
             global_from_hull: None,

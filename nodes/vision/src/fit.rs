@@ -177,6 +177,9 @@ struct LineFit {
     span: (f64, f64),
     /// The largest mean residual of a quarter of the inliers, px, and what noise allows there.
     bend: (f64, f64),
+    /// Variances of `k` and `b0` from the choice between the plain and the stretched line (added
+    /// to the measurement's σ, not to the fit's own checks).
+    doubt: (f64, f64),
 }
 
 impl LineFit {
@@ -336,14 +339,21 @@ fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offs
         return Some(fit);
     }
     let mut trial = keep.clone();
-    match robust_line_with(pts, &mut trial, p) {
-        Some((cut, offsets))
-            if offsets.iter().any(|(_, t)| t.abs() >= 3.0) && offsets.iter().all(|(d, _)| d.abs() < max_offset_px) =>
-        {
-            *keep = trial;
-            Some(cut)
-        }
-        _ => Some(fit),
+    let Some((cut, offsets)) = robust_line_with(pts, &mut trial, p) else { return Some(fit) };
+    let t_max = offsets.iter().map(|(_, t)| t.abs()).fold(0.0, f64::max);
+    // Near the threshold the choice between the two lines is a toss-up, and the lines'
+    // difference is an uncertainty of its own (model averaging: p·(1 − p)·Δ², up to ¼·Δ² at
+    // |t| = 3, nothing once |t| ≥ 6 makes the choice plain).
+    let doubt = 0.25 * ((6.0 - t_max) / 3.0).clamp(0.0, 1.0);
+    let widen = |mut f: LineFit| {
+        f.doubt = (doubt * (cut.k - fit.k).powi(2), doubt * (cut.b0 - fit.b0).powi(2));
+        f
+    };
+    if t_max >= 3.0 && offsets.iter().all(|(d, _)| d.abs() < max_offset_px) {
+        *keep = trial;
+        Some(widen(cut))
+    } else {
+        Some(widen(fit))
     }
 }
 
@@ -492,7 +502,18 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
         }
     }
     let span = (inl.first().map_or(0.0, |q| q.v), inl.last().map_or(0.0, |q| q.v));
-    let line = LineFit { k: sol.coef[1], b0, v0: sol.v0, var_k: var(1), var_b0: var(0), inliers: n, rms, span, bend };
+    let line = LineFit {
+        k: sol.coef[1],
+        b0,
+        v0: sol.v0,
+        var_k: var(1),
+        var_b0: var(0),
+        inliers: n,
+        rms,
+        span,
+        bend,
+        doubt: (0.0, 0.0),
+    };
     Some((line, offsets))
 }
 
@@ -726,8 +747,8 @@ impl Extractor {
         let mut cov = Mat3::zeros();
         for (fit, other, left_side) in [(&fl, &fr, true), (&fr, &fl, false)] {
             let length = (fit.span.1 - fit.span.0).abs().max(1.0);
-            let var_k = fit.var_k + (2.0 * bias / length).powi(2);
-            let var_b0 = fit.var_b0 + bias * bias;
+            let var_k = fit.var_k + fit.doubt.0 + (2.0 * bias / length).powi(2);
+            let var_b0 = fit.var_b0 + fit.doubt.1 + bias * bias;
             for (dk, db, var) in [(1e-6, 0.0, var_k), (0.0, 1e-3, var_b0)] {
                 let moved = fit.with(dk, db);
                 let (a, b) = if left_side { (moved, other.line()) } else { (other.line(), moved) };
