@@ -567,7 +567,8 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
             };
             fail(&mut m, att.status, why.into());
         }
-        None if !(m.sigma_deg <= p.max_sigma_deg) => {
+        // A NaN σ is not under the limit either.
+        None if m.sigma_deg.is_nan() || m.sigma_deg > p.max_sigma_deg => {
             let why = format!("σ {:.3}° over the limit {:.3}°", m.sigma_deg, p.max_sigma_deg);
             fail(&mut m, measurement_status::IMPRECISE, why);
         }
