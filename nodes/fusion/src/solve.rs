@@ -374,7 +374,7 @@ impl Default for SolveParams {
             radius_tolerance: 0.015,
             radius_tolerance_px: 2.5,
             pile_diameter_mm: None,
-            max_sigma_deg: 0.05,
+            max_sigma_deg: 0.015,
         }
     }
 }

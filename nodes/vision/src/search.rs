@@ -70,38 +70,47 @@ impl Default for SearchParams {
     }
 }
 
-/// Whether a line is a silhouette edge rather than a thin object (a wire, a mast, a far tower):
-/// over the rows that support it, the colour difference across it at ±32 px must keep at least
-/// 30% of the difference at ±4 px (median over up to 24 rows). Too few rows to tell: yes.
-fn is_silhouette_edge(img: &ImageView, line: &RoughLine, rows: &[f64], min_step: f32) -> bool {
+/// How much a line looks like a silhouette edge rather than a thin object (a wire, a mast, a
+/// far tower), alone or beside the pile: over the rows that support it, the colour difference
+/// across it at 4, 8, 16 and 32 px to each side, its smallest over its largest (median over up
+/// to 24 rows; 1 with too few rows to tell). A wire shows a step only within its own width
+/// (and, beside the pile, again once the far side reaches the pile); a silhouette edge has the
+/// pile on one side and the background on the other at every scale.
+fn silhouette_score(img: &ImageView, line: &RoughLine, rows: &[f64], min_step: f32) -> f32 {
+    const REACH: i64 = 34;
     let nc = img.channels();
+    let n = (2 * REACH + 1) as usize;
     let mut ratios = Vec::new();
     let mut seg = Vec::new();
     let step = (rows.len() / 24).max(1);
     for &v in rows.iter().step_by(step) {
         let u = line.u_at(v).round() as i64;
-        let (lo, hi) = (u - 34, u + 34);
+        let (lo, hi) = (u - REACH, u + REACH);
         if lo < 0 || hi >= img.width() as i64 {
             continue;
         }
         let vi = v as usize;
-        img.mean_rows(vi, vi, lo as usize, 69, &mut seg);
+        img.mean_rows(vi, vi, lo as usize, n, &mut seg);
         // Mean colour of 5 px centred at offset d from the line.
         let at =
-            |d: i64, c: usize| -> f32 { (0..5).map(|k| seg[c * 69 + (34 + d - 2 + k) as usize]).sum::<f32>() / 5.0 };
-        let dist = |a: i64, b: i64| -> f32 { (0..nc).map(|c| (at(a, c) - at(b, c)).powi(2)).sum::<f32>().sqrt() };
-        let near = dist(-4, 4);
-        if near >= min_step {
-            ratios.push(dist(-32, 32) / near);
+            |d: i64, c: usize| -> f32 { (0..5).map(|k| seg[c * n + (REACH + d - 2 + k) as usize]).sum::<f32>() / 5.0 };
+        let dist = |d: i64| -> f32 { (0..nc).map(|c| (at(d, c) - at(-d, c)).powi(2)).sum::<f32>().sqrt() };
+        let steps = [4, 8, 16, 32].map(dist);
+        let (least, most) = steps.iter().fold((f32::MAX, 0.0f32), |(a, b), s| (a.min(*s), b.max(*s)));
+        if most >= min_step {
+            ratios.push(least / most);
         }
     }
     if ratios.len() < 4 {
-        return true;
+        return 1.0;
     }
     let mid = ratios.len() / 2;
     ratios.select_nth_unstable_by(mid, f32::total_cmp);
-    ratios[mid] >= 0.3
+    ratios[mid]
 }
+
+/// The least silhouette score of an edge (see [`silhouette_score`]).
+const MIN_SILHOUETTE: f32 = 0.3;
 
 /// A pair of candidate lines: the rows where both are supported and where they sit.
 #[derive(Debug, Clone, Copy)]
@@ -113,6 +122,9 @@ struct PairCandidate {
     /// Mean sampled-row index of those rows (larger is lower in the image).
     mean_row: f64,
     width: f64,
+    /// `both`, discounted for edges that look less like a silhouette (the lesser score of the
+    /// two): of a limb and a wire just outside it, the limb wins.
+    score: f32,
 }
 
 /// The left and right silhouette edges of the pile, roughly, or `None` when no two
@@ -137,19 +149,20 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
     let mut row_peaks: Vec<(f64, Vec<usize>)> = Vec::new();
     let mut peaks: Vec<(f32, usize)> = Vec::with_capacity(64);
     for v in (roi.v0..roi.v1).step_by(p.row_step.max(1)) {
-        img.mean_rows(v, v, roi.u0, width, &mut seg);
-        // The two-pixel colour difference: the sum over channels of |x(i+2) − x(i)|.
+        // Three rows averaged (noise ÷ √3), and the colour difference over four pixels, the sum
+        // over channels of |x(i+2) − x(i−2)|: a defocused or noisy edge still stands out.
+        img.mean_rows(v.saturating_sub(1), (v + 1).min(img.height() - 1), roi.u0, width, &mut seg);
         diff.iter_mut().for_each(|d| *d = 0.0);
         for ch in 0..nc {
             let row = &seg[ch * width..(ch + 1) * width];
-            for i in 0..width.saturating_sub(2) {
-                diff[i + 1] += (row[i + 2] - row[i]).abs();
+            for i in 2..width.saturating_sub(2) {
+                diff[i] += (row[i + 2] - row[i - 2]).abs();
             }
         }
         peaks.clear();
         // Local maxima of the difference.
         let min_step = f32::from(p.min_step);
-        for i in 2..width.saturating_sub(2) {
+        for i in 3..width.saturating_sub(3) {
             let (prev, cur, next) = (diff[i - 1], diff[i], diff[i + 1]);
             if cur >= min_step && cur >= prev && cur > next {
                 peaks.push((cur, i + roi.u0));
@@ -172,15 +185,17 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
     if rows_used < 4 {
         return None;
     }
-    // The best lines, each suppressing its neighbourhood (± 3 bins, any slope).
+    // The best lines, one at a time, each taking its steps' votes away from every other line
+    // (so the same edge is not found again at a neighbouring slope or bin, while another line
+    // a few pixels away, a wire beside a limb, keeps its own steps).
     let mut lines: Vec<RoughLine> = Vec::new();
-    let mut taken = vec![false; bins];
-    for _ in 0..10 {
+    let mut used: Vec<Vec<bool>> = row_peaks.iter().map(|(_, us)| vec![false; us.len()]).collect();
+    for _ in 0..16 {
         let mut best = (0u32, 0usize, 0usize);
         for si in 0..slopes.len() {
             for b in 0..bins {
                 let votes = acc[si * bins + b];
-                if votes > best.0 && !taken[b] {
+                if votes > best.0 {
                     best = (votes, si, b);
                 }
             }
@@ -190,10 +205,25 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
         if votes < (rows_used / 8).max(3) {
             break;
         }
-        lines.push(RoughLine { u_mid: u_lo + (b as f64 + 0.5) * bin_px, k: slopes[si], v_mid, votes });
-        for t in taken.iter_mut().take((b + 4).min(bins)).skip(b.saturating_sub(3)) {
-            *t = true;
+        let line = RoughLine { u_mid: u_lo + (b as f64 + 0.5) * bin_px, k: slopes[si], v_mid, votes };
+        for ((v, us), taken) in row_peaks.iter().zip(used.iter_mut()) {
+            for (&u, t) in us.iter().zip(taken.iter_mut()) {
+                if *t || (u as f64 + 0.5 - line.u_at(*v)).abs() > 1.5 * bin_px {
+                    continue;
+                }
+                *t = true;
+                let dv = v - v_mid;
+                for (sj, k) in slopes.iter().enumerate() {
+                    let x = (u as f64 + 0.5 - k * dv - u_lo) / bin_px;
+                    if x >= 0.0 && (x as usize) < bins {
+                        let cell = &mut acc[sj * bins + x as usize];
+                        *cell = cell.saturating_sub(1);
+                    }
+                }
+            }
         }
+        acc[si * bins + b] = 0;
+        lines.push(line);
     }
     // Which sampled rows support each line: a step within 1.5 bins of it.
     let support: Vec<Vec<bool>> = lines
@@ -207,21 +237,21 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
         .collect();
     // A wire, a mast or a far tower is a thin line: a step near it but the same background on
     // both sides further out. A silhouette edge is a step at every scale up to the pile's width.
-    let edge_like: Vec<bool> = lines
+    let silhouette: Vec<f32> = lines
         .iter()
         .zip(&support)
         .map(|(l, sup)| {
             let rows: Vec<f64> = row_peaks.iter().zip(sup).filter(|(_, s)| **s).map(|(r, _)| r.0).collect();
-            is_silhouette_edge(img, l, &rows, f32::from(p.min_step))
+            silhouette_score(img, l, &rows, f32::from(p.min_step))
         })
         .collect();
     let mut pairs: Vec<PairCandidate> = Vec::new();
     for (i, a) in lines.iter().enumerate() {
-        if !edge_like[i] {
+        if silhouette[i] < MIN_SILHOUETTE {
             continue;
         }
         for (j, b) in lines.iter().enumerate().skip(i + 1) {
-            if !edge_like[j] {
+            if silhouette[j] < MIN_SILHOUETTE {
                 continue;
             }
             let (l, r) = if a.u_mid < b.u_mid { (a, b) } else { (b, a) };
@@ -234,10 +264,12 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
                 continue;
             }
             let mean_row = rows.iter().sum::<usize>() as f64 / rows.len() as f64;
-            pairs.push(PairCandidate { left: *l, right: *r, both: rows.len() as u32, mean_row, width });
+            let both = rows.len() as u32;
+            let score = both as f32 * (0.5 + 0.5 * silhouette[i].min(silhouette[j]).min(1.0));
+            pairs.push(PairCandidate { left: *l, right: *r, both, mean_row, width, score });
         }
     }
-    let best = pairs.iter().max_by_key(|c| c.both)?;
+    let best = pairs.iter().max_by(|a, b| a.score.total_cmp(&b.score))?;
     if best.both < (rows_used / 10).max(3) {
         return None;
     }
@@ -252,7 +284,7 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
                 && (centre(c) - centre(best)).abs() < 0.2 * best.width
                 && c.both * 10 >= best.both * 3
         })
-        .max_by_key(|c| c.both);
+        .max_by(|a, b| a.score.total_cmp(&b.score));
     let chosen = stacked.unwrap_or(best);
     Some((chosen.left, chosen.right))
 }
@@ -277,6 +309,20 @@ mod tests {
         let view = ImageView::gray(&img, w, h, w).unwrap();
         let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
         assert!((l.u_at(600.0) - 150.0).abs() < 3.0 && (r.u_at(600.0) - 350.0).abs() < 3.0, "{l:?} {r:?}");
+    }
+
+    #[test]
+    fn a_bright_wire_just_outside_a_limb_is_not_the_limb() {
+        let (w, h) = (500, 800);
+        let mut img = vec![30u8; w * h];
+        for v in 0..h {
+            let row = &mut img[v * w..(v + 1) * w];
+            row[150..350].fill(190); // a floodlit pile on a dark night
+            row[137..139].fill(150); // a lit wire 12 px left of its left limb, the whole height
+        }
+        let view = ImageView::gray(&img, w, h, w).unwrap();
+        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
+        assert!((l.u_at(400.0) - 150.0).abs() < 3.0 && (r.u_at(400.0) - 350.0).abs() < 3.0, "{l:?} {r:?}");
     }
 
     #[test]

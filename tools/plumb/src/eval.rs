@@ -174,7 +174,7 @@ fn eval_scene(
     name: &str,
     frames: usize,
     (baseline, verbose): (bool, bool),
-    dump: Option<&std::path::Path>,
+    (dump, params): (Option<&std::path::Path>, &SolveParams),
 ) -> Result<(Stats, Stats)> {
     let truth = scene.truth();
     let cams: Vec<_> = scene.cameras.iter().map(|c| c.model).collect();
@@ -186,7 +186,7 @@ fn eval_scene(
     let mut bufs: Vec<Vec<u8>> =
         cams.iter().map(|c| vec![0u8; (c.intrinsics.width * c.intrinsics.height) as usize * bpp]).collect();
     let (mut ours, mut base) = (Stats::default(), Stats::default());
-    let params = SolveParams::default();
+    let params = *params;
     let mut radii = PileHistory::new(15);
     for f in 0..frames {
         // A moving scene is seen at 10 Hz with its true attitude: this measures the vision;
@@ -297,13 +297,20 @@ pub fn run(
     frames: usize,
     (json_out, verbose, baseline): (bool, bool, bool),
     targets: Targets,
-    dump: Option<PathBuf>,
+    (dump, max_sigma_deg): (Option<PathBuf>, Option<f64>),
 ) -> Result<ExitCode> {
+    let mut params = SolveParams::default();
+    if let Some(s) = max_sigma_deg {
+        if !(s.is_finite() && s > 0.0) {
+            anyhow::bail!("--max-sigma-deg must be positive, got {s}");
+        }
+        params.max_sigma_deg = s;
+    }
     let mut rows = Vec::new();
     for path in &scenes {
         let scene = Scene::from_file(path)?;
         let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().to_string());
-        let (ours, base) = eval_scene(&scene, &name, frames, (baseline, verbose), dump.as_deref())?;
+        let (ours, base) = eval_scene(&scene, &name, frames, (baseline, verbose), (dump.as_deref(), &params))?;
         rows.push((name, scene.truth(), ours, base));
     }
     let mut missed = Vec::new();

@@ -105,6 +105,9 @@ enum Command {
         /// Write each frame's edge points and residuals as CSV into this folder.
         #[arg(long)]
         dump: Option<PathBuf>,
+        /// Fusion's precision gate: a σ over this is `imprecise` (default: the fusion node's).
+        #[arg(long)]
+        max_sigma_deg: Option<f64>,
     },
     /// The built-in simulator: preview a scene, record a dataset, render calibration views.
     Sim {
@@ -192,15 +195,24 @@ pub fn main() -> ExitCode {
         }
         Command::Report { dir, json } => report::run(&dir, json),
         Command::Status { pipeline, listen_s, json } => status::run(pipeline, listen_s, json),
-        Command::Eval { scenes, frames, json, verbose, no_baseline, max_deg, min_ok, min_within_3_sigma, dump } => {
-            eval::run(
-                scenes,
-                frames,
-                (json, verbose, !no_baseline),
-                eval::Targets { max_deg, min_ok, min_within_3_sigma },
-                dump,
-            )
-        }
+        Command::Eval {
+            scenes,
+            frames,
+            json,
+            verbose,
+            no_baseline,
+            max_deg,
+            min_ok,
+            min_within_3_sigma,
+            dump,
+            max_sigma_deg,
+        } => eval::run(
+            scenes,
+            frames,
+            (json, verbose, !no_baseline),
+            eval::Targets { max_deg, min_ok, min_within_3_sigma },
+            (dump, max_sigma_deg),
+        ),
     };
     match result {
         Ok(code) => code,
