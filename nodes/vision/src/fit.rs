@@ -26,6 +26,8 @@ pub enum ExtractError {
     Bends { side: &'static str, offset_px: f64 },
     #[error("edges seen together over {share:.0}% of the height")]
     Coverage { share: f64 },
+    #[error("{side} edge: only {share:.0}% of its points on one line")]
+    Scattered { side: &'static str, share: f64 },
     #[error("edge points outside the calibrated field")]
     Undistort,
     #[error("the two edges do not bound a pile")]
@@ -57,6 +59,8 @@ pub struct ExtractParams {
     pub max_bend_px: f64,
     /// The share of the silhouette's rows where both edges must be seen.
     pub min_coverage: f64,
+    /// The share of an edge's points that must lie on its line.
+    pub min_inlier_share: f64,
     /// The floor of σ: an edge position bias that residuals do not show, px, ...
     pub bias_floor_px: f64,
     /// ... plus this share of the edge's width (blur makes tone-curve biases grow).
@@ -78,6 +82,7 @@ impl Default for ExtractParams {
             max_rms_px: 1.0,
             max_bend_px: 0.5,
             min_coverage: 0.02,
+            min_inlier_share: 0.5,
             bias_floor_px: 0.015,
             bias_per_width: 0.03,
             track: true,
@@ -560,6 +565,9 @@ struct Scratch {
 pub struct Extractor {
     pub params: ExtractParams,
     track: Option<(Path, Path)>,
+    /// The last frame's inliers per edge: a tracked frame that finds far fewer has lost the
+    /// pile (it moved further than the window, or something covers it) and searches again.
+    last_inliers: [usize; 2],
     /// The window that covers the edges' blur, found on the full search and kept while tracking.
     window: (usize, usize),
     s: Scratch,
@@ -568,7 +576,7 @@ pub struct Extractor {
 impl Extractor {
     pub fn new(params: ExtractParams) -> Self {
         let window = (params.edges.half_window, params.edges.flank);
-        Self { params, track: None, window, s: Scratch::default() }
+        Self { params, track: None, last_inliers: [0; 2], window, s: Scratch::default() }
     }
 
     /// The edge points of the last frame (left, right), distorted pixels: what the fits saw.
@@ -585,8 +593,12 @@ impl Extractor {
     pub fn extract(&mut self, img: &ImageView, cam: &CameraModel) -> Result<AxisFit, ExtractError> {
         if self.params.track {
             if let Some(paths) = self.track {
+                let before = self.last_inliers;
                 if let Ok(fit) = self.refine(img, cam, paths, true) {
-                    return Ok(fit);
+                    let kept = |now: usize, then: usize| 10 * now >= 6 * then;
+                    if kept(self.last_inliers[0], before[0]) && kept(self.last_inliers[1], before[1]) {
+                        return Ok(fit);
+                    }
                 }
             }
         }
@@ -678,7 +690,7 @@ impl Extractor {
                 s.pts.push(Sample { u, v, w, stretch });
             }
             // A tone curve's bias grows with the blur: at most about ½·σ per unit of log contrast.
-            let limits = ((1.2 * edge_width_px).max(1.0), (0.3 + 0.3 * edge_width_px).max(0.6));
+            let limits = ((2.0 * edge_width_px).max(4.0), (0.3 + 0.3 * edge_width_px).max(0.6));
             fits[side] = match straight_line(&s.pts, &mut s.keep, &p, limits) {
                 Ok(fit) => fit,
                 Err(offset_px) => {
@@ -694,6 +706,15 @@ impl Extractor {
         if fl.inliers < need || fr.inliers < need {
             return Err(ExtractError::EdgesNotFound { left: fl.inliers, right: fr.inliers, need });
         }
+        // Most of an edge's points must lie on its line: when they do not, the points are
+        // steps of other things (spray, a faint limb's noise) and the few that line up may too.
+        for (fit, found, side) in [(&fl, s.left.len(), "left"), (&fr, s.right.len(), "right")] {
+            let share = fit.inliers as f64 / found.max(1) as f64;
+            if share < p.min_inlier_share {
+                return Err(ExtractError::Scattered { side, share: 100.0 * share });
+            }
+        }
+        self.last_inliers = [fl.inliers, fr.inliers];
         let inliers = fl.inliers + fr.inliers;
         let rms = ((fl.rms.powi(2) * fl.inliers as f64 + fr.rms.powi(2) * fr.inliers as f64) / inliers as f64).sqrt();
         if rms > p.max_rms_px {
