@@ -382,14 +382,6 @@ fn straight_line(
     for _trim in 0..=3 {
         let part = &pts[lo..hi];
         let Some(fit) = robust_line(part, &mut sub_keep, p, max_offset_px) else { return Ok(None) };
-        // No quarter of the edge off its line by a tenth of a pixel: its halves agree (the
-        // common case, and it saves their fits).
-        if fit.bend.0 < 0.1 {
-            keep.clear();
-            keep.resize(pts.len(), false);
-            keep[lo..hi].copy_from_slice(&sub_keep);
-            return Ok(Some(fit));
-        }
         let half = part.len() / 2;
         let (mut ka, mut kb) = (Vec::new(), Vec::new());
         let halves = (
