@@ -72,8 +72,9 @@ impl Default for SearchParams {
 
 /// How much a line looks like a silhouette edge rather than a thin object (a wire, a mast, a
 /// far tower), alone or beside the pile: over the rows that support it, the colour difference
-/// across it at 4, 8, 16 and 32 px to each side, its smallest over its largest (median over up
-/// to 24 rows; 1 with too few rows to tell). A wire shows a step only within its own width
+/// across it at 4, 8, 16 and 32 px to each side, its smallest over its largest (the upper
+/// quartile over up to 24 rows, because a lit limb's shading can cross the background's level
+/// over part of its height, as a floor below a wall; 1 with too few rows to tell). A wire shows a step only within its own width
 /// (and, beside the pile, again once the far side reaches the pile); a silhouette edge has the
 /// pile on one side and the background on the other at every scale.
 fn silhouette_score(img: &ImageView, line: &RoughLine, rows: &[f64], min_step: f32) -> f32 {
@@ -104,9 +105,9 @@ fn silhouette_score(img: &ImageView, line: &RoughLine, rows: &[f64], min_step: f
     if ratios.len() < 4 {
         return 1.0;
     }
-    let mid = ratios.len() / 2;
-    ratios.select_nth_unstable_by(mid, f32::total_cmp);
-    ratios[mid]
+    let upper = ratios.len() * 3 / 4;
+    ratios.select_nth_unstable_by(upper, f32::total_cmp);
+    ratios[upper]
 }
 
 /// The least silhouette score of an edge (see [`silhouette_score`]).
@@ -323,6 +324,25 @@ mod tests {
         let view = ImageView::gray(&img, w, h, w).unwrap();
         let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
         assert!((l.u_at(400.0) - 150.0).abs() < 3.0 && (r.u_at(400.0) - 350.0).abs() < 3.0, "{l:?} {r:?}");
+    }
+
+    #[test]
+    fn a_shaded_limb_that_crosses_the_floors_level_is_still_a_silhouette() {
+        // A lab: a dark wall over the top third, a bright floor below; the lit tube's shading
+        // falls from 175 at its middle to 105 at its limbs, through the floor's level.
+        let (w, h) = (600, 900);
+        let mut img = vec![0u8; w * h];
+        for v in 0..h {
+            let row = &mut img[v * w..(v + 1) * w];
+            row.fill(if v < 300 { 78 } else { 145 });
+            for (u, px) in row.iter_mut().enumerate().take(425).skip(175) {
+                let x = (u as f64 + 0.5 - 300.0) / 125.0;
+                *px = (105.0 + 70.0 * (1.0 - x * x).max(0.0).sqrt()) as u8;
+            }
+        }
+        let view = ImageView::gray(&img, w, h, w).unwrap();
+        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
+        assert!((l.u_at(600.0) - 175.0).abs() < 3.0 && (r.u_at(600.0) - 425.0).abs() < 3.0, "{l:?} {r:?}");
     }
 
     #[test]
