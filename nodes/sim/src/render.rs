@@ -330,12 +330,14 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
     let (sl, cl) = look.light_elevation_deg.to_radians().sin_cos();
     let (sa, ca) = look.light_azimuth_deg.to_radians().sin_cos();
     let light = Vec3::new(cl * ca, cl * sa, sl);
-    // The horizontal directions that shade the cylinder: towards the camera and to its right.
+    // The horizontal directions that shade the cylinder: towards the camera, and the image's
+    // right as the camera sees it (looking along −to_cam with z up: −to_cam × z), so a limb
+    // that faces the light is the lit one.
     let to_cam = {
         let d = centre_g - scene.pile_base_global_mm;
         Vec3::new(d.x, d.y, 0.0).try_normalize(1e-9).unwrap_or_else(Vec3::x)
     };
-    let right = Vec3::new(-to_cam.y, to_cam.x, 0.0) * -1.0;
+    let right = Vec3::new(-to_cam.y, to_cam.x, 0.0);
     let lambert = |s: f64| -> f32 {
         let s = s.clamp(-1.0, 1.0);
         let n = to_cam * (1.0 - s * s).sqrt() + right * s;
@@ -1005,6 +1007,28 @@ mod tests {
         let row = &img[2000 * w..2001 * w];
         let pile = row.iter().filter(|&&p| p == 140).count();
         assert!((850..890).contains(&pile), "pile width {pile} px");
+    }
+
+    #[test]
+    fn the_limb_that_faces_the_light_is_the_lit_one() {
+        let mut scene = default_scene();
+        let cam = scene.cameras[0].model.clone();
+        // Light level with the camera, from its right: the image's right is the view direction
+        // × up (the vessel is level, so hull = global here).
+        let view = scene.pile_base_global_mm - cam.centre_in_hull_mm();
+        let right = Vec3::new(view.x, view.y, 0.0).cross(&Vec3::z());
+        scene.look.light_azimuth_deg = right.y.atan2(right.x).to_degrees();
+        scene.look.light_elevation_deg = 0.0;
+        scene.look.ambient = 0.1;
+        let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+        let mut img = vec![0u8; w * h];
+        assert!(render_frame(&scene, &cam, 0.0, &mut img, w));
+        let row = &img[2000 * w..2001 * w];
+        let background = row[5];
+        let (l, r) =
+            (row.iter().position(|&p| p != background).unwrap(), row.iter().rposition(|&p| p != background).unwrap());
+        let (near_left, near_right) = (row[l + (r - l) / 8], row[r - (r - l) / 8]);
+        assert!(near_right > near_left + 20, "left limb {near_left}, right limb {near_right}");
     }
 
     #[test]
