@@ -1012,7 +1012,7 @@ mod tests {
     #[test]
     fn the_limb_that_faces_the_light_is_the_lit_one() {
         let mut scene = default_scene();
-        let cam = scene.cameras[0].model.clone();
+        let cam = scene.cameras[0].model;
         // Light level with the camera, from its right: the image's right is the view direction
         // × up (the vessel is level, so hull = global here).
         let view = scene.pile_base_global_mm - cam.centre_in_hull_mm();
