@@ -31,7 +31,13 @@ fn a_node_that_fails_at_start_is_named() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("badnode");
     let path = sb.dir.path().join("p.toml");
-    let text = default_pipeline().replacen("row_step = 2", "row_step = 2\nno_such_key = 1", 1);
+    // A dataset folder that is not there: only the camera process finds out, at its start.
+    let text = default_pipeline().replacen(
+        "camera = \"left\"\nsource = \"sim\"",
+        "camera = \"left\"\nsource = \"dataset\"\ndataset = \"no/such/dataset\"",
+        1,
+    );
+    assert!(text.contains("no/such/dataset"));
     std::fs::write(&path, text).unwrap();
     let mut child = sb
         .command()
@@ -45,7 +51,7 @@ fn a_node_that_fails_at_start_is_named() {
     let status = wait_with(&mut child, Duration::from_secs(60), |_| {});
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(!status.success());
-    assert!(err.contains("node axis-left") && err.contains("no_such_key"), "{err}");
+    assert!(err.contains("node camera-left") && err.contains("no/such/dataset"), "{err}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
 

@@ -13,6 +13,7 @@ use iceoryx2::prelude::*;
 use nalgebra::{Rotation3, UnitQuaternion};
 use plumb_model::attitude::EulerDeg;
 use plumb_runtime::clock::{mono_ns, run_clock_ns};
+use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::rig::AttitudeSetup;
 use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
@@ -61,6 +62,66 @@ struct HeadingInput {
     connect: Option<String>,
     #[serde(default)]
     device: Option<std::path::PathBuf>,
+}
+
+impl Params {
+    fn check(&self, cfg: &PipelineConfig) -> Result<(), String> {
+        let need = |key: bool, what: &str| if key { Ok(()) } else { Err(what.to_string()) };
+        match self.source.as_str() {
+            "sim" => {
+                need(cfg.scene.is_some(), "source = \"sim\" needs a [scene] in the pipeline")?;
+                need(
+                    self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0,
+                    &format!("rate_hz must be in (0, 1000], got {}", self.rate_hz),
+                )?;
+            }
+            "dataset" => {
+                need(self.dataset.is_some(), "source = \"dataset\" needs dataset = \"DIR\"")?;
+                need(self.speed.is_finite() && self.speed >= 0.0, &format!("speed must be ≥ 0, got {}", self.speed))?;
+            }
+            "udp" => need(self.listen.is_some(), "source = \"udp\" needs listen = \"HOST:PORT\"")?,
+            "tcp" => need(self.connect.is_some(), "source = \"tcp\" needs connect = \"HOST:PORT\"")?,
+            "serial" => need(self.device.is_some(), "source = \"serial\" needs device = \"/dev/tty…\"")?,
+            other => {
+                return Err(format!(
+                    "source {other:?} is not one of \"sim\", \"dataset\", \"udp\", \"tcp\", \"serial\""
+                ))
+            }
+        }
+        if let Some(h) = &self.heading {
+            need(
+                matches!(self.source.as_str(), "udp" | "tcp" | "serial"),
+                "a heading input merges into a live stream (udp, tcp, serial)",
+            )?;
+            match h.source.as_str() {
+                "udp" => need(h.listen.is_some(), "heading source \"udp\" needs listen")?,
+                "tcp" => need(h.connect.is_some(), "heading source \"tcp\" needs connect")?,
+                "serial" => need(h.device.is_some(), "heading source \"serial\" needs device")?,
+                other => return Err(format!("heading source {other:?} is not one of \"udp\", \"tcp\", \"serial\"")),
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `kind = "attitude"`: the vessel's attitude from the simulator, a dataset, or a live sensor.
+#[derive(Debug)]
+pub struct Attitude;
+
+impl NodeContract for Attitude {
+    fn kind(&self) -> &'static str {
+        "attitude"
+    }
+
+    fn check(&self, cfg: &PipelineConfig, spec: &NodeSpec) -> Result<Ports, String> {
+        let params: Params = spec.params()?;
+        params.check(cfg)?;
+        Ok(Ports { inputs: vec![], outputs: vec![Port::of::<AttitudeSample>(names::ATTITUDE)] })
+    }
+
+    fn run(&self, ctx: NodeContext<'_>) -> Result<()> {
+        run(ctx.cfg, ctx.spec, ctx.viz)
+    }
 }
 
 /// A heading older than this (or a gap between two longer than twice this) is not used.

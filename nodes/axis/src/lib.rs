@@ -8,6 +8,7 @@
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
+use plumb_runtime::contract::{rig_camera, NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{axis_status, fixed_text, frame_flags, names, pixel_format, AxisObservation, FrameHeader, Stage};
@@ -70,20 +71,50 @@ fn check_header(h: &FrameHeader, len: usize, width: u32, height: u32) -> Result<
     Ok(layout)
 }
 
+impl Params {
+    /// The checked parameters' region of interest.
+    fn check(&self) -> Result<Option<Roi>, String> {
+        if self.min_points < 8 || self.row_step == 0 || !(self.min_contrast.is_finite() && self.min_contrast > 0.0) {
+            return Err("min_points must be ≥ 8, row_step ≥ 1 and min_contrast > 0".into());
+        }
+        match self.roi {
+            Some([u0, v0, u1, v1]) if u1 > u0 && v1 > v0 => Ok(Some(Roi { u0, v0, u1, v1 })),
+            Some(r) => Err(format!("roi {r:?} must be [u0, v0, u1, v1] with u1 > u0 and v1 > v0")),
+            None => Ok(None),
+        }
+    }
+}
+
+/// `kind = "axis"`: one camera's axis plane from its frames.
+#[derive(Debug)]
+pub struct Axis;
+
+impl NodeContract for Axis {
+    fn kind(&self) -> &'static str {
+        "axis"
+    }
+
+    fn check(&self, cfg: &PipelineConfig, spec: &NodeSpec) -> Result<Ports, String> {
+        let camera = rig_camera(cfg, spec)?;
+        let params: Params = spec.params()?;
+        params.check()?;
+        Ok(Ports {
+            inputs: vec![Port::of::<FrameHeader>(names::frames(camera))],
+            outputs: vec![Port::of::<AxisObservation>(names::axis(camera))],
+        })
+    }
+
+    fn run(&self, ctx: NodeContext<'_>) -> Result<()> {
+        run(ctx.cfg, ctx.spec, ctx.viz)
+    }
+}
+
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
     let camera = spec.camera.as_deref().context("axis node without camera")?;
     let (index, cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
     let cam = *cam;
-    if params.min_points < 8 || params.row_step == 0 || !(params.min_contrast.is_finite() && params.min_contrast > 0.0)
-    {
-        anyhow::bail!("node {}: min_points must be ≥ 8, row_step ≥ 1 and min_contrast > 0", spec.name);
-    }
-    let roi = match params.roi {
-        Some([u0, v0, u1, v1]) if u1 > u0 && v1 > v0 => Some(Roi { u0, v0, u1, v1 }),
-        Some(r) => anyhow::bail!("node {}: roi {r:?} must be [u0, v0, u1, v1] with u1 > u0 and v1 > v0", spec.name),
-        None => None,
-    };
+    let roi = params.check().map_err(|e| anyhow!(e))?;
     let mut extractor = Extractor::new(ExtractParams {
         edges: EdgeParams {
             row_step: params.row_step.max(1),

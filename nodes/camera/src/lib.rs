@@ -15,6 +15,7 @@
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::{mono_ns, run_clock_ns};
+use plumb_runtime::contract::{rig_camera, NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::dataset::{read_frames, FrameRow};
 use plumb_runtime::viz::{decimate_frame, log_image, rerun, Viz};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
@@ -41,6 +42,45 @@ struct Params {
 
 fn default_speed() -> f64 {
     1.0
+}
+
+impl Params {
+    fn check(&self, cfg: &PipelineConfig, camera: &str) -> Result<(), String> {
+        match self.source.as_str() {
+            "sim" => match &cfg.scene {
+                None => Err("source = \"sim\" needs a [scene] in the pipeline".into()),
+                Some(scene) if scene.camera(camera).is_none() => Err(format!("the scene has no camera {camera}")),
+                Some(_) => Ok(()),
+            },
+            "dataset" if self.dataset.is_none() => Err("source = \"dataset\" needs dataset = \"DIR\"".into()),
+            "dataset" if !(self.speed.is_finite() && self.speed >= 0.0) => {
+                Err(format!("speed must be ≥ 0, got {}", self.speed))
+            }
+            "dataset" => Ok(()),
+            other => Err(format!("source {other:?} is not one of \"sim\", \"dataset\"")),
+        }
+    }
+}
+
+/// `kind = "camera"`: one rig camera's frames, from the simulator or a dataset folder.
+#[derive(Debug)]
+pub struct Camera;
+
+impl NodeContract for Camera {
+    fn kind(&self) -> &'static str {
+        "camera"
+    }
+
+    fn check(&self, cfg: &PipelineConfig, spec: &NodeSpec) -> Result<Ports, String> {
+        let camera = rig_camera(cfg, spec)?;
+        let params: Params = spec.params()?;
+        params.check(cfg, camera)?;
+        Ok(Ports { inputs: vec![], outputs: vec![Port::of::<FrameHeader>(names::frames(camera))] })
+    }
+
+    fn run(&self, ctx: NodeContext<'_>) -> Result<()> {
+        run(ctx.cfg, ctx.spec, ctx.viz)
+    }
 }
 
 type FrameOutlet = plumb_runtime::Outlet<ipc::Service, [u8], FrameHeader>;

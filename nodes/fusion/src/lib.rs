@@ -16,6 +16,7 @@ pub mod viz;
 use anyhow::{anyhow, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
+use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{
     axis_status, measurement_status, names, AttitudeSample, AxisObservation, PileMeasurement, Stage, NO_CAMERA,
@@ -78,20 +79,61 @@ fn default_min_angle() -> f64 {
     5.0
 }
 
+impl Params {
+    fn check(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("pair_tolerance_ms", self.pair_tolerance_ms),
+            ("attitude_wait_ms", self.attitude_wait_ms),
+            ("attitude_stale_ms", self.attitude_stale_ms),
+            ("attitude_smoothing_ms", self.attitude_smoothing_ms),
+            ("radius_tolerance", self.radius_tolerance),
+            ("radius_tolerance_px", self.radius_tolerance_px),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be finite and ≥ 0, got {v}"));
+            }
+        }
+        for (name, v) in [("max_sigma_deg", Some(self.max_sigma_deg)), ("pile_diameter_mm", self.pile_diameter_mm)] {
+            if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+                return Err(format!("{name} must be > 0, got {v:?}"));
+            }
+        }
+        if !(self.min_plane_angle_deg > 0.0 && self.min_plane_angle_deg < 90.0) {
+            return Err(format!("min_plane_angle_deg must be in (0, 90), got {}", self.min_plane_angle_deg));
+        }
+        Ok(())
+    }
+}
+
+/// `kind = "fusion"`: the pile's axis from every camera's plane and the vessel's attitude.
+#[derive(Debug)]
+pub struct Fusion;
+
+impl NodeContract for Fusion {
+    fn kind(&self) -> &'static str {
+        "fusion"
+    }
+
+    fn check(&self, cfg: &PipelineConfig, spec: &NodeSpec) -> Result<Ports, String> {
+        let params: Params = spec.params()?;
+        params.check()?;
+        let mut inputs: Vec<Port> =
+            cfg.rig.cameras.iter().map(|(name, _)| Port::of::<AxisObservation>(names::axis(name))).collect();
+        inputs.push(Port::of::<AttitudeSample>(names::ATTITUDE));
+        Ok(Ports { inputs, outputs: vec![Port::of::<PileMeasurement>(names::MEASUREMENT)] })
+    }
+
+    fn run(&self, ctx: NodeContext<'_>) -> Result<()> {
+        run(ctx.cfg, ctx.spec, ctx.viz)
+    }
+}
+
 /// How far past the newest exposure the attitude buffer reads ahead.
 const ATTITUDE_LOOKAHEAD_NS: i64 = 2_000_000_000;
 
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz) -> Result<()> {
     let p: Params = spec.params().map_err(|e| anyhow!(e))?;
-    for (name, v) in [
-        ("pair_tolerance_ms", p.pair_tolerance_ms),
-        ("attitude_wait_ms", p.attitude_wait_ms),
-        ("attitude_stale_ms", p.attitude_stale_ms),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            anyhow::bail!("node {}: {name} must be finite and ≥ 0, got {v}", spec.name);
-        }
-    }
+    p.check().map_err(|e| anyhow!(e))?;
     let ms = |v: f64| (v * 1e6).round() as i64;
     let cameras: Vec<_> = cfg.rig.cameras.iter().map(|(_, m)| *m).collect();
     let camera_names: Vec<String> = cfg.rig.cameras.iter().map(|(n, _)| n.clone()).collect();

@@ -8,8 +8,9 @@ pub mod summary;
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
+use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::viz::{rerun, Viz};
-use plumb_runtime::{ports, NodeKind, NodeSpec, PipelineConfig};
+use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{measurement_status, names, PileMeasurement, Stage, NO_CAMERA};
 use serde::Deserialize;
 use std::io::Write;
@@ -83,12 +84,34 @@ fn default_print() -> f64 {
     1.0
 }
 
+/// `kind = "publish"`: the sink: `measurements.jsonl`, `summary.json`, the console and Rerun.
+#[derive(Debug)]
+pub struct Publish;
+
+impl NodeContract for Publish {
+    fn kind(&self) -> &'static str {
+        "publish"
+    }
+
+    fn check(&self, _cfg: &PipelineConfig, spec: &NodeSpec) -> Result<Ports, String> {
+        let params: Params = spec.params()?;
+        if !(params.print_every_s.is_finite() && params.print_every_s >= 0.0) {
+            return Err(format!("print_every_s must be ≥ 0, got {}", params.print_every_s));
+        }
+        Ok(Ports { inputs: vec![Port::of::<PileMeasurement>(names::MEASUREMENT)], outputs: vec![] })
+    }
+
+    fn run(&self, ctx: NodeContext<'_>) -> Result<()> {
+        run(ctx.cfg, ctx.spec, ctx.out, ctx.viz)
+    }
+}
+
 /// The truth of the run when every camera renders the simulator's scene.
 pub fn simulated_truth(cfg: &PipelineConfig) -> Option<plumb_model::PileAngles> {
     let all_sim = cfg
         .nodes
         .iter()
-        .filter(|n| n.kind == NodeKind::Camera)
+        .filter(|n| n.kind == "camera")
         .all(|n| n.params.get("source").and_then(|v| v.as_str()) == Some("sim"));
     cfg.scene.as_ref().filter(|_| all_sim).map(|s| s.truth())
 }

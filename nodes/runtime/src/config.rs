@@ -98,41 +98,10 @@ impl Default for RerunSettings {
     }
 }
 
-/// The built-in node kinds; `exec` runs an integrator's own executable.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum NodeKind {
-    Camera,
-    Attitude,
-    Axis,
-    Fusion,
-    Publish,
-    Exec,
-}
-
-impl NodeKind {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Camera => "camera",
-            Self::Attitude => "attitude",
-            Self::Axis => "axis",
-            Self::Fusion => "fusion",
-            Self::Publish => "publish",
-            Self::Exec => "exec",
-        }
-    }
-
-    /// Sources produce data from outside the graph; the launcher stops them first so that the
-    /// rest can drain.
-    pub fn is_source(self) -> bool {
-        matches!(self, Self::Camera | Self::Attitude)
-    }
-}
-
 #[derive(Debug, Clone, Deserialize)]
 struct NodeToml {
     name: String,
-    kind: NodeKind,
+    kind: String,
     #[serde(default)]
     camera: Option<String>,
     #[serde(default)]
@@ -145,19 +114,20 @@ struct NodeToml {
 #[derive(Debug, Clone)]
 pub struct NodeSpec {
     pub name: String,
-    pub kind: NodeKind,
+    /// The node's kind: a registered [`crate::contract::NodeContract`], or `exec`.
+    pub kind: String,
     /// For per-camera nodes: the rig camera it serves.
     pub camera: Option<String>,
     /// For `kind = "exec"`: the executable.
     pub exec: Option<PathBuf>,
-    /// The node's own keys, read by the node itself ([`NodeSpec::params`]).
+    /// The node's own keys, parsed by its kind's contract ([`NodeSpec::params`]).
     pub params: toml::Table,
 }
 
 impl NodeSpec {
     /// The node's own keys as its parameter type (unknown keys are refused by that type).
     pub fn params<T: serde::de::DeserializeOwned>(&self) -> Result<T, String> {
-        toml::Value::Table(self.params.clone()).try_into().map_err(|e| format!("node {}: {e}", self.name))
+        toml::Value::Table(self.params.clone()).try_into().map_err(|e: toml::de::Error| e.message().to_string())
     }
 }
 
@@ -289,19 +259,6 @@ impl PipelineConfig {
             }
             if n.name.is_empty() || !n.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
                 return Err(invalid(format!("node name {:?}: use letters, digits, '-' and '_'", n.name)));
-            }
-            let per_camera = matches!(n.kind, NodeKind::Camera | NodeKind::Axis);
-            match (&n.camera, per_camera) {
-                (Some(c), true) if rig.camera(c).is_none() => {
-                    return Err(invalid(format!("node {}: camera {c:?} is not in the rig", n.name)))
-                }
-                (None, true) => {
-                    return Err(invalid(format!("node {}: a {} node needs camera = \"…\"", n.name, n.kind.as_str())))
-                }
-                _ => {}
-            }
-            if n.kind == NodeKind::Exec && n.exec.is_none() {
-                return Err(invalid(format!("node {}: kind = \"exec\" needs exec = \"path\"", n.name)));
             }
             nodes.push(NodeSpec { name: n.name, kind: n.kind, camera: n.camera, exec: n.exec, params: n.params });
         }

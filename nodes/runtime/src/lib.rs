@@ -6,13 +6,15 @@
 
 pub mod clock;
 pub mod config;
+pub mod contract;
 pub mod dataset;
 pub mod ports;
 pub mod rig;
 pub mod status;
 pub mod viz;
 
-pub use config::{NodeKind, NodeSpec, PipelineConfig, Qos};
+pub use config::{NodeSpec, PipelineConfig, Qos};
+pub use contract::{NodeContext, NodeContract, Port, Ports};
 pub use ports::{Inlet, Outlet};
 pub use rig::{AttitudeSetup, Rig};
 

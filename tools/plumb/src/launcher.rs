@@ -1,16 +1,18 @@
 //! `plumb run`: starts every node of a pipeline as its own process, watches them, and stops them
 //! all cleanly at the end of the run, on Ctrl-C or SIGTERM, or when one fails.
 //!
-//! Order matters twice. At start, readers come up before sources, so no early frame is lost.
-//! At stop, sources stop first and the rest drain before they are stopped in graph order,
-//! so the last measurements are written. Children are in their own process group (Ctrl-C
+//! Order matters twice, and it comes from the edges the nodes declare (`registry::check`). At
+//! start, readers come up before sources (sinks first), so no early frame is lost. At stop,
+//! sources stop first and the rest drain before they are stopped stage by stage down the
+//! graph, so the last measurements are written. Children are in their own process group (Ctrl-C
 //! reaches only the launcher, which stops them in order) and die with it if it is killed.
 
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use plumb_runtime::config::PREFIX_ENV;
-use plumb_runtime::{NodeKind, NodeSpec, PipelineConfig};
+use plumb_runtime::contract::EXEC;
+use plumb_runtime::{NodeSpec, PipelineConfig};
 use std::collections::VecDeque;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -28,7 +30,11 @@ const DRAIN: Duration = Duration::from_millis(600);
 /// A running node process.
 struct Running {
     name: String,
-    kind: NodeKind,
+    /// Its stage in the graph: 0 for a source.
+    stage: usize,
+    /// It writes no service: the end of the graph.
+    sink: bool,
+    exec: bool,
     child: Child,
     /// The last lines it wrote to stderr, for the failure report.
     tail: Arc<Mutex<VecDeque<String>>>,
@@ -136,14 +142,15 @@ fn sweep_prefix(iox: &iceoryx2::config::Config) {
 const SOURCE_LEAD: Duration = Duration::from_millis(700);
 
 fn spawn(
-    spec: &NodeSpec,
+    (spec, checked): (&NodeSpec, &crate::registry::Checked),
     cfg_path: &Path,
     out: &Path,
     (prefix, recording): (&str, Option<&str>),
     run_start_ns: Option<i64>,
 ) -> Result<Running> {
-    let mut cmd = match (spec.kind, &spec.exec) {
-        (NodeKind::Exec, Some(exec)) => {
+    let exec = spec.kind == EXEC;
+    let mut cmd = match (exec, &spec.exec) {
+        (true, Some(exec)) => {
             let mut c = Command::new(exec);
             c.env("PLUMB_PIPELINE", cfg_path).env("PLUMB_NODE", &spec.name).env("PLUMB_OUT", out);
             c
@@ -152,7 +159,7 @@ fn spawn(
             let exe = std::env::current_exe().context("finding the plumb executable")?;
             let mut c = Command::new(exe);
             c.arg("node")
-                .arg(spec.kind.as_str())
+                .arg(&spec.kind)
                 .arg("--pipeline")
                 .arg(cfg_path)
                 .arg("--name")
@@ -186,7 +193,16 @@ fn spawn(
             }
         })
     });
-    Ok(Running { name: spec.name.clone(), kind: spec.kind, child, tail, forwarder, status: None })
+    Ok(Running {
+        name: spec.name.clone(),
+        stage: checked.stage,
+        sink: checked.ports.outputs.is_empty(),
+        exec,
+        child,
+        tail,
+        forwarder,
+        status: None,
+    })
 }
 
 /// Polls the children; returns the first that ended.
@@ -212,14 +228,14 @@ fn terminate(c: &Running) {
 }
 
 /// Asks the children of the given kinds to stop and waits for them (killing after a timeout).
-fn stop(children: &mut [Running], which: impl Fn(NodeKind) -> bool) {
-    for c in children.iter().filter(|c| which(c.kind)) {
+fn stop(children: &mut [Running], which: impl Fn(&Running) -> bool) {
+    for c in children.iter().filter(|c| which(c)) {
         terminate(c);
     }
     let deadline = Instant::now() + STOP_TIMEOUT;
     loop {
         reap(children);
-        let waiting: Vec<&mut Running> = children.iter_mut().filter(|c| which(c.kind) && c.status.is_none()).collect();
+        let waiting: Vec<&mut Running> = children.iter_mut().filter(|c| which(c) && c.status.is_none()).collect();
         if waiting.is_empty() {
             return;
         }
@@ -271,6 +287,8 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
     }
     let cfg_path = resolve_pipeline(pipeline, out.as_deref())?;
     let cfg = PipelineConfig::from_file(&cfg_path)?;
+    // Every node against its kind's contract, before anything starts.
+    let graph = crate::registry::check(&cfg)?;
     let cfg_path = std::fs::canonicalize(&cfg_path).with_context(|| format!("{}", cfg_path.display()))?;
     let out = out.unwrap_or_else(|| cfg.out.clone());
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -302,15 +320,15 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
     // One Rerun recording across the processes: the nodes inherit its id.
     let recording = crate::blueprint::prepare(&cfg, &out);
     let mut children: Vec<Running> = Vec::new();
-    let failure = start_and_watch(&cfg, &cfg_path, &out, seconds, recording.as_deref(), &node, &mut children);
+    let failure = start_and_watch((&cfg, &graph), &cfg_path, &out, seconds, recording.as_deref(), &node, &mut children);
 
-    // Stop: sources first, let the graph drain, then the rest in graph order.
-    stop(&mut children, NodeKind::is_source);
+    // Stop: sources first, let the graph drain, then the rest stage by stage.
+    stop(&mut children, |c| c.stage == 0);
     if failure.is_none() {
         std::thread::sleep(DRAIN);
     }
-    for kind in [NodeKind::Axis, NodeKind::Exec, NodeKind::Fusion, NodeKind::Publish] {
-        stop(&mut children, |k| k == kind);
+    for stage in 1..=graph.iter().map(|g| g.stage).max().unwrap_or(0) {
+        stop(&mut children, |c| c.stage == stage);
     }
     for c in &mut children {
         if let Some(f) = c.forwarder.take() {
@@ -358,7 +376,7 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
 /// Starts the nodes and watches them until the end of the run. Returns why the run ended
 /// early, if a node failed.
 fn start_and_watch(
-    cfg: &PipelineConfig,
+    (cfg, graph): (&PipelineConfig, &[crate::registry::Checked]),
     cfg_path: &Path,
     out: &Path,
     seconds: Option<f64>,
@@ -376,15 +394,18 @@ fn start_and_watch(
             c.last_line()
         )
     };
-    // Readers first; wait until they are up, then the sources.
+    // Readers first, the sinks first among them; wait until they are up, then the sources.
     let mut sources_begin_ns = plumb_runtime::clock::run_clock_ns();
     for sources in [false, true] {
         if sources {
             sources_begin_ns = plumb_runtime::clock::run_clock_ns() + SOURCE_LEAD.as_nanos() as i64;
         }
         let run_start_ns = sources.then_some(sources_begin_ns);
-        for spec in cfg.nodes.iter().filter(|n| n.kind.is_source() == sources) {
-            match spawn(spec, cfg_path, out, (&cfg.iceoryx_prefix, recording), run_start_ns) {
+        let mut order: Vec<(&NodeSpec, &crate::registry::Checked)> =
+            cfg.nodes.iter().zip(graph).filter(|(_, g)| (g.stage == 0) == sources).collect();
+        order.sort_by_key(|(_, g)| std::cmp::Reverse(g.stage));
+        for (spec, checked) in order {
+            match spawn((spec, checked), cfg_path, out, (&cfg.iceoryx_prefix, recording), run_start_ns) {
                 Ok(r) => children.push(r),
                 Err(e) => return Some(crate::error_chain(&e)),
             }
@@ -397,7 +418,7 @@ fn start_and_watch(
             let up = live_nodes(&iox).unwrap_or_default();
             let waiting: Vec<&str> = children
                 .iter()
-                .filter(|c| c.kind != NodeKind::Exec && !up.iter().any(|(n, _)| *n == c.name))
+                .filter(|c| !c.exec && !up.iter().any(|(n, _)| *n == c.name))
                 .map(|c| c.name.as_str())
                 .collect();
             if waiting.is_empty() {
@@ -422,13 +443,13 @@ fn start_and_watch(
         }
         if let Some(i) = reap(children) {
             let c = &children[i];
-            // The sink finishes a finite run by itself, after the end of the stream.
-            if c.kind == NodeKind::Publish && c.status.is_some_and(|s| s.success()) {
-                println!("plumb: the stream ended; {} finished", c.name);
-                return None;
-            }
             if !c.status.is_some_and(|s| s.success()) {
                 return Some(fail_of(c));
+            }
+            // The sinks finish a finite run by themselves, after the end of the stream.
+            if c.sink && children.iter().filter(|c| c.sink).all(|c| c.status.is_some_and(|s| s.success())) {
+                println!("plumb: the stream ended; {} finished", c.name);
+                return None;
             }
         }
         if seconds.is_some_and(|s| Instant::now().saturating_duration_since(started).as_secs_f64() >= s) {

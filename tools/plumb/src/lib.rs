@@ -11,6 +11,7 @@ pub mod launcher;
 pub mod node;
 pub mod plan;
 pub mod plot;
+pub mod registry;
 pub mod report;
 pub mod sim;
 pub mod status;

@@ -1,0 +1,100 @@
+//! The node contract, as a user meets it: a bad key in any node's table, an unknown kind, an
+//! exec node without its executable, a graph with a cycle or an input nothing writes: each
+//! makes `plumb run` fail before any process starts, naming the file, the node and the key.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
+
+mod util;
+
+use util::*;
+
+fn pipeline() -> toml::Table {
+    toml::from_str(&std::fs::read_to_string(repo().join("pipeline.toml")).unwrap()).unwrap()
+}
+
+fn nodes(t: &mut toml::Table) -> &mut Vec<toml::Value> {
+    t.get_mut("node").and_then(|n| n.as_array_mut()).unwrap()
+}
+
+/// Runs the edited pipeline; returns stderr, after checking that the run failed before any
+/// process started (the output folder is created just before the first node starts).
+fn refused(sb: &Sandbox, file: &str, t: &toml::Table) -> String {
+    let path = sb.dir.path().join(file);
+    std::fs::write(&path, toml::to_string(t).unwrap()).unwrap();
+    let out = sb.command().arg("run").arg(&path).args(["--seconds", "5", "--out"]).arg(sb.out()).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(!sb.out().exists(), "the run got as far as its output folder: {err}");
+    assert!(err.contains(file), "the message names the file: {err}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+    err
+}
+
+#[test]
+fn a_bad_key_in_any_node_fails_before_anything_starts() {
+    let sb = Sandbox::new("badkey");
+    let names: Vec<String> = nodes(&mut pipeline()).iter().map(|n| n["name"].as_str().unwrap().to_string()).collect();
+    assert_eq!(names.len(), 7);
+    for (i, name) in names.iter().enumerate() {
+        let mut t = pipeline();
+        nodes(&mut t)[i].as_table_mut().unwrap().insert("frobnicate_hz".into(), toml::Value::Integer(3));
+        let err = refused(&sb, "bad_key.toml", &t);
+        assert!(err.contains(&format!("node {name}:")) && err.contains("frobnicate_hz"), "{name}: {err}");
+    }
+}
+
+#[test]
+fn a_bad_value_is_refused_by_its_kind() {
+    let sb = Sandbox::new("badvalue");
+    let edits: [(&str, &str, toml::Value, &str); 5] = [
+        ("camera-left", "source", "usb".into(), "\"usb\" is not one of"),
+        ("attitude", "rate_hz", 0.0.into(), "rate_hz"),
+        ("axis-right", "row_step", 0.into(), "row_step"),
+        ("fusion", "max_sigma_deg", (-1.0).into(), "max_sigma_deg"),
+        ("publish", "print_every_s", f64::NAN.into(), "print_every_s"),
+    ];
+    for (node, key, value, says) in edits {
+        let mut t = pipeline();
+        let n = nodes(&mut t).iter_mut().find(|n| n["name"].as_str() == Some(node)).unwrap();
+        n.as_table_mut().unwrap().insert(key.into(), value);
+        let err = refused(&sb, "bad_value.toml", &t);
+        assert!(err.contains(&format!("node {node}:")) && err.contains(says), "{node}: {err}");
+    }
+}
+
+#[test]
+fn kinds_and_edges_are_checked() {
+    let sb = Sandbox::new("badgraph");
+    let exec = |name: &str, inputs: &[&str], outputs: &[&str]| -> toml::Value {
+        let mut n = toml::Table::new();
+        n.insert("name".into(), name.into());
+        n.insert("kind".into(), "exec".into());
+        n.insert("exec".into(), "/bin/true".into());
+        n.insert("inputs".into(), inputs.iter().map(|s| toml::Value::from(*s)).collect::<Vec<_>>().into());
+        n.insert("outputs".into(), outputs.iter().map(|s| toml::Value::from(*s)).collect::<Vec<_>>().into());
+        toml::Value::Table(n)
+    };
+    // An unknown kind: the message lists the kinds there are.
+    let mut t = pipeline();
+    nodes(&mut t)[0].as_table_mut().unwrap().insert("kind".into(), "webcam".into());
+    let err = refused(&sb, "kind.toml", &t);
+    assert!(err.contains("node camera-left: unknown kind \"webcam\"") && err.contains("\"axis\""), "{err}");
+    // An exec node without its executable.
+    let mut t = pipeline();
+    let mut n = exec("tap", &["plumb/measurement"], &[]);
+    n.as_table_mut().unwrap().remove("exec");
+    nodes(&mut t).push(n);
+    let err = refused(&sb, "exec.toml", &t);
+    assert!(err.contains("node tap: kind = \"exec\" needs exec"), "{err}");
+    // An input that no node writes.
+    let mut t = pipeline();
+    nodes(&mut t).push(exec("tap", &["plumb/nowhere"], &[]));
+    let err = refused(&sb, "missing.toml", &t);
+    assert!(err.contains("node tap: no node writes its input plumb/nowhere"), "{err}");
+    // Two nodes that feed each other.
+    let mut t = pipeline();
+    nodes(&mut t).push(exec("ping", &["plumb/pong"], &["plumb/ping"]));
+    nodes(&mut t).push(exec("pong", &["plumb/ping"], &["plumb/pong"]));
+    let err = refused(&sb, "cycle.toml", &t);
+    assert!(err.contains("ping, pong feed each other in a cycle"), "{err}");
+}
