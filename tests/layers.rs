@@ -1,52 +1,114 @@
-//! The layering of the workspace, checked from the manifests: crates only point down
-//! (shm_types → libraries → nodes → the plumb command), and no node crate depends on another.
+//! The layering of the workspace, from `cargo metadata` and transitive: crates only point down
+//! (shm_types → libraries → nodes → the plumb command), no node crate reaches another, only
+//! plumb-vision reaches OpenCV, only plumb-runtime reaches the Rerun SDK, and the runtime does
+//! not reach the simulator.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 const NODES: [&str; 5] = ["plumb-camera", "plumb-attitude", "plumb-axis", "plumb-fusion", "plumb-publish"];
 
-/// The plumb crates each member depends on (normal dependencies only), by package name.
-fn manifests() -> BTreeMap<String, Vec<String>> {
-    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let ws: toml::Table = toml::from_str(&std::fs::read_to_string(root.join("Cargo.toml")).unwrap()).unwrap();
-    let members = ws["workspace"]["members"].as_array().unwrap();
-    let mut out = BTreeMap::new();
-    for m in members {
-        let text = std::fs::read_to_string(root.join(m.as_str().unwrap()).join("Cargo.toml")).unwrap();
-        let t: toml::Table = toml::from_str(&text).unwrap();
-        let name = t["package"]["name"].as_str().unwrap().to_string();
-        let deps =
-            t.get("dependencies").and_then(|d| d.as_table()).map(|d| d.keys().cloned().collect()).unwrap_or_default();
-        out.insert(name, deps);
-    }
-    out
+/// The resolved graph of normal (non-dev, non-build) dependencies, by package name.
+struct Graph {
+    deps: BTreeMap<String, Vec<String>>,
+    members: Vec<String>,
 }
 
-fn plumb_deps(deps: &[String]) -> Vec<&str> {
-    deps.iter().map(String::as_str).filter(|d| d.starts_with("plumb-")).collect()
+impl Graph {
+    fn load() -> Self {
+        let out = std::process::Command::new(env!("CARGO"))
+            .args(["metadata", "--format-version", "1"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let name_of: BTreeMap<&str, &str> = meta["packages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| (p["id"].as_str().unwrap(), p["name"].as_str().unwrap()))
+            .collect();
+        let mut deps = BTreeMap::new();
+        for node in meta["resolve"]["nodes"].as_array().unwrap() {
+            let normal: Vec<String> = node["deps"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|d| d["dep_kinds"].as_array().unwrap().iter().any(|k| k["kind"].is_null()))
+                .map(|d| name_of[d["pkg"].as_str().unwrap()].to_string())
+                .collect();
+            deps.insert(name_of[node["id"].as_str().unwrap()].to_string(), normal);
+        }
+        let members = meta["workspace_members"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| name_of[m.as_str().unwrap()].to_string())
+            .collect();
+        Self { deps, members }
+    }
+
+    /// Every package `from` reaches, not walking through `except`.
+    fn reaches(&self, from: &str, except: &str) -> BTreeSet<String> {
+        let mut seen = BTreeSet::new();
+        let mut todo = vec![from.to_string()];
+        while let Some(p) = todo.pop() {
+            for d in self.deps.get(&p).into_iter().flatten() {
+                if d != except && seen.insert(d.clone()) {
+                    todo.push(d.clone());
+                }
+            }
+        }
+        seen
+    }
 }
 
 #[test]
 fn crates_only_point_down() {
-    let m = manifests();
-    let shm = &m["plumb-shm-types"];
-    assert_eq!(shm, &vec!["iceoryx2".to_string()], "shm_types depends on iceoryx2 only");
-    assert!(plumb_deps(&m["plumb-model"]).is_empty(), "the model depends on no plumb crate");
+    let g = Graph::load();
+    assert_eq!(g.deps["plumb-shm-types"], vec!["iceoryx2".to_string()], "shm_types depends on iceoryx2 only");
+    assert!(
+        !g.reaches("plumb-model", "").iter().any(|d| d.starts_with("plumb-")),
+        "the model depends on no plumb crate"
+    );
     for lib in ["plumb-model", "plumb-sim", "plumb-vision", "plumb-runtime", "plumb-sensors", "plumb-shm-types"] {
-        for d in plumb_deps(&m[lib]) {
-            assert!(!NODES.contains(&d), "library {lib} depends on node crate {d}");
+        for node in NODES {
+            assert!(!g.reaches(lib, "").contains(node), "library {lib} reaches node crate {node}");
         }
     }
     for node in NODES {
-        for d in plumb_deps(&m[node]) {
-            assert!(!NODES.contains(&d), "node crate {node} depends on node crate {d}");
+        for other in NODES {
+            assert!(!g.reaches(node, "").contains(other), "node crate {node} reaches node crate {other}");
         }
     }
-    for (name, deps) in &m {
-        if name != "plumb-vision" {
-            assert!(!deps.iter().any(|d| d == "opencv"), "{name} uses OpenCV; only plumb-vision may");
+}
+
+#[test]
+fn heavy_stacks_stay_in_their_layer() {
+    let g = Graph::load();
+    assert!(g.members.len() >= 12, "{:?}", g.members);
+    for m in &g.members {
+        if m != "plumb-vision" {
+            assert!(
+                !g.reaches(m, "plumb-vision").contains("opencv"),
+                "{m} reaches OpenCV other than through plumb-vision"
+            );
         }
+        if m != "plumb-runtime" {
+            assert!(
+                !g.reaches(m, "plumb-runtime").contains("rerun"),
+                "{m} reaches the Rerun SDK other than through plumb-runtime"
+            );
+        }
+    }
+    let runtime = g.reaches("plumb-runtime", "");
+    assert!(!runtime.contains("plumb-sim"), "the runtime reaches the simulator");
+    assert!(!runtime.contains("opencv"), "the runtime reaches OpenCV");
+    // The nodes that do not simulate link neither the renderer nor OpenCV unless they see images.
+    for node in ["plumb-fusion", "plumb-publish"] {
+        let r = g.reaches(node, "");
+        assert!(!r.contains("plumb-sim") && !r.contains("opencv"), "{node} links the simulator or OpenCV");
     }
 }

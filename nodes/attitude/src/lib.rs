@@ -69,7 +69,7 @@ impl Params {
         let need = |key: bool, what: &str| if key { Ok(()) } else { Err(what.to_string()) };
         match self.source.as_str() {
             "sim" => {
-                need(cfg.scene.is_some(), "source = \"sim\" needs a [scene] in the pipeline")?;
+                scene(cfg)?;
                 need(
                     self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0,
                     &format!("rate_hz must be in (0, 1000], got {}", self.rate_hz),
@@ -102,6 +102,12 @@ impl Params {
         }
         Ok(())
     }
+}
+
+/// The pipeline's simulated scene: only the sources that simulate read `[scene]`.
+fn scene(cfg: &PipelineConfig) -> Result<plumb_sim::Scene, String> {
+    let table = cfg.scene.as_ref().ok_or("source = \"sim\" needs a [scene] in the pipeline")?;
+    plumb_sim::Scene::from_table(table).map_err(|e| format!("[scene]: {e}"))
 }
 
 /// `kind = "attitude"`: the vessel's attitude from the simulator, a dataset, or a live sensor.
@@ -704,7 +710,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     if !(params.rate_hz.is_finite() && params.rate_hz > 0.0 && params.rate_hz <= 1000.0) {
         bail!("node {}: rate_hz must be in (0, 1000], got {}", spec.name, params.rate_hz);
     }
-    let scene = cfg.scene.as_ref().context("source = \"sim\" needs a [scene] in the pipeline")?;
+    let scene = &scene(cfg).map_err(|e| anyhow!(e))?;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
     let period_ns = (1e9 / params.rate_hz).round() as i64;

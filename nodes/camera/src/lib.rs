@@ -47,9 +47,8 @@ fn default_speed() -> f64 {
 impl Params {
     fn check(&self, cfg: &PipelineConfig, camera: &str) -> Result<(), String> {
         match self.source.as_str() {
-            "sim" => match &cfg.scene {
-                None => Err("source = \"sim\" needs a [scene] in the pipeline".into()),
-                Some(scene) if scene.camera(camera).is_none() => Err(format!("the scene has no camera {camera}")),
+            "sim" => match scene(cfg)?.camera(camera) {
+                None => Err(format!("the scene has no camera {camera}")),
                 Some(_) => Ok(()),
             },
             "dataset" if self.dataset.is_none() => Err("source = \"dataset\" needs dataset = \"DIR\"".into()),
@@ -60,6 +59,12 @@ impl Params {
             other => Err(format!("source {other:?} is not one of \"sim\", \"dataset\"")),
         }
     }
+}
+
+/// The pipeline's simulated scene: only the sources that simulate read `[scene]`.
+fn scene(cfg: &PipelineConfig) -> Result<plumb_sim::Scene, String> {
+    let table = cfg.scene.as_ref().ok_or("source = \"sim\" needs a [scene] in the pipeline")?;
+    plumb_sim::Scene::from_table(table).map_err(|e| format!("[scene]: {e}"))
 }
 
 /// `kind = "camera"`: one rig camera's frames, from the simulator or a dataset folder.
@@ -257,7 +262,7 @@ fn run_sim(
     header: FrameHeader,
     viz: &Viz,
 ) -> Result<()> {
-    let scene = cfg.scene.as_ref().context("source = \"sim\" needs a [scene] in the pipeline")?;
+    let scene = &scene(cfg).map_err(|e| anyhow!(e))?;
     // The simulator renders with the scene's true camera; the rig may hold a calibration of it.
     let true_cam = scene.camera(camera).with_context(|| format!("the scene has no camera {camera}"))?.model;
     if (header.width, header.height) != (true_cam.intrinsics.width, true_cam.intrinsics.height) {

@@ -106,16 +106,6 @@ impl NodeContract for Publish {
     }
 }
 
-/// The truth of the run when every camera renders the simulator's scene.
-pub fn simulated_truth(cfg: &PipelineConfig) -> Option<plumb_model::PileAngles> {
-    let all_sim = cfg
-        .nodes
-        .iter()
-        .filter(|n| n.kind == "camera")
-        .all(|n| n.params.get("source").and_then(|v| v.as_str()) == Some("sim"));
-    cfg.scene.as_ref().filter(|_| all_sim).map(|s| s.truth())
-}
-
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> Result<()> {
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
@@ -123,10 +113,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     let file = std::fs::File::create(&jsonl_path).with_context(|| format!("creating {}", jsonl_path.display()))?;
     let mut jsonl = std::io::BufWriter::new(file);
     let camera_names: Vec<String> = cfg.rig.cameras.iter().map(|(n, _)| n.clone()).collect();
-    let truth = match &params.truth_from {
-        Some(dir) => plumb_runtime::dataset::read_truth(dir)?,
-        None => simulated_truth(cfg),
-    };
+    // The truth of a replay is its dataset's; of a run on the simulator, the `truth.json` the
+    // launcher wrote into the output folder.
+    let truth = plumb_runtime::dataset::read_truth(params.truth_from.as_deref().unwrap_or(out_dir))?;
     let mut summary = Summary::new(camera_names.clone(), truth);
     let mut finished = false;
 

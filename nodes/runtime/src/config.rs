@@ -2,7 +2,6 @@
 //! the nodes. Parsed once into checked types; nothing downstream re-checks it.
 
 use crate::rig::{Rig, RigError};
-use plumb_sim::scene::{Scene, SceneToml};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -17,9 +16,19 @@ pub enum ConfigError {
     Invalid { path: String, message: String },
     #[error(transparent)]
     Rig(#[from] RigError),
-    #[error("{path}: [scene]: {source}")]
-    Scene { path: String, source: plumb_sim::SceneError },
 }
+
+/// The cameras of a simulated scene, as a rig: what `[rig] from_scene = true` stands for.
+#[derive(Debug, Clone)]
+pub struct SceneCameras {
+    pub cameras: Vec<(String, plumb_model::camera::CameraModel)>,
+    /// The wire pixel format the simulator renders.
+    pub pixel_format: u32,
+}
+
+/// Reads the cameras of a `[scene]` table. The runtime does not parse scenes (only the sources
+/// that simulate do); the program that loads a pipeline with `from_scene = true` passes this in.
+pub type SceneRig<'a> = &'a dyn Fn(&toml::Table) -> Result<SceneCameras, String>;
 
 /// QoS of the graph's services. Every process creates or opens its services from these numbers
 /// (iceoryx2 refuses an opener that asks for more than the creator configured).
@@ -166,7 +175,7 @@ struct PipelineToml {
     services: Qos,
     rig: RigRefToml,
     #[serde(default)]
-    scene: Option<SceneToml>,
+    scene: Option<toml::Table>,
     /// `[attitude]` of a rig that comes from the scene.
     #[serde(default)]
     attitude: Option<crate::rig::AttitudeToml>,
@@ -185,7 +194,9 @@ pub struct PipelineConfig {
     pub out: PathBuf,
     pub qos: Qos,
     pub rig: Rig,
-    pub scene: Option<Scene>,
+    /// `[scene]`, unparsed: the simulated scene, for the sources that simulate (they parse it,
+    /// with `plumb-sim`, in their contract's check).
+    pub scene: Option<toml::Table>,
     pub rerun: RerunSettings,
     pub nodes: Vec<NodeSpec>,
 }
@@ -194,13 +205,23 @@ pub struct PipelineConfig {
 pub const PREFIX_ENV: &str = "PLUMB_IOX_PREFIX";
 
 impl PipelineConfig {
+    /// A pipeline whose rig does not come from its scene.
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        Self::from_file_with(path, None)
+    }
+
+    /// A pipeline, with what reads a scene's cameras when `[rig] from_scene = true`.
+    pub fn from_file_with(path: &Path, scene_rig: Option<SceneRig<'_>>) -> Result<Self, ConfigError> {
         let name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: name.clone(), source })?;
-        Self::from_toml_str(&text, path)
+        Self::from_toml_str_with(&text, path, scene_rig)
     }
 
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        Self::from_toml_str_with(text, path, None)
+    }
+
+    pub fn from_toml_str_with(text: &str, path: &Path, scene_rig: Option<SceneRig<'_>>) -> Result<Self, ConfigError> {
         let name = path.display().to_string();
         let invalid = |message: String| ConfigError::Invalid { path: name.clone(), message };
         let raw: PipelineToml =
@@ -234,10 +255,7 @@ impl PipelineConfig {
                 return Err(invalid(format!("rerun.viewer {v:?}: expected rerun+http://HOST:PORT/proxy")));
             }
         }
-        let scene = match &raw.scene {
-            Some(t) => Some(Scene::from_toml(t).map_err(|source| ConfigError::Scene { path: name.clone(), source })?),
-            None => None,
-        };
+        let scene = raw.scene.clone();
         let rig = match (&raw.rig.file, raw.rig.from_scene, &scene) {
             (Some(file), false, _) => {
                 let base = path.parent().unwrap_or(Path::new("."));
@@ -248,7 +266,18 @@ impl PipelineConfig {
                 rig.cameras.sort_by(|a, b| a.0.cmp(&b.0));
                 rig
             }
-            (None, true, Some(s)) => scene_rig(s, raw.attitude.clone(), &name)?,
+            (None, true, Some(s)) => {
+                let read = scene_rig.ok_or_else(|| {
+                    invalid("[rig] from_scene = true: this program does not read scenes; use `plumb`".into())
+                })?;
+                let cams = read(s).map_err(|e| invalid(format!("[scene]: {e}")))?;
+                let attitude = crate::rig::AttitudeSetup::from_toml(raw.attitude.clone().unwrap_or_default(), &name)?;
+                Rig {
+                    pixel_formats: cams.cameras.iter().map(|(n, _)| (n.clone(), cams.pixel_format)).collect(),
+                    cameras: cams.cameras,
+                    attitude,
+                }
+            }
             (None, true, None) => return Err(invalid("[rig] from_scene = true needs a [scene]".into())),
             _ => return Err(invalid("[rig] needs exactly one of file = \"…\" or from_scene = true".into())),
         };
@@ -296,27 +325,5 @@ impl PipelineConfig {
             .try_into()
             .map_err(|e| format!("iceoryx prefix {:?}: {e:?}", self.iceoryx_prefix))?;
         Ok(cfg)
-    }
-}
-
-fn scene_rig(scene: &Scene, attitude: Option<crate::rig::AttitudeToml>, origin: &str) -> Result<Rig, ConfigError> {
-    let format = sim_pixel_format(scene.optics.output);
-    Ok(Rig {
-        cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
-        attitude: crate::rig::AttitudeSetup::from_toml(attitude.unwrap_or_default(), origin)?,
-        pixel_formats: scene.cameras.iter().map(|c| (c.name.clone(), format)).collect(),
-    })
-}
-
-/// The wire pixel format of what the simulator renders.
-pub fn sim_pixel_format(output: plumb_sim::Output) -> u32 {
-    use plumb_shm_types::pixel_format::*;
-    match output {
-        plumb_sim::Output::Gray => GRAY8,
-        plumb_sim::Output::Rgb => RGB8,
-        plumb_sim::Output::Bayer([0, ..]) => BAYER_RG8,
-        plumb_sim::Output::Bayer([2, ..]) => BAYER_BG8,
-        plumb_sim::Output::Bayer([1, 0, ..]) => BAYER_GR8,
-        plumb_sim::Output::Bayer(_) => BAYER_GB8,
     }
 }

@@ -239,6 +239,19 @@ pub enum Output {
 }
 
 impl Output {
+    /// The wire pixel format of these bytes (`plumb_shm_types::pixel_format`).
+    pub fn pixel_format(self) -> u32 {
+        use plumb_shm_types::pixel_format::*;
+        match self {
+            Self::Gray => GRAY8,
+            Self::Rgb => RGB8,
+            Self::Bayer([0, ..]) => BAYER_RG8,
+            Self::Bayer([2, ..]) => BAYER_BG8,
+            Self::Bayer([1, 0, ..]) => BAYER_GR8,
+            Self::Bayer(_) => BAYER_GB8,
+        }
+    }
+
     pub fn parse(s: &str) -> Result<Self, SceneError> {
         Ok(match s {
             "gray" | "grey" => Self::Gray,
@@ -707,9 +720,14 @@ impl Scene {
             Some(toml::Value::Table(t)) => t.clone(),
             _ => table,
         };
-        let raw: SceneToml = toml::Value::Table(inner)
+        Self::from_table(&inner).map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))
+    }
+
+    /// A scene from its table (a scene file's, or a pipeline's `[scene]`).
+    pub fn from_table(table: &toml::Table) -> Result<Self, SceneError> {
+        let raw: SceneToml = toml::Value::Table(table.clone())
             .try_into()
-            .map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))?;
+            .map_err(|e: toml::de::Error| SceneError::Invalid(e.message().to_string()))?;
         Self::from_toml(&raw)
     }
 

@@ -20,11 +20,10 @@ pub fn load_scene(path: Option<&Path>) -> Result<Scene> {
     match path {
         Some(p) => Ok(Scene::from_file(p)?),
         None => {
-            let cfg = plumb_runtime::PipelineConfig::from_toml_str(
-                crate::DEFAULT_PIPELINE,
-                Path::new("pipeline.toml (built in)"),
-            )?;
-            cfg.scene.context("the built-in pipeline has no [scene]")
+            let table: toml::Table = toml::from_str(crate::DEFAULT_PIPELINE)?;
+            let scene =
+                table.get("scene").and_then(|s| s.as_table()).context("the built-in pipeline has no [scene]")?;
+            Ok(Scene::from_table(scene)?)
         }
     }
 }
@@ -54,7 +53,7 @@ pub fn record(
         // A Bayer mosaic is stored as a grey PNG: the rig says what it is.
         pixel_formats: match output {
             plumb_sim::Output::Bayer(_) => {
-                let f = plumb_runtime::config::sim_pixel_format(output);
+                let f = output.pixel_format();
                 scene.cameras.iter().map(|c| (c.name.clone(), f)).collect()
             }
             _ => Default::default(),

@@ -286,13 +286,14 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
         }
     }
     let cfg_path = resolve_pipeline(pipeline, out.as_deref())?;
-    let cfg = PipelineConfig::from_file(&cfg_path)?;
+    let cfg = crate::registry::load(&cfg_path)?;
     // Every node against its kind's contract, before anything starts.
     let graph = crate::registry::check(&cfg)?;
     let cfg_path = std::fs::canonicalize(&cfg_path).with_context(|| format!("{}", cfg_path.display()))?;
     let out = out.unwrap_or_else(|| cfg.out.clone());
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let out = std::fs::canonicalize(&out)?;
+    crate::registry::write_run_truth(&cfg, &out)?;
 
     let iox = cfg.iceoryx_config().map_err(|e| anyhow!(e))?;
     let others = live_nodes(&iox)?;

@@ -3,7 +3,6 @@
 use anyhow::{bail, Context, Result};
 use plumb_runtime::contract::NodeContext;
 use plumb_runtime::viz::Viz;
-use plumb_runtime::PipelineConfig;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -11,7 +10,7 @@ pub fn run(kind: &str, pipeline: &Path, name: &str, out: &Path) -> Result<ExitCo
     // A node must not outlive its launcher: if the launcher dies, the kernel stops the node.
     let _ = rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM));
     plumb_runtime::init_logging(name);
-    let cfg = PipelineConfig::from_file(pipeline)?;
+    let cfg = crate::registry::load(pipeline)?;
     let spec = cfg.node(name).with_context(|| format!("{}: no node named {name:?}", pipeline.display()))?;
     if spec.kind != kind {
         bail!("node {name} is a {} node, not {kind}", spec.kind);

@@ -2,8 +2,10 @@
 //! here; the launcher checks every `[[node]]` against its kind's contract before starting any.
 
 use anyhow::{bail, Result};
+use plumb_runtime::config::{ConfigError, SceneCameras};
 use plumb_runtime::contract::{self, stages, NodeContract, Ports};
 use plumb_runtime::PipelineConfig;
+use std::path::Path;
 
 /// Every built-in node kind.
 pub const KINDS: &[&dyn NodeContract] = &[
@@ -53,4 +55,41 @@ pub fn check(cfg: &PipelineConfig) -> Result<Vec<Checked>> {
         Err(e) => bail!("{file}: {e}"),
     };
     Ok(ports.into_iter().zip(stage).map(|(ports, stage)| Checked { ports, stage }).collect())
+}
+
+/// The cameras of a `[scene]` table, for `[rig] from_scene = true`.
+pub fn scene_rig(table: &toml::Table) -> Result<SceneCameras, String> {
+    let scene = plumb_sim::Scene::from_table(table).map_err(|e| e.to_string())?;
+    Ok(SceneCameras {
+        cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
+        pixel_format: scene.optics.output.pixel_format(),
+    })
+}
+
+/// A pipeline file, its rig read from its scene when it says so.
+pub fn load(path: &Path) -> Result<PipelineConfig, ConfigError> {
+    PipelineConfig::from_file_with(path, Some(&scene_rig))
+}
+
+/// A pipeline's text, as [`load`].
+pub fn load_str(text: &str, path: &Path) -> Result<PipelineConfig, ConfigError> {
+    PipelineConfig::from_toml_str_with(text, path, Some(&scene_rig))
+}
+
+/// The truth of a run whose every camera renders the simulator's scene, into `OUT/truth.json`
+/// (publish measures its errors against it); any other run has none, and an old one is removed.
+pub fn write_run_truth(cfg: &PipelineConfig, out: &Path) -> Result<()> {
+    let cameras = cfg.nodes.iter().filter(|n| n.kind == "camera");
+    let all_sim = cameras.clone().count() > 0
+        && cameras.into_iter().all(|n| n.params.get("source").and_then(|v| v.as_str()) == Some("sim"));
+    let path = out.join("truth.json");
+    match cfg.scene.as_ref().filter(|_| all_sim) {
+        Some(table) => {
+            let scene = plumb_sim::Scene::from_table(table)?;
+            plumb_runtime::dataset::write_truth(out, &scene.axis_global)?;
+        }
+        None if path.exists() => std::fs::remove_file(&path)?,
+        None => {}
+    }
+    Ok(())
 }

@@ -6,7 +6,6 @@ use anyhow::{anyhow, Result};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
-use plumb_runtime::PipelineConfig;
 use plumb_shm_types::{text_of, NodeStatus};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -31,9 +30,9 @@ struct NodeRow {
 pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<ExitCode> {
     let path = pipeline.unwrap_or_else(|| PathBuf::from("pipeline.toml"));
     let cfg = if path.is_file() {
-        PipelineConfig::from_file(&path)?
+        crate::registry::load(&path)?
     } else {
-        PipelineConfig::from_toml_str(crate::DEFAULT_PIPELINE, std::path::Path::new("pipeline.toml (built in)"))?
+        crate::registry::load_str(crate::DEFAULT_PIPELINE, std::path::Path::new("pipeline.toml (built in)"))?
     };
     let iox = cfg.iceoryx_config().map_err(|e| anyhow!(e))?;
     let mut nodes = Vec::new();
