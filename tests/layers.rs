@@ -1,7 +1,7 @@
 //! The layering of the workspace, from `cargo metadata` and transitive: crates only point down
 //! (shm_types → libraries → nodes → the plumb command), no node crate reaches another, only
 //! plumb-vision reaches OpenCV, only plumb-runtime reaches the Rerun SDK, and the runtime does
-//! not reach the simulator.
+//! not reach the simulator, and the integrator's SDK reaches none of them.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
 
@@ -106,6 +106,11 @@ fn heavy_stacks_stay_in_their_layer() {
     let runtime = g.reaches("plumb-runtime", "");
     assert!(!runtime.contains("plumb-sim"), "the runtime reaches the simulator");
     assert!(!runtime.contains("opencv"), "the runtime reaches OpenCV");
+    // The integrator's SDK is small: the wire types, iceoryx2, serde and toml.
+    let sdk = g.reaches("plumb-sdk", "");
+    for heavy in ["rerun", "opencv", "plumb-sim", "plumb-runtime", "plumb-vision", "image"] {
+        assert!(!sdk.contains(heavy), "plumb-sdk reaches {heavy}");
+    }
     // The nodes that do not simulate link neither the renderer nor OpenCV unless they see images.
     for node in ["plumb-fusion", "plumb-publish"] {
         let r = g.reaches(node, "");

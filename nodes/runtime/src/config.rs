@@ -2,6 +2,7 @@
 //! the nodes. Parsed once into checked types; nothing downstream re-checks it.
 
 use crate::rig::{Rig, RigError};
+pub use plumb_sdk::Qos;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -29,40 +30,6 @@ pub struct SceneCameras {
 /// Reads the cameras of a `[scene]` table. The runtime does not parse scenes (only the sources
 /// that simulate do); the program that loads a pipeline with `from_scene = true` passes this in.
 pub type SceneRig<'a> = &'a dyn Fn(&toml::Table) -> Result<SceneCameras, String>;
-
-/// QoS of the graph's services. Every process creates or opens its services from these numbers
-/// (iceoryx2 refuses an opener that asks for more than the creator configured).
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct Qos {
-    /// Frames a subscriber buffers; when full, the oldest is overwritten (a slow extractor
-    /// sees the newest frames, never a growing queue).
-    pub frames_buffer: usize,
-    pub frames_max_subscribers: usize,
-    /// Small messages (attitude, axis, measurements) a subscriber buffers.
-    pub messages_buffer: usize,
-    pub messages_max_subscribers: usize,
-    pub max_publishers: usize,
-    pub max_nodes: usize,
-    /// Lossless delivery (replay): no sample is overwritten; a publisher waits until its
-    /// readers have room (backpressure), and extractors process every frame in order.
-    /// Live runs keep it off: a slow reader then sees the newest data, never a backlog.
-    pub lossless: bool,
-}
-
-impl Default for Qos {
-    fn default() -> Self {
-        Self {
-            frames_buffer: 2,
-            frames_max_subscribers: 4,
-            messages_buffer: 64,
-            messages_max_subscribers: 8,
-            max_publishers: 2,
-            max_nodes: 16,
-            lossless: false,
-        }
-    }
-}
 
 /// What the stages log to Rerun (`[rerun]`), and where. Logging runs on a thread of its own
 /// behind a bounded queue: when the queue is full, a log call is dropped and counted, never
@@ -202,7 +169,7 @@ pub struct PipelineConfig {
 }
 
 /// The environment variable that overrides `[pipeline] iceoryx_prefix` (tests isolate runs).
-pub const PREFIX_ENV: &str = "PLUMB_IOX_PREFIX";
+pub const PREFIX_ENV: &str = plumb_sdk::env::IOX_PREFIX;
 
 impl PipelineConfig {
     /// A pipeline whose rig does not come from its scene.

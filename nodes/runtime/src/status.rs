@@ -10,19 +10,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-/// The send counters of this process's outlets, by service name.
-static COUNTERS: Mutex<Vec<(String, Arc<AtomicU64>)>> = Mutex::new(Vec::new());
 static ERRORS: AtomicU64 = AtomicU64::new(0);
 static LAST_ERROR: Mutex<String> = Mutex::new(String::new());
-
-/// The counter an outlet of `service` bumps on every send.
-pub fn counter(service: &str) -> Arc<AtomicU64> {
-    let c = Arc::new(AtomicU64::new(0));
-    if let Ok(mut all) = COUNTERS.lock() {
-        all.push((service.to_string(), c.clone()));
-    }
-    c
-}
 
 /// Notes a warning or error for the status.
 pub fn record_error(message: String) {
@@ -136,10 +125,7 @@ fn publish_loop(cfg: &PipelineConfig, name: &str, stop: &AtomicBool) -> Result<(
         if let Ok(last_error) = LAST_ERROR.lock() {
             status.last_error = fixed_text(&last_error);
         }
-        let counters: Vec<(String, u64)> = COUNTERS
-            .lock()
-            .map(|c| c.iter().map(|(n, v)| (n.clone(), v.load(Ordering::Relaxed))).collect())
-            .unwrap_or_default();
+        let counters = plumb_sdk::ports::sent_counts();
         for (slot, (service, sent)) in status.services.iter_mut().zip(&counters).take(STATUS_SERVICES) {
             let rate_hz = match last.iter().find(|(n, _, _)| n == service) {
                 Some((_, before, t)) if now > *t => (sent - before.min(sent)) as f64 * 1e9 / (now - t) as f64,

@@ -152,7 +152,9 @@ fn spawn(
     let mut cmd = match (exec, &spec.exec) {
         (true, Some(exec)) => {
             let mut c = Command::new(exec);
-            c.env("PLUMB_PIPELINE", cfg_path).env("PLUMB_NODE", &spec.name).env("PLUMB_OUT", out);
+            c.env(plumb_sdk::env::PIPELINE, cfg_path)
+                .env(plumb_sdk::env::NODE, &spec.name)
+                .env(plumb_sdk::env::OUT, out);
             c
         }
         _ => {
