@@ -134,7 +134,7 @@ fn calib_extrinsics_from_the_papers_left_targets() {
     let k = sb.dir.path().join("left.toml");
     std::fs::write(&k, "width = 2048\nheight = 4096\nfx = 7360.27\nfy = 7359.57\ncx = 1043.91\ncy = 2071.70\n")
         .unwrap();
-    // Table 3, read in the hull axes of Table 5 (see nodes/vision/tests/paper_extrinsics.rs).
+    // Table 3, read in the hull axes of Table 5 (see libs/vision/tests/paper_extrinsics.rs).
     let pts = sb.dir.path().join("targets.csv");
     std::fs::write(
         &pts,
