@@ -10,7 +10,7 @@
 //! inputs = ["plumb/measurement"]
 //! ```
 
-use iceoryx2::prelude::*;
+use iceoryx2::prelude::ipc;
 use plumb_sdk::wire::{measurement_status, names, PileMeasurement};
 use std::io::Write;
 
@@ -22,13 +22,12 @@ fn main() -> anyhow::Result<()> {
     let path = joined.out.join(format!("{}.csv", joined.node));
     let mut csv = std::io::BufWriter::new(std::fs::File::create(&path)?);
     writeln!(csv, "seq,t_ns,status,verticality_deg,inclination_deg,azimuth_deg,sigma_deg")?;
-    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-    let _guard = waitset.attach_notification(&inlet.listener).map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
-    let (mut lines, mut ended) = (0u64, false);
-    let mut failed = None;
-    // Wakes on each notification; SIGTERM (the launcher's stop) ends the wait loop.
-    let result = waitset.wait_and_process(|_| {
-        let r = inlet.for_each(|m| {
+    let mut lines = 0u64;
+    // One step per notification; SIGTERM (the launcher's stop) ends the loop too.
+    let result = plumb_sdk::serve(&[&inlet.listener], None, || {
+        let mut ended = false;
+        let mut failed = None;
+        inlet.for_each(|m| {
             if m.status == measurement_status::END_OF_STREAM {
                 ended = true;
                 return;
@@ -47,18 +46,15 @@ fn main() -> anyhow::Result<()> {
                 Ok(()) => lines += 1,
                 Err(e) => failed = Some(e),
             }
-        });
-        if r.is_err() || failed.is_some() || ended {
-            CallbackProgression::Stop
-        } else {
-            CallbackProgression::Continue
+        })?;
+        match failed {
+            Some(e) => Err(anyhow::anyhow!("writing {}: {e}", path.display())),
+            None if ended => Ok(plumb_sdk::Flow::Stop),
+            None => Ok(plumb_sdk::Flow::Continue),
         }
     });
     csv.flush()?;
-    if let Some(e) = failed {
-        anyhow::bail!("writing {}: {e}", path.display());
-    }
-    result.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    result?;
     eprintln!("{}: {lines} measurements into {}", joined.node, path.display());
     Ok(())
 }

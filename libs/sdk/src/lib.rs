@@ -15,9 +15,11 @@
 
 pub mod clock;
 pub mod ports;
+pub mod serve;
 
 pub use plumb_shm_types as wire;
 pub use ports::{Inlet, Outlet};
+pub use serve::{serve, Flow};
 
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;

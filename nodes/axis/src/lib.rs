@@ -10,7 +10,7 @@ use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
 use plumb_runtime::contract::{rig_camera, NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::viz::{rerun, Viz};
-use plumb_runtime::{ports, NodeSpec, PipelineConfig};
+use plumb_runtime::{ports, Flow, NodeSpec, PipelineConfig};
 use plumb_shm_types::{axis_status, fixed_text, frame_flags, names, pixel_format, AxisObservation, FrameHeader, Stage};
 use plumb_vision::{EdgeParams, ExtractParams, Extractor, ImageView, Layout, Roi};
 use serde::Deserialize;
@@ -133,17 +133,11 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     if cfg.qos.lossless && !outlet.wait_for_readers(&node, 1, std::time::Duration::from_secs(30))? {
         return Ok(());
     }
-    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
-    let guard = waitset.attach_notification(&inlet.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?;
     tracing::info!(node = %spec.name, "extracting the axis of camera {camera} from {}", inlet.name());
 
     let (mut processed, mut skipped, mut failed) = (0u64, 0u64, 0u64);
-    let mut error: Option<anyhow::Error> = None;
     let lossless = cfg.qos.lossless;
-    let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
-        if !id.has_event_from(&guard) {
-            return CallbackProgression::Continue;
-        }
+    let step = || -> Result<Flow> {
         inlet.drain_events();
         loop {
             // Live: the newest waiting frame, the older ones counted as skipped.
@@ -160,13 +154,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                         }
                     }
                     Ok(None) => break,
-                    Err(e) => {
-                        error = Some(anyhow!("{}: receive: {e:?}", inlet.name()));
-                        return CallbackProgression::Stop;
-                    }
+                    Err(e) => return Err(anyhow!("{}: receive: {e:?}", inlet.name())),
                 }
             }
-            let Some(frame) = next else { return CallbackProgression::Continue };
+            let Some(frame) = next else { return Ok(Flow::Continue) };
             let start = mono_ns();
             let header = *frame.user_header();
             let mut obs = AxisObservation {
@@ -240,18 +231,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                 });
             }
             obs.trace.push(Stage::Axis, index as u8, start, mono_ns());
-            if let Err(e) = outlet.send(obs) {
-                error = Some(e);
-                return CallbackProgression::Stop;
-            }
+            outlet.send(obs)?;
         }
     };
-    let result = waitset.wait_and_process(on_event).map_err(|e| anyhow!("waitset: {e:?}"));
+    let result = plumb_runtime::serve(&[&inlet.listener], None, step);
     tracing::info!(node = %spec.name, "stopped: {processed} frames processed, {skipped} skipped, {failed} without axis");
-    if let Some(e) = error {
-        return Err(e);
-    }
-    result.map(|_| ())
+    result
 }
 
 /// Logs what the extractor saw and fitted, in the coordinates of the logged (decimated) image:

@@ -17,7 +17,7 @@ use anyhow::{anyhow, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
 use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
-use plumb_runtime::{ports, NodeSpec, PipelineConfig};
+use plumb_runtime::{ports, Flow, NodeSpec, PipelineConfig};
 use plumb_shm_types::{
     axis_status, measurement_status, names, AttitudeSample, AxisObservation, PileMeasurement, Stage, NO_CAMERA,
 };
@@ -152,16 +152,8 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
     if cfg.qos.lossless && !outlet.wait_for_readers(&node, 1, std::time::Duration::from_secs(30))? {
         return Ok(());
     }
-    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
-    let mut guards = Vec::new();
-    for inlet in &axis_in {
-        guards.push(waitset.attach_notification(&inlet.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?);
-    }
-    guards.push(waitset.attach_notification(&attitude_in.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?);
     // A tick to release pairs whose attitude never came within the wait.
-    let tick = waitset
-        .attach_interval(Duration::from_nanos((ms(p.attitude_wait_ms) / 4).max(5_000_000) as u64))
-        .map_err(|e| anyhow!("waitset interval: {e:?}"))?;
+    let tick = Duration::from_nanos((ms(p.attitude_wait_ms) / 4).max(5_000_000) as u64);
 
     // Live, a pair missing a camera is given up after 3 frame periods; lossless (replay), only
     // when that camera has moved past it or its stream has ended: nothing is given up for being
@@ -193,7 +185,6 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
     };
     let mut radii = PileHistory::new(15);
     let mut seq = 0u64;
-    let mut error: Option<anyhow::Error> = None;
     let mut counts = [0u64; measurement_status::ALL.len()];
     let mut rejected_attitude = 0u64;
     let mut ended = vec![false; cameras.len()];
@@ -202,7 +193,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
     let mut last_exposure = i64::MIN;
     tracing::info!(node = %spec.name, "fusing {} cameras with attitude into {}", cameras.len(), names::MEASUREMENT);
 
-    let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
+    let step = || -> Result<Flow> {
         let received = (|| -> Result<()> {
             for inlet in &axis_in {
                 inlet.for_each(|obs| {
@@ -230,12 +221,8 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
             }
             Ok(())
         })();
-        if let Err(e) = received {
-            error = Some(e);
-            return CallbackProgression::Stop;
-        }
+        received?;
         // Every wake-up (data or tick) releases what is ready.
-        let _ = id.has_event_from(&tick);
         let now = mono_ns();
         // At the end of every camera's stream, everything pending is measured with the
         // attitude there is, then the end is passed on.
@@ -310,10 +297,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
                     plumb_shm_types::text_of(&m.detail)
                 );
             }
-            if let Err(e) = outlet.send(m) {
-                error = Some(e);
-                return CallbackProgression::Stop;
-            }
+            outlet.send(m)?;
         }
         if at_end {
             flushed = true;
@@ -323,22 +307,18 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
                 status: measurement_status::END_OF_STREAM,
                 ..PileMeasurement::default()
             };
-            if let Err(e) = outlet.send(end) {
-                error = Some(e);
-                return CallbackProgression::Stop;
-            }
+            outlet.send(end)?;
             tracing::info!(node = %spec.name, "end of stream after {seq} measurements");
         }
-        CallbackProgression::Continue
+        Ok(Flow::Continue)
     };
-    let result = waitset.wait_and_process(on_event).map_err(|e| anyhow!("waitset: {e:?}"));
+    let mut inputs: Vec<_> = axis_in.iter().map(|i| &i.listener).collect();
+    inputs.push(&attitude_in.listener);
+    let result = plumb_runtime::serve(&inputs, Some(tick), step);
     tracing::info!(
         node = %spec.name,
         "stopped: {seq} measurements (by status {counts:?}), {} late observations, {rejected_attitude} attitude samples rejected",
         pairing.late
     );
-    if let Some(e) = error {
-        return Err(e);
-    }
-    result.map(|_| ())
+    result
 }

@@ -10,7 +10,7 @@ use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
 use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::viz::{rerun, Viz};
-use plumb_runtime::{ports, NodeSpec, PipelineConfig};
+use plumb_runtime::{ports, Flow, NodeSpec, PipelineConfig};
 use plumb_shm_types::{measurement_status, names, PileMeasurement, Stage, NO_CAMERA};
 use serde::Deserialize;
 use std::io::Write;
@@ -121,8 +121,6 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
 
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let inlet = ports::message_inlet::<ipc::Service, PileMeasurement>(&node, names::MEASUREMENT, &cfg.qos)?;
-    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
-    let guard = waitset.attach_notification(&inlet.listener).map_err(|e| anyhow!("waitset attach: {e:?}"))?;
     let print_every_ns = (params.print_every_s.max(0.05) * 1e9) as i64;
     let mut last_print = mono_ns();
     let mut since_print = 0u32;
@@ -130,10 +128,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     let mut alarms = Alarms::default();
     tracing::info!(node = %spec.name, "writing {}", jsonl_path.display());
 
-    let on_event = |id: WaitSetAttachmentId<ipc::Service>| {
-        if !id.has_event_from(&guard) {
-            return CallbackProgression::Continue;
-        }
+    let step = || -> Result<Flow> {
         let mut latest = None;
         let r = inlet.for_each(|mut m| {
             if m.status == measurement_status::END_OF_STREAM || finished {
@@ -155,11 +150,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             since_print += 1;
             latest = Some(m);
         });
-        if let Err(e) = r {
-            error = Some(e);
+        r?;
+        if let Some(e) = error.take() {
+            return Err(e);
         }
-        if error.is_some() || finished {
-            return CallbackProgression::Stop;
+        if finished {
+            return Ok(Flow::Stop);
         }
         let now = mono_ns();
         if let Some(m) = latest.filter(|_| now - last_print >= print_every_ns) {
@@ -177,9 +173,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             last_print = now;
             since_print = 0;
         }
-        CallbackProgression::Continue
+        Ok(Flow::Continue)
     };
-    let result = waitset.wait_and_process(on_event).map_err(|e| anyhow!("waitset: {e:?}"));
+    let result = plumb_runtime::serve(&[&inlet.listener], None, step);
     // Whatever ended the run, the summary is written.
     let path = out_dir.join("summary.json");
     let report = summary.to_json();
@@ -187,8 +183,5 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", summary.human());
     tracing::info!(node = %spec.name, "wrote {} and {}", jsonl_path.display(), path.display());
-    if let Some(e) = error {
-        return Err(e);
-    }
-    result.map(|_| ())
+    result
 }
