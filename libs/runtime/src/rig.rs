@@ -4,6 +4,7 @@
 use plumb_model::attitude::EulerDeg;
 use plumb_model::camera::{CameraModel, Intrinsics};
 use plumb_model::{Mat3, Vec3};
+pub use plumb_sensors::Protocol;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -116,7 +117,7 @@ pub struct AttitudeSetup {
     pub reference: Option<EulerDeg>,
     /// `hull_from_sensor` as Euler angles; `None` when the sensor is mounted square.
     pub mounting: Option<EulerDeg>,
-    pub protocol: String,
+    pub protocol: Protocol,
     pub signs: [f64; 3],
     pub latency_ms: f64,
     /// The sensor's noise per sample, 1σ, degrees (roll, pitch, yaw); zeros when not given.
@@ -128,7 +129,7 @@ impl Default for AttitudeSetup {
         Self {
             reference: None,
             mounting: None,
-            protocol: "csv".into(),
+            protocol: Protocol::Csv,
             signs: [1.0; 3],
             latency_ms: 0.0,
             sigma_deg: [0.0; 3],
@@ -158,11 +159,8 @@ impl AttitudeSetup {
         if !latency_ms.is_finite() {
             return Err(invalid("attitude.latency_ms must be finite".into()));
         }
-        let protocol = a.protocol.unwrap_or_else(|| "csv".into());
-        const PROTOCOLS: [&str; 6] = ["csv", "tss1", "pashr", "psxn23", "phtro_hdt", "inclinometer"];
-        if !PROTOCOLS.contains(&protocol.as_str()) {
-            return Err(invalid(format!("attitude.protocol {protocol:?} is not one of {PROTOCOLS:?}")));
-        }
+        let protocol: Protocol =
+            a.protocol.as_deref().unwrap_or("csv").parse().map_err(|e: String| invalid(format!("attitude.{e}")))?;
         let mounting = match a.mounting_deg {
             Some([r, p, y]) if [r, p, y].iter().all(|v| v.is_finite()) => Some(EulerDeg::new(r, p, y)),
             Some(_) => return Err(invalid("attitude.mounting_deg must be finite".into())),
@@ -284,7 +282,7 @@ impl Rig {
         let mut s = String::new();
         let a = &self.attitude;
         s.push_str(&format!(
-            "[attitude]\nprotocol = {:?}\nsigns = {:?}\nlatency_ms = {:?}\n",
+            "[attitude]\nprotocol = \"{}\"\nsigns = {:?}\nlatency_ms = {:?}\n",
             a.protocol, a.signs, a.latency_ms
         ));
         if a.sigma_deg.iter().any(|v| *v > 0.0) {
@@ -349,7 +347,7 @@ mod tests {
     fn reads_the_contract_form_and_round_trips() {
         let rig = Rig::from_toml_str(RIG, "rig.toml").unwrap();
         assert_eq!(rig.cameras[0].0, "left");
-        assert_eq!(rig.attitude.protocol, "tss1");
+        assert_eq!(rig.attitude.protocol, Protocol::Tss1);
         let again = Rig::from_toml_str(&rig.to_toml(), "again").unwrap();
         assert_eq!(again.cameras[1].1.cam_from_hull, rig.cameras[1].1.cam_from_hull);
     }

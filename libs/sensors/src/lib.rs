@@ -40,21 +40,34 @@ pub enum Protocol {
     Inclinometer,
 }
 
+impl Protocol {
+    /// Every protocol, with the name it has in a rig file (`[attitude] protocol`).
+    pub const ALL: [(Self, &'static str); 6] = [
+        (Self::Csv, "csv"),
+        (Self::Tss1, "tss1"),
+        (Self::Pashr, "pashr"),
+        (Self::Psxn23, "psxn23"),
+        (Self::PhtroHdt, "phtro_hdt"),
+        (Self::Inclinometer, "inclinometer"),
+    ];
+
+    pub fn name(self) -> &'static str {
+        Self::ALL.iter().find(|(p, _)| *p == self).map_or("?", |(_, n)| n)
+    }
+}
+
+impl std::fmt::Display for Protocol {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl std::str::FromStr for Protocol {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Ok(match s {
-            "csv" => Self::Csv,
-            "tss1" => Self::Tss1,
-            "pashr" => Self::Pashr,
-            "psxn23" => Self::Psxn23,
-            "phtro_hdt" => Self::PhtroHdt,
-            "inclinometer" => Self::Inclinometer,
-            other => {
-                return Err(format!(
-                    "protocol {other:?} is not one of csv, tss1, pashr, psxn23, phtro_hdt, inclinometer"
-                ))
-            }
+        Self::ALL.iter().find(|(_, n)| *n == s).map(|(p, _)| *p).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|(_, n)| *n).collect();
+            format!("protocol {s:?} is not one of {}", names.join(", "))
         })
     }
 }

@@ -163,7 +163,7 @@ impl<'a> SentenceSink<'a> {
         headings: Headings,
     ) -> Result<Self> {
         let setup = &cfg.rig.attitude;
-        let protocol: plumb_sensors::Protocol = setup.protocol.parse().map_err(|e: String| anyhow!("{e}"))?;
+        let protocol = setup.protocol;
         Ok(Self {
             cfg,
             name,
@@ -516,8 +516,7 @@ fn read_samples(cfg: &PipelineConfig, dir: &std::path::Path) -> Result<(Vec<Time
     let path = dir.join("attitude.log");
     let text = std::fs::read_to_string(&path).with_context(|| format!("{} (and no attitude.csv)", path.display()))?;
     let setup = &cfg.rig.attitude;
-    let protocol: plumb_sensors::Protocol =
-        setup.protocol.parse().map_err(|e: String| anyhow!("{}: {e}", path.display()))?;
+    let protocol = setup.protocol;
     let mut reader = plumb_sensors::SentenceReader::new(protocol);
     let latency_ns = (setup.latency_ms * 1e6).round() as i64;
     let (mut readings, mut bad) = (Vec::new(), Vec::new());

@@ -61,7 +61,7 @@ pub fn record(
     };
     rig.attitude.signs = scene.sensor.signs;
     if let Some(p) = attitude_log {
-        rig.attitude.protocol = protocol_name(p).into();
+        rig.attitude.protocol = p;
         rig.attitude.latency_ms = scene.sensor.latency_ms;
     }
     std::fs::write(dataset.join("rig.toml"), rig.to_toml())
@@ -151,18 +151,6 @@ pub fn record(
         dataset.display()
     );
     Ok(ExitCode::SUCCESS)
-}
-
-fn protocol_name(p: plumb_sensors::Protocol) -> &'static str {
-    use plumb_sensors::Protocol::*;
-    match p {
-        Csv => "csv",
-        Tss1 => "tss1",
-        Pashr => "pashr",
-        Psxn23 => "psxn23",
-        PhtroHdt => "phtro_hdt",
-        Inclinometer => "inclinometer",
-    }
 }
 
 /// The pipeline that replays a dataset: the default graph with dataset sources.
