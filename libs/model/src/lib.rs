@@ -10,6 +10,7 @@ pub mod attitude;
 pub mod camera;
 pub mod error_model;
 pub mod plane;
+pub mod stats;
 pub mod survey;
 
 pub use angles::PileAngles;

@@ -2,6 +2,7 @@
 //! stage (from the traces the stages stamped), and errors against the truth.
 
 use plumb_model::angles::{wrap_diff_deg, wrap_diff_half_turn_deg};
+use plumb_model::stats::{quantile, ErrorStats};
 use plumb_model::PileAngles;
 use plumb_shm_types::{axis_status, measurement_flags, measurement_status, text_of, PileMeasurement, Stage, NO_CAMERA};
 use serde_json::{json, Map, Value};
@@ -96,36 +97,17 @@ pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
 }
 
 /// Max |e| and RMS of a series of errors.
-#[derive(Debug, Default, Clone)]
-struct ErrorStats {
-    n: usize,
-    max_abs: f64,
-    sum_sq: f64,
+trait ErrorJson {
+    fn json(&self) -> Value;
 }
 
-impl ErrorStats {
-    fn add(&mut self, e: f64) {
-        if e.is_finite() {
-            self.n += 1;
-            self.max_abs = self.max_abs.max(e.abs());
-            self.sum_sq += e * e;
-        }
-    }
+impl ErrorJson for ErrorStats {
     fn json(&self) -> Value {
         if self.n == 0 {
             return json!({ "n": 0 });
         }
-        json!({ "n": self.n, "max_abs": self.max_abs, "rms": (self.sum_sq / self.n as f64).sqrt() })
+        json!({ "n": self.n, "max_abs": self.max_abs, "rms": self.rms() })
     }
-}
-
-/// The quantile q of sorted values (nearest rank).
-pub fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
-    sorted[rank - 1]
 }
 
 /// Latency statistics of one stage: count, p50, p90, p99, max (µs).
@@ -305,11 +287,7 @@ impl Summary {
                 "latest_sample.pitch_deg",
             ] {
                 if let Some(e) = self.errors.get(k).filter(|e| e.n > 0) {
-                    s.push_str(&format!(
-                        "\nerror {k}: max {:.6}°, rms {:.6}°",
-                        e.max_abs,
-                        (e.sum_sq / e.n as f64).sqrt()
-                    ));
+                    s.push_str(&format!("\nerror {k}: max {:.6}°, rms {:.6}°", e.max_abs, e.rms()));
                 }
             }
             if !self.sigmas.is_empty() {
@@ -330,14 +308,6 @@ impl Summary {
 mod tests {
     use super::*;
     use plumb_shm_types::Trace;
-
-    #[test]
-    fn quantiles_by_nearest_rank() {
-        let v: Vec<f64> = (1..=100).map(f64::from).collect();
-        assert_eq!(quantile(&v, 0.5), 50.0);
-        assert_eq!(quantile(&v, 0.99), 99.0);
-        assert!(quantile(&[], 0.5).is_nan());
-    }
 
     #[test]
     fn latency_from_the_trace_and_errors_from_the_truth() {

@@ -8,6 +8,7 @@
 use anyhow::{Context, Result};
 use plumb_fusion::solve::{measure, null_unless_ok, Interpolated, Pair, PileHistory, SolveParams};
 use plumb_model::angles::wrap_diff_half_turn_deg;
+use plumb_model::stats::{median, ErrorStats};
 use plumb_model::{PileAngles, Vec3};
 use plumb_shm_types::{axis_status, fixed_text, measurement_status, AxisObservation};
 use plumb_sim::{Output, Renderer, Scene};
@@ -35,8 +36,7 @@ pub struct Targets {
 struct Stats {
     total: usize,
     ok: usize,
-    max_v: f64,
-    sum_sq_v: f64,
+    vert: ErrorStats,
     max_roll: f64,
     max_pitch: f64,
     seconds: f64,
@@ -53,8 +53,7 @@ impl Stats {
         let Some((a, sigma)) = got else { return };
         self.ok += 1;
         let dv = a.verticality_deg - truth.verticality_deg;
-        self.max_v = self.max_v.max(dv.abs());
-        self.sum_sq_v += dv * dv;
+        self.vert.add(dv);
         self.max_roll = self.max_roll.max(wrap_diff_half_turn_deg(a.roll_deg, truth.roll_deg).abs());
         self.max_pitch = self.max_pitch.max(wrap_diff_half_turn_deg(a.pitch_deg, truth.pitch_deg).abs());
         if sigma.is_finite() {
@@ -63,11 +62,7 @@ impl Stats {
         }
     }
     fn rms_v(&self) -> f64 {
-        if self.ok == 0 {
-            f64::NAN
-        } else {
-            (self.sum_sq_v / self.ok as f64).sqrt()
-        }
+        self.vert.rms()
     }
     fn ok_share(&self) -> f64 {
         self.ok as f64 / self.total.max(1) as f64
@@ -80,9 +75,7 @@ impl Stats {
         }
     }
     fn median_sigma(&self) -> f64 {
-        let mut s = self.sigmas.clone();
-        s.sort_by(f64::total_cmp);
-        s.get(s.len() / 2).copied().unwrap_or(f64::NAN)
+        median(&self.sigmas)
     }
     fn ms_per_frame(&self) -> f64 {
         1e3 * self.seconds / (2 * self.total.max(1)) as f64
@@ -94,8 +87,8 @@ impl Stats {
     fn misses(&self, t: &Targets) -> Vec<String> {
         let mut why = Vec::new();
         if let Some(max) = t.max_deg {
-            if self.ok > 0 && self.max_v > max {
-                why.push(format!("max |Δvert| {:.5}° > {max}°", self.max_v));
+            if self.ok > 0 && self.vert.max_abs > max {
+                why.push(format!("max |Δvert| {:.5}° > {max}°", self.vert.max_abs));
             }
             if self.ok_share() < t.min_ok {
                 why.push(format!("{:.0}% ok < {:.0}%", 100.0 * self.ok_share(), 100.0 * t.min_ok));
@@ -113,7 +106,7 @@ impl Stats {
     fn json(&self) -> serde_json::Value {
         json!({
             "frames_ok": self.ok, "frames": self.total,
-            "max_abs_verticality_deg": self.max_v, "rms_verticality_deg": self.rms_v(),
+            "max_abs_verticality_deg": self.vert.max_abs, "rms_verticality_deg": self.rms_v(),
             "max_abs_roll_deg": self.max_roll, "max_abs_pitch_deg": self.max_pitch,
             "within_3_sigma": self.within_share(), "median_sigma_deg": self.median_sigma(),
             "by_status": self.by_status,
@@ -356,7 +349,7 @@ pub fn run(
                     name,
                     method,
                     format!("{}/{}", s.ok, s.total),
-                    s.max_v,
+                    s.vert.max_abs,
                     s.rms_v(),
                     s.max_roll,
                     s.max_pitch,
