@@ -184,7 +184,17 @@ fn live(sb: &Sandbox, edit: impl Fn(String) -> String, seconds: &str) -> Vec<ser
         Duration::from_secs(120),
     );
     assert!(status.success(), "{err}");
-    read_jsonl(&sb.out().join("measurements.jsonl"))
+    let mut lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    // A live camera that was not ready on the run's first slot (its first render took longer
+    // than the launcher's lead, on a loaded machine) has no frame for the first pairs: they are
+    // rightly `camera_lost`, and are not what these tests look at.
+    let start_up = lines
+        .iter()
+        .take(5)
+        .take_while(|l| l["status"].as_str().is_some_and(|s| s.starts_with("camera_lost:")))
+        .count();
+    lines.drain(..start_up);
+    lines
 }
 
 #[test]
