@@ -723,6 +723,12 @@ impl Scene {
         Self::from_table(&inner).map_err(|e| SceneError::Invalid(format!("{}: {e}", path.display())))
     }
 
+    /// The scene of a pipeline's `[scene]`, for a source with `source = "sim"`.
+    pub fn of_pipeline(table: Option<&toml::Table>) -> Result<Self, String> {
+        let table = table.ok_or("source = \"sim\" needs a [scene] in the pipeline")?;
+        Self::from_table(table).map_err(|e| format!("[scene]: {e}"))
+    }
+
     /// A scene from its table (a scene file's, or a pipeline's `[scene]`).
     pub fn from_table(table: &toml::Table) -> Result<Self, SceneError> {
         let raw: SceneToml = toml::Value::Table(table.clone())

@@ -63,8 +63,7 @@ impl Params {
 
 /// The pipeline's simulated scene: only the sources that simulate read `[scene]`.
 fn scene(cfg: &PipelineConfig) -> Result<plumb_sim::Scene, String> {
-    let table = cfg.scene.as_ref().ok_or("source = \"sim\" needs a [scene] in the pipeline")?;
-    plumb_sim::Scene::from_table(table).map_err(|e| format!("[scene]: {e}"))
+    plumb_sim::Scene::of_pipeline(cfg.scene.as_ref())
 }
 
 /// `kind = "camera"`: one rig camera's frames, from the simulator or a dataset folder.
