@@ -43,15 +43,22 @@ fn a_bad_key_in_any_node_fails_before_anything_starts() {
     }
 }
 
+/// A heading input (a gyro compass), which only a live attitude stream can take.
+fn heading() -> toml::Table {
+    toml::from_str("source = \"udp\"\nlisten = \"127.0.0.1:5603\"").unwrap()
+}
+
 #[test]
 fn a_bad_value_is_refused_by_its_kind() {
     let sb = Sandbox::new("badvalue");
-    let edits: [(&str, &str, toml::Value, &str); 5] = [
+    let edits: [(&str, &str, toml::Value, &str); 7] = [
         ("camera-left", "source", "usb".into(), "\"usb\" is not one of"),
         ("attitude", "rate_hz", 0.0.into(), "rate_hz"),
         ("axis-right", "row_step", 0.into(), "row_step"),
         ("fusion", "max_sigma_deg", (-1.0).into(), "max_sigma_deg"),
         ("publish", "print_every_s", f64::NAN.into(), "print_every_s"),
+        ("publish", "truth_from", "no/such/dataset".into(), "truth_from \"no/such/dataset\" is not a folder"),
+        ("attitude", "heading", toml::Value::Table(heading()), "a heading input merges into a live stream"),
     ];
     for (node, key, value, says) in edits {
         let mut t = pipeline();

@@ -31,13 +31,15 @@ fn a_node_that_fails_at_start_is_named() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("badnode");
     let path = sb.dir.path().join("p.toml");
-    // A dataset folder that is not there: only the camera process finds out, at its start.
+    // A UDP port that another socket holds: only the attitude process finds out, at its start.
+    let held = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = held.local_addr().unwrap().port();
     let text = default_pipeline().replacen(
-        "camera = \"left\"\nsource = \"sim\"",
-        "camera = \"left\"\nsource = \"dataset\"\ndataset = \"no/such/dataset\"",
+        "source = \"sim\"\nrate_hz = 20.0",
+        &format!("source = \"udp\"\nlisten = \"127.0.0.1:{port}\""),
         1,
     );
-    assert!(text.contains("no/such/dataset"));
+    assert!(text.contains(&format!("127.0.0.1:{port}")));
     std::fs::write(&path, text).unwrap();
     let mut child = sb
         .command()
@@ -51,7 +53,8 @@ fn a_node_that_fails_at_start_is_named() {
     let status = wait_with(&mut child, Duration::from_secs(60), |_| {});
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(!status.success());
-    assert!(err.contains("node camera-left") && err.contains("no/such/dataset"), "{err}");
+    assert!(err.contains("node attitude") && err.contains(&port.to_string()), "{err}");
+    drop(held);
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
 

@@ -64,6 +64,11 @@ struct HeadingInput {
     device: Option<std::path::PathBuf>,
 }
 
+/// `HOST:PORT` with a port number (the host is not looked up here: that is the node's, at start).
+fn host_port(addr: &str) -> bool {
+    addr.rsplit_once(':').is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok())
+}
+
 impl Params {
     fn check(&self, cfg: &PipelineConfig) -> Result<(), String> {
         let need = |key: bool, what: &str| if key { Ok(()) } else { Err(what.to_string()) };
@@ -77,10 +82,21 @@ impl Params {
             }
             "dataset" => {
                 need(self.dataset.is_some(), "source = \"dataset\" needs dataset = \"DIR\"")?;
+                need(
+                    self.dataset.as_deref().is_some_and(std::path::Path::is_dir),
+                    &format!(
+                        "dataset {:?} is not a folder",
+                        self.dataset.as_deref().unwrap_or(std::path::Path::new(""))
+                    ),
+                )?;
                 need(self.speed.is_finite() && self.speed >= 0.0, &format!("speed must be ≥ 0, got {}", self.speed))?;
             }
-            "udp" => need(self.listen.is_some(), "source = \"udp\" needs listen = \"HOST:PORT\"")?,
-            "tcp" => need(self.connect.is_some(), "source = \"tcp\" needs connect = \"HOST:PORT\"")?,
+            "udp" => {
+                need(self.listen.as_deref().is_some_and(host_port), "source = \"udp\" needs listen = \"HOST:PORT\"")?
+            }
+            "tcp" => {
+                need(self.connect.as_deref().is_some_and(host_port), "source = \"tcp\" needs connect = \"HOST:PORT\"")?
+            }
             "serial" => need(self.device.is_some(), "source = \"serial\" needs device = \"/dev/tty…\"")?,
             other => {
                 return Err(format!(
@@ -94,8 +110,14 @@ impl Params {
                 "a heading input merges into a live stream (udp, tcp, serial)",
             )?;
             match h.source.as_str() {
-                "udp" => need(h.listen.is_some(), "heading source \"udp\" needs listen")?,
-                "tcp" => need(h.connect.is_some(), "heading source \"tcp\" needs connect")?,
+                "udp" => need(
+                    h.listen.as_deref().is_some_and(host_port),
+                    "heading source \"udp\" needs listen = \"HOST:PORT\"",
+                )?,
+                "tcp" => need(
+                    h.connect.as_deref().is_some_and(host_port),
+                    "heading source \"tcp\" needs connect = \"HOST:PORT\"",
+                )?,
                 "serial" => need(h.device.is_some(), "heading source \"serial\" needs device")?,
                 other => return Err(format!("heading source {other:?} is not one of \"udp\", \"tcp\", \"serial\"")),
             }

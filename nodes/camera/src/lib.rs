@@ -52,6 +52,9 @@ impl Params {
                 Some(_) => Ok(()),
             },
             "dataset" if self.dataset.is_none() => Err("source = \"dataset\" needs dataset = \"DIR\"".into()),
+            "dataset" if !self.dataset.as_deref().is_some_and(|d| d.join("frames.csv").is_file()) => {
+                Err(format!("dataset {:?} has no frames.csv", self.dataset.as_deref().unwrap_or(Path::new(""))))
+            }
             "dataset" if !(self.speed.is_finite() && self.speed >= 0.0) => {
                 Err(format!("speed must be ≥ 0, got {}", self.speed))
             }

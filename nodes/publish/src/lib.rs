@@ -98,6 +98,9 @@ impl NodeContract for Publish {
         if !(params.print_every_s.is_finite() && params.print_every_s >= 0.0) {
             return Err(format!("print_every_s must be ≥ 0, got {}", params.print_every_s));
         }
+        if let Some(dir) = params.truth_from.as_deref().filter(|d| !d.is_dir()) {
+            return Err(format!("truth_from {:?} is not a folder", dir));
+        }
         Ok(Ports { inputs: vec![Port::of::<PileMeasurement>(names::MEASUREMENT)], outputs: vec![] })
     }
 
