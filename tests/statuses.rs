@@ -186,14 +186,14 @@ fn live(sb: &Sandbox, edit: impl Fn(String) -> String, seconds: &str) -> Vec<ser
     assert!(status.success(), "{err}");
     let mut lines = read_jsonl(&sb.out().join("measurements.jsonl"));
     // A live camera that was not ready on the run's first slot (its first render took longer
-    // than the launcher's lead, on a loaded machine) has no frame for the first pairs: they are
-    // rightly `camera_lost`, and are not what these tests look at.
-    let start_up = lines
-        .iter()
-        .take(5)
-        .take_while(|l| l["status"].as_str().is_some_and(|s| s.starts_with("camera_lost:")))
-        .count();
+    // than the launcher's lead, on a loaded machine) has no frame for the first pairs, and the
+    // cameras stop one after the other at the end: those edge pairs are rightly `camera_lost`,
+    // and are not what these tests look at.
+    let lost = |l: &serde_json::Value| l["status"].as_str().is_some_and(|s| s.starts_with("camera_lost:"));
+    let start_up = lines.iter().take(5).take_while(|l| lost(l)).count();
     lines.drain(..start_up);
+    let at_stop = lines.iter().rev().take(2).take_while(|l| lost(l)).count();
+    lines.truncate(lines.len() - at_stop);
     lines
 }
 

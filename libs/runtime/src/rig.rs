@@ -5,7 +5,7 @@ use plumb_model::attitude::EulerDeg;
 use plumb_model::camera::{CameraModel, Intrinsics};
 use plumb_model::{Mat3, Vec3};
 pub use plumb_sensors::Protocol;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -22,7 +22,7 @@ pub enum RigError {
     Invalid { path: String, message: String },
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct CameraToml {
     width: u32,
@@ -37,11 +37,11 @@ struct CameraToml {
     r_hull_cam: Vec<f64>,
     t_hull_cam_mm: Vec<f64>,
     /// 1σ of the orientation, degrees (optional; `calib extrinsics` writes it).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     sigma_rotation_deg: Option<f64>,
     /// What the camera's frames hold when their files do not say (a raw Bayer PNG looks grey):
     /// "Mono8", "RGB8", "BayerRG8", "BayerBG8", "BayerGR8", "BayerGB8".
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pixel_format: Option<String>,
 }
 
@@ -81,31 +81,37 @@ pub fn intrinsics_from_table(table: &toml::Table, origin: &str) -> Result<Intrin
 }
 
 /// `[attitude]` of the rig, as written.
-#[derive(Debug, Clone, Deserialize, Default)]
+#[derive(Debug, Clone, Deserialize, Serialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct AttitudeToml {
-    pub reference_deg: Option<[f64; 3]>,
-    /// The sensor's attitude in the hull frame (Euler, degrees): a sensor not mounted square.
-    pub mounting_deg: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub protocol: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub signs: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub latency_ms: Option<f64>,
     /// The sensor's noise, 1σ, degrees: one number for roll and pitch, or `[roll, pitch, yaw]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub sigma_deg: Option<SigmaToml>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference_deg: Option<[f64; 3]>,
+    /// The sensor's attitude in the hull frame (Euler, degrees): a sensor not mounted square.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mounting_deg: Option<[f64; 3]>,
 }
 
 /// `sigma_deg = 0.01` or `sigma_deg = [0.01, 0.01, 0.05]`.
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum SigmaToml {
     One(f64),
     Three([f64; 3]),
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RigToml {
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     attitude: Option<AttitudeToml>,
     cameras: BTreeMap<String, CameraToml>,
 }
@@ -277,40 +283,48 @@ impl Rig {
         self.cameras.iter().enumerate().find(|(_, (n, _))| n == name).map(|(i, (_, m))| (i, m))
     }
 
-    /// Writes the rig in the rig-file form (INTERFACES.md §2).
-    pub fn to_toml(&self) -> String {
-        let mut s = String::new();
+    /// Writes the rig in the rig-file form (INTERFACES.md §2), through the same serde types
+    /// that read it, every number at full precision (it reads back to the same rig).
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(&self.to_raw())
+    }
+
+    fn to_raw(&self) -> RigToml {
         let a = &self.attitude;
-        s.push_str(&format!(
-            "[attitude]\nprotocol = \"{}\"\nsigns = {:?}\nlatency_ms = {:?}\n",
-            a.protocol, a.signs, a.latency_ms
-        ));
-        if a.sigma_deg.iter().any(|v| *v > 0.0) {
-            s.push_str(&format!("sigma_deg = {:?}\n", a.sigma_deg));
-        }
-        if let Some(r) = &a.reference {
-            s.push_str(&format!("reference_deg = [{}, {}, {}]\n", r.roll_deg, r.pitch_deg, r.yaw_deg));
-        }
-        if let Some(m) = &a.mounting {
-            s.push_str(&format!("mounting_deg = [{}, {}, {}]\n", m.roll_deg, m.pitch_deg, m.yaw_deg));
-        }
-        s.push('\n');
-        for (name, m) in &self.cameras {
-            let k = &m.intrinsics;
-            let r: Vec<String> = (0..9).map(|i| format!("{:.12}", m.cam_from_hull[(i / 3, i % 3)])).collect();
-            let t = &m.t_cam_from_hull_mm;
-            s.push_str(&format!(
-                "[cameras.{name}]\nwidth = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\nR_hull_cam = [{}]\nt_hull_cam_mm = [{:.6}, {:.6}, {:.6}]\n\n",
-                k.width, k.height, k.fx, k.fy, k.cx, k.cy, k.dist, r.join(", "), t.x, t.y, t.z
-            ));
-            if let Some(f) = self.pixel_formats.get(name) {
-                s.insert_str(s.len() - 1, &format!("pixel_format = {:?}\n", plumb_shm_types::pixel_format::name(*f)));
-            }
-            if m.rotation_sigma_rad > 0.0 {
-                s.insert_str(s.len() - 1, &format!("sigma_rotation_deg = {:.6}\n", m.rotation_sigma_rad.to_degrees()));
-            }
-        }
-        s
+        let euler = |e: &EulerDeg| [e.roll_deg, e.pitch_deg, e.yaw_deg];
+        let attitude = AttitudeToml {
+            protocol: Some(a.protocol.to_string()),
+            signs: Some(a.signs),
+            latency_ms: Some(a.latency_ms),
+            sigma_deg: a.sigma_deg.iter().any(|v| *v > 0.0).then_some(SigmaToml::Three(a.sigma_deg)),
+            reference_deg: a.reference.as_ref().map(euler),
+            mounting_deg: a.mounting.as_ref().map(euler),
+        };
+        let cameras = self
+            .cameras
+            .iter()
+            .map(|(name, m)| {
+                let k = &m.intrinsics;
+                let camera = CameraToml {
+                    width: k.width,
+                    height: k.height,
+                    fx: k.fx,
+                    fy: k.fy,
+                    cx: k.cx,
+                    cy: k.cy,
+                    dist: k.dist.to_vec(),
+                    r_hull_cam: (0..9).map(|i| m.cam_from_hull[(i / 3, i % 3)]).collect(),
+                    t_hull_cam_mm: m.t_cam_from_hull_mm.iter().copied().collect(),
+                    sigma_rotation_deg: (m.rotation_sigma_rad > 0.0).then(|| m.rotation_sigma_rad.to_degrees()),
+                    pixel_format: self
+                        .pixel_formats
+                        .get(name)
+                        .map(|f| plumb_shm_types::pixel_format::name(*f).to_string()),
+                };
+                (name.clone(), camera)
+            })
+            .collect();
+        RigToml { attitude: Some(attitude), cameras }
     }
 }
 
@@ -348,8 +362,23 @@ mod tests {
         let rig = Rig::from_toml_str(RIG, "rig.toml").unwrap();
         assert_eq!(rig.cameras[0].0, "left");
         assert_eq!(rig.attitude.protocol, Protocol::Tss1);
-        let again = Rig::from_toml_str(&rig.to_toml(), "again").unwrap();
+        let again = Rig::from_toml_str(&rig.to_toml().unwrap(), "again").unwrap();
         assert_eq!(again.cameras[1].1.cam_from_hull, rig.cameras[1].1.cam_from_hull);
+        // Every key, every digit: what is written reads back to the same rig.
+        let mut full = rig.clone();
+        full.attitude.sigma_deg = [0.01, 0.01, 0.05];
+        full.attitude.mounting = Some(EulerDeg::new(0.1, -0.2, 90.0));
+        full.cameras[0].1.rotation_sigma_rad = 0.003_f64.to_radians();
+        full.pixel_formats.insert("left".into(), plumb_shm_types::pixel_format::BAYER_RG8);
+        let back = Rig::from_toml_str(&full.to_toml().unwrap(), "back").unwrap();
+        assert_eq!(back.attitude, full.attitude);
+        assert_eq!(back.pixel_formats, full.pixel_formats);
+        for ((n, a), (m, b)) in back.cameras.iter().zip(&full.cameras) {
+            assert_eq!(n, m);
+            assert_eq!(a.intrinsics, b.intrinsics);
+            assert_eq!((a.cam_from_hull, a.t_cam_from_hull_mm), (b.cam_from_hull, b.t_cam_from_hull_mm));
+            assert!((a.rotation_sigma_rad - b.rotation_sigma_rad).abs() < 1e-15);
+        }
     }
 
     #[test]

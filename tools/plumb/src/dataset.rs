@@ -64,7 +64,7 @@ pub fn record(
         rig.attitude.protocol = p;
         rig.attitude.latency_ms = scene.sensor.latency_ms;
     }
-    std::fs::write(dataset.join("rig.toml"), rig.to_toml())
+    std::fs::write(dataset.join("rig.toml"), rig.to_toml()?)
         .with_context(|| format!("writing {}/rig.toml", dataset.display()))?;
     let period = (1e9 / rate_hz).round() as i64;
     let frames = ((seconds * rate_hz).round() as usize).max(1);

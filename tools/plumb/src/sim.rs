@@ -227,7 +227,7 @@ fn write_campaign(
         attitude: Default::default(),
         pixel_formats: Default::default(),
     };
-    std::fs::write(dir.join("truth.toml"), rig.to_toml())
+    std::fs::write(dir.join("truth.toml"), rig.to_toml()?)
         .with_context(|| format!("writing {}/truth.toml", dir.display()))?;
     Ok(())
 }
