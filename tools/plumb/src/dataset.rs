@@ -180,35 +180,63 @@ pub fn replay_pipeline(dataset: &Path, speed: f64, rig: Option<&Path>) -> Result
         .collect();
     gaps.sort_unstable();
     let rate_hz = gaps.get(gaps.len() / 2).map_or(10.0, |g| 1e9 / *g as f64).clamp(0.01, 1000.0);
-    let d = dataset.display().to_string().replace('\\', "\\\\").replace('"', "\\\"");
-    let mut p = String::new();
-    writeln!(p, "# Replay of {d}, written by plumb replay.\n")?;
-    writeln!(p, "[pipeline]\niceoryx_prefix = \"plumb_replay_\"\nframe_rate_hz = {rate_hz}\n")?;
-    writeln!(
-        p,
-        "[services]\nlossless = true   # backpressure: no frame is dropped\nframes_buffer = 2\nmessages_buffer = 64\n"
-    )?;
-    let rig_file = rig_path.display().to_string().replace('\\', "\\\\").replace('"', "\\\"");
-    writeln!(p, "[rig]\nfile = \"{rig_file}\"\n")?;
+    // Built as a table and written by the toml crate, so paths with any characters stay intact.
+    use toml::Value;
+    let table = |pairs: Vec<(&str, Value)>| -> Value {
+        Value::Table(pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect())
+    };
+    let d = Value::from(dataset.display().to_string());
+    let mut nodes = Vec::new();
     for (name, _) in &rig.cameras {
-        writeln!(p, "[[node]]\nname = \"camera-{name}\"\nkind = \"camera\"\ncamera = \"{name}\"\nsource = \"dataset\"\ndataset = \"{d}\"\nspeed = {speed}\n")?;
+        nodes.push(table(vec![
+            ("name", format!("camera-{name}").into()),
+            ("kind", "camera".into()),
+            ("camera", name.as_str().into()),
+            ("source", "dataset".into()),
+            ("dataset", d.clone()),
+            ("speed", speed.into()),
+        ]));
     }
-    writeln!(p, "[[node]]\nname = \"attitude\"\nkind = \"attitude\"\nsource = \"dataset\"\ndataset = \"{d}\"\nspeed = {speed}\n")?;
+    nodes.push(table(vec![
+        ("name", "attitude".into()),
+        ("kind", "attitude".into()),
+        ("source", "dataset".into()),
+        ("dataset", d.clone()),
+        ("speed", speed.into()),
+    ]));
     for (name, _) in &rig.cameras {
-        writeln!(p, "[[node]]\nname = \"axis-{name}\"\nkind = \"axis\"\ncamera = \"{name}\"\n")?;
+        nodes.push(table(vec![
+            ("name", format!("axis-{name}").into()),
+            ("kind", "axis".into()),
+            ("camera", name.as_str().into()),
+        ]));
     }
     // Cameras that are not triggered together pair by nearest time, within half a period.
     // Replay can afford to wait for the samples after an exposure: smooth the attitude noise.
-    writeln!(
-        p,
-        "[[node]]\nname = \"fusion\"\nkind = \"fusion\"\npair_tolerance_ms = {}\nattitude_smoothing_ms = 250.0\nattitude_wait_ms = 1000.0\n",
-        500.0 / rate_hz
-    )?;
-    writeln!(p, "[[node]]\nname = \"publish\"\nkind = \"publish\"")?;
+    nodes.push(table(vec![
+        ("name", "fusion".into()),
+        ("kind", "fusion".into()),
+        ("pair_tolerance_ms", (500.0 / rate_hz).into()),
+        ("attitude_smoothing_ms", 250.0.into()),
+        ("attitude_wait_ms", 1000.0.into()),
+    ]));
+    let mut publish = vec![("name", "publish".into()), ("kind", "publish".into())];
     if dataset.join("truth.json").exists() {
-        writeln!(p, "truth_from = \"{d}\"")?;
+        publish.push(("truth_from", d.clone()));
     }
-    Ok(p)
+    nodes.push(table(publish));
+    let pipeline = table(vec![
+        ("pipeline", table(vec![("iceoryx_prefix", "plumb_replay_".into()), ("frame_rate_hz", rate_hz.into())])),
+        // Lossless: backpressure, so no frame is dropped.
+        (
+            "services",
+            table(vec![("lossless", true.into()), ("frames_buffer", 2.into()), ("messages_buffer", 64.into())]),
+        ),
+        ("rig", table(vec![("file", rig_path.display().to_string().into())])),
+        ("node", Value::Array(nodes)),
+    ]);
+    let title = dataset.display().to_string().replace(['\n', '\r'], " ");
+    Ok(format!("# Replay of {title}, written by plumb replay.\n\n{}", toml::to_string(&pipeline)?))
 }
 
 pub fn replay(dataset: &Path, out: Option<PathBuf>, speed: f64, rig: Option<&Path>) -> Result<ExitCode> {
