@@ -72,15 +72,7 @@ fn a_bad_value_is_refused_by_its_kind() {
 #[test]
 fn kinds_and_edges_are_checked() {
     let sb = Sandbox::new("badgraph");
-    let exec = |name: &str, inputs: &[&str], outputs: &[&str]| -> toml::Value {
-        let mut n = toml::Table::new();
-        n.insert("name".into(), name.into());
-        n.insert("kind".into(), "exec".into());
-        n.insert("exec".into(), "/bin/true".into());
-        n.insert("inputs".into(), inputs.iter().map(|s| toml::Value::from(*s)).collect::<Vec<_>>().into());
-        n.insert("outputs".into(), outputs.iter().map(|s| toml::Value::from(*s)).collect::<Vec<_>>().into());
-        toml::Value::Table(n)
-    };
+    let exec = |name: &str, inputs: &[&str], outputs: &[&str]| exec_node(name, "/bin/true", inputs, outputs);
     // An unknown kind: the message lists the kinds there are.
     let mut t = pipeline();
     nodes(&mut t)[0].as_table_mut().unwrap().insert("kind".into(), "webcam".into());

@@ -9,10 +9,10 @@ mod util;
 use std::time::Duration;
 use util::*;
 
-fn example(name: &str) -> std::path::PathBuf {
+fn example(name: &str) -> String {
     let path = plumb().parent().unwrap().join("examples").join(name);
     assert!(path.is_file(), "{} is built by `cargo test` (examples/)", path.display());
-    path
+    path.display().to_string()
 }
 
 #[test]
@@ -24,17 +24,8 @@ fn an_exec_source_and_sink_join_the_pipeline() {
     let before = nodes.len();
     nodes.retain(|n| n["kind"].as_str() != Some("attitude"));
     assert_eq!(nodes.len(), before - 1);
-    let exec = |name: &str, path: std::path::PathBuf, inputs: &[&str], outputs: &[&str]| {
-        let mut n = toml::Table::new();
-        n.insert("name".into(), name.into());
-        n.insert("kind".into(), "exec".into());
-        n.insert("exec".into(), path.display().to_string().into());
-        n.insert("inputs".into(), inputs.iter().map(|s| toml::Value::from(*s)).collect::<Vec<_>>().into());
-        n.insert("outputs".into(), outputs.iter().map(|s| toml::Value::from(*s)).collect::<Vec<_>>().into());
-        toml::Value::Table(n)
-    };
-    nodes.push(exec("my-attitude", example("attitude_source"), &[], &["plumb/attitude"]));
-    nodes.push(exec("my-sink", example("measurement_sink"), &["plumb/measurement"], &[]));
+    nodes.push(exec_node("my-attitude", &example("attitude_source"), &[], &["plumb/attitude"]));
+    nodes.push(exec_node("my-sink", &example("measurement_sink"), &["plumb/measurement"], &[]));
     let path = sb.dir.path().join("pipeline.toml");
     std::fs::write(&path, toml::to_string(&t).unwrap()).unwrap();
 

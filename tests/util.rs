@@ -127,3 +127,15 @@ pub fn send_signal(pid: u32, signal: i32) {
     let status = Command::new("kill").arg(format!("-{signal}")).arg(pid.to_string()).status().unwrap();
     assert!(status.success());
 }
+
+/// A `[[node]]` table of `kind = "exec"`: the executable and the services it reads and writes.
+pub fn exec_node(name: &str, exec: &str, inputs: &[&str], outputs: &[&str]) -> toml::Value {
+    let list = |s: &[&str]| toml::Value::from(s.iter().map(|s| toml::Value::from(*s)).collect::<Vec<_>>());
+    let mut n = toml::Table::new();
+    n.insert("name".into(), name.into());
+    n.insert("kind".into(), "exec".into());
+    n.insert("exec".into(), exec.into());
+    n.insert("inputs".into(), list(inputs));
+    n.insert("outputs".into(), list(outputs));
+    toml::Value::Table(n)
+}
