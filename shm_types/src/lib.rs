@@ -145,8 +145,9 @@ pub struct StageStamp {
     pub end_mono_ns: i64,
 }
 
-/// Room for every stage of a fused measurement: 2 × (camera, axis), attitude, fusion, publish.
-pub const MAX_STAMPS: usize = 8;
+/// Room for every stage of a fused measurement: (camera, axis) per camera, attitude, fusion,
+/// publish, and one spare.
+pub const MAX_STAMPS: usize = 2 * MAX_CAMERAS + 4;
 
 /// The per-stage trace a message carries; stages append, fusion merges its inputs' traces.
 #[repr(C)]
@@ -426,6 +427,9 @@ pub mod measurement_flags {
     /// (`"azimuth_reference": "hull"` in JSON), not to the global frame; verticality and
     /// inclination do not depend on it.
     pub const NO_HEADING: u32 = 1;
+    /// A rig of three or more cameras measured without one of them: its observation failed, or
+    /// its plane did not meet the others' axis ([`super::CameraQuality::used`] says which).
+    pub const CAMERAS_LEFT_OUT: u32 = 2;
 }
 
 impl Default for AxisObservation {
@@ -464,7 +468,11 @@ pub struct CameraQuality {
     pub coverage: f64,
     /// The pile's radius this camera implies, mm (NaN when not computed).
     pub radius_mm: f64,
-    /// The observation's `detail`: what failed, when it is not OK.
+    /// 1 when the camera's plane went into the axis, 0 when it was left out (or none was paired).
+    pub used: u32,
+    pub _pad: u32,
+    /// The observation's `detail`: what failed, when it is not OK, or why an ok observation was
+    /// left out.
     pub detail: [u8; DETAIL_LEN],
 }
 
@@ -477,13 +485,15 @@ impl Default for CameraQuality {
             frame_seq: 0,
             coverage: 0.0,
             radius_mm: f64::NAN,
+            used: 0,
+            _pad: 0,
             detail: [0; DETAIL_LEN],
         }
     }
 }
 
-/// Room for the cameras of one rig.
-pub const MAX_CAMERAS: usize = 2;
+/// Room for the cameras of one rig (a rig has 2 to this many).
+pub const MAX_CAMERAS: usize = 4;
 
 /// A fused pile measurement.
 #[repr(C)]
@@ -575,7 +585,7 @@ mod tests {
         assert_eq!(b.len, 3);
         assert_eq!(b.find(Stage::Axis, 0).map(|s| s.end_mono_ns), Some(40));
         assert!(b.find(Stage::Axis, 1).is_none());
-        for _ in 0..10 {
+        for _ in 0..MAX_STAMPS + 2 {
             b.push(Stage::Fusion, NO_CAMERA, 0, 0);
         }
         assert_eq!(b.len as usize, MAX_STAMPS);

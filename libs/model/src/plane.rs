@@ -2,7 +2,7 @@
 //! silhouette tangent planes, and the pile axis as the intersection of two planes (Eq. 5).
 
 use crate::camera::CameraModel;
-use crate::Vec3;
+use crate::{Mat3, Vec3};
 
 /// A line `a·u + b·v + c = 0` in undistorted pixel coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,11 +84,75 @@ pub fn plane_intersection_sine(n_left: &Vec3, n_right: &Vec3) -> f64 {
     }
 }
 
+/// The pile direction where N ≥ 2 planes through it meet, with its uncertainty.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanesAxis {
+    /// Unit direction (its sign is arbitrary).
+    pub axis: Vec3,
+    /// Covariance of the unit direction, on the plane normal to it.
+    pub cov: Mat3,
+    /// Per plane, `n·a` over its standard deviation: how far (in σ) the plane is from the
+    /// axis. All near 0 for two planes, which always meet.
+    pub residual_sigmas: Vec<f64>,
+}
+
+/// The weighted least-squares intersection of planes through the axis (the cameras' axis
+/// planes, hull frame): the unit `a` that minimises `Σ (n_i·a)² / v_i`, where
+/// `v_i = aᵀ·C_i·a` is the variance of `n_i·a` from the normal's covariance `C_i`. A first pass
+/// weights by `1/|n_i|²`, a second by the `v_i` at its axis.
+///
+/// Only `n_i`'s component along the axis moves the axis (turning a plane about the axis leaves
+/// it), so to first order the direction's covariance is `M⁺`, the pseudo-inverse of
+/// `M = Σ n_i·n_iᵀ / v_i` on the plane normal to `a`. For two planes this is the propagation of
+/// `n_l × n_r` (Eq. 5). A zero covariance is taken as exact (σ 0). `None` when fewer than two
+/// planes are given or they do not fix a direction.
+pub fn axis_from_planes_weighted(normals: &[Vec3], covs: &[Mat3]) -> Option<PlanesAxis> {
+    if normals.len() < 2 || covs.len() != normals.len() {
+        return None;
+    }
+    let smallest = |m: &Mat3| -> Option<(Vec3, Mat3)> {
+        let e = m.symmetric_eigen();
+        let (mut order, values) = ([0usize, 1, 2], e.eigenvalues);
+        order.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
+        let [min, a, b] = order;
+        // The direction must be fixed: the two other eigenvalues clear of the smallest.
+        if !(values[a] > 0.0 && values[a].is_finite() && values[b].is_finite()) {
+            return None;
+        }
+        let (ea, eb) = (e.eigenvectors.column(a).into_owned(), e.eigenvectors.column(b).into_owned());
+        let cov = ea * ea.transpose() / values[a] + eb * eb.transpose() / values[b];
+        Some((e.eigenvectors.column(min).into_owned(), cov))
+    };
+    let variance = |a: &Vec3, n: &Vec3, c: &Mat3| (a.transpose() * c * a)[(0, 0)].max(1e-30 * n.norm_squared());
+    let unweighted: Mat3 = normals.iter().filter_map(|n| n.try_normalize(1e-300)).map(|n| n * n.transpose()).sum();
+    let (mut axis, _) = smallest(&unweighted)?;
+    let mut cov = Mat3::zeros();
+    for _ in 0..2 {
+        let m: Mat3 = normals.iter().zip(covs).map(|(n, c)| n * n.transpose() / variance(&axis, n, c)).sum();
+        (axis, cov) = smallest(&m)?;
+    }
+    let residual_sigmas = normals.iter().zip(covs).map(|(n, c)| n.dot(&axis) / variance(&axis, n, c).sqrt()).collect();
+    axis.iter().all(|v| v.is_finite()).then_some(PlanesAxis { axis, cov, residual_sigmas })
+}
+
+/// The point of the axis line nearest `near`: on every plane (through the camera centre
+/// `centres[i]` with normal `normals[i]`) in the least-squares sense, along the unit `axis`.
+pub fn point_on_axis(normals: &[Vec3], centres: &[Vec3], axis: &Vec3, near: &Vec3) -> Option<Vec3> {
+    let mut m = axis * axis.transpose();
+    let mut rhs = axis * axis.dot(near);
+    for (n, c) in normals.iter().zip(centres) {
+        let n = n.try_normalize(1e-300)?;
+        m += n * n.transpose();
+        rhs += n * n.dot(c);
+    }
+    let p = m.try_inverse()? * rhs;
+    p.iter().all(|v| v.is_finite()).then_some(p)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::camera::Intrinsics;
-    use crate::Mat3;
 
     #[test]
     fn eq4_and_homogeneous_forms_agree() {
@@ -108,5 +172,49 @@ mod tests {
         let b = cam.plane_normal_eq4(kk, bb);
         assert!(a.normalize().cross(&b.normalize()).norm() < 1e-12);
         let _: Mat3 = r;
+    }
+
+    /// Planes through a known axis, from cameras around it.
+    fn planes(axis: &Vec3, point: &Vec3, centres: &[Vec3]) -> Vec<Vec3> {
+        centres.iter().map(|c| (point - c).cross(axis).normalize()).collect()
+    }
+
+    #[test]
+    fn n_planes_meet_on_the_axis_and_two_propagate_as_eq5() {
+        let axis = Vec3::new(0.004, -0.007, 1.0).normalize();
+        let point = Vec3::new(500.0, 30_000.0, 0.0);
+        let centres = [
+            Vec3::new(-30_000.0, 0.0, 15_000.0),
+            Vec3::new(30_000.0, 0.0, 15_000.0),
+            Vec3::new(0.0, -5_000.0, 15_000.0),
+        ];
+        let n = planes(&axis, &point, &centres);
+        let c = |s: f64, n: &Vec3| (Mat3::identity() - n * n.transpose()) * s * s;
+        let covs: Vec<Mat3> = n.iter().zip([1e-5, 3e-5, 2e-5]).map(|(n, s)| c(s, n)).collect();
+        for k in [2, 3] {
+            let got = axis_from_planes_weighted(&n[..k], &covs[..k]).unwrap();
+            assert!(got.axis.cross(&axis).norm() < 1e-12, "{k} planes");
+            assert!(got.residual_sigmas.iter().all(|r| r.abs() < 1e-6));
+            let p = point_on_axis(&n[..k], &centres[..k], &got.axis, &Vec3::zeros()).unwrap();
+            assert!((p - point).cross(&axis).norm() < 1e-6);
+        }
+        // Two planes: the same covariance as propagating n_l × n_r.
+        let skew = |v: &Vec3| Mat3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0);
+        let a = n[0].cross(&n[1]);
+        let cov_a = skew(&n[1]) * covs[0] * skew(&n[1]).transpose() + skew(&n[0]) * covs[1] * skew(&n[0]).transpose();
+        let u = a.normalize();
+        let proj = Mat3::identity() - u * u.transpose();
+        let eq5 = proj * cov_a * proj / a.norm_squared();
+        let got = axis_from_planes_weighted(&n[..2], &covs[..2]).unwrap().cov;
+        assert!((got - eq5).norm() < 1e-6 * eq5.norm(), "{got} vs {eq5}");
+        // A third camera narrows it; a plane turned off the axis stands out in σ.
+        let three = axis_from_planes_weighted(&n, &covs).unwrap().cov;
+        assert!(three.trace() < got.trace());
+        let mut off = n.clone();
+        off[2] = (off[2] + axis * 2e-4).normalize();
+        let r = axis_from_planes_weighted(&off, &covs).unwrap().residual_sigmas;
+        assert!(r.iter().map(|r| r.abs()).fold(0.0, f64::max) > 3.0, "{r:?}");
+        // Parallel planes fix no direction.
+        assert!(axis_from_planes_weighted(&[n[0], n[0]], &covs[..2]).is_none());
     }
 }

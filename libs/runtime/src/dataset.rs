@@ -2,6 +2,7 @@
 //! `truth.json`. Readers name the file and line at fault; a bad line is an error value, never a
 //! panic.
 
+use crate::csv_file::{self, CsvError};
 use plumb_model::attitude::EulerDeg;
 use plumb_model::{PileAngles, Vec3};
 use serde::{Deserialize, Serialize};
@@ -30,40 +31,34 @@ fn read(path: &Path) -> Result<String, DatasetError> {
     std::fs::read_to_string(path).map_err(|source| DatasetError::Read { path: path.display().to_string(), source })
 }
 
-/// The positions of the expected columns in a CSV header (extra columns are allowed and
-/// ignored; a missing one is an error naming it).
-fn columns(path: &Path, header: Option<&str>, expect: &[&str]) -> Result<Vec<usize>, DatasetError> {
-    let got: Vec<&str> = header.unwrap_or("").split(',').map(str::trim).collect();
-    expect
-        .iter()
-        .map(|name| {
-            got.iter().position(|g| g == name).ok_or_else(|| DatasetError::Invalid {
-                path: path.display().to_string(),
-                message: format!("header {:?} has no column {name:?} (needs {})", got.join(","), expect.join(",")),
-            })
-        })
-        .collect()
+impl From<CsvError> for DatasetError {
+    fn from(e: CsvError) -> Self {
+        match e {
+            CsvError::Io { path, source } => Self::Read { path, source },
+            CsvError::Line { path, line, message } => Self::Line { path, line: line as usize, message },
+            CsvError::Column { path, header, column, needs } => {
+                Self::Invalid { path, message: format!("header {header:?} has no column {column:?} (needs {needs})") }
+            }
+        }
+    }
+}
+
+/// A line of `frames.csv` as written (`file` relative to the dataset).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    pub t_ns: i64,
+    pub camera: String,
+    pub file: String,
 }
 
 /// `frames.csv`, in time order (`t_ns,camera,file`; files relative to the dataset).
 pub fn read_frames(dataset: &Path) -> Result<Vec<FrameRow>, DatasetError> {
     let path = dataset.join("frames.csv");
-    let text = read(&path)?;
-    let mut lines = text.lines();
-    let col = columns(&path, lines.next(), &["t_ns", "camera", "file"])?;
-    let mut rows = Vec::new();
-    for (i, line) in lines.enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let bad = |message: String| DatasetError::Line { path: path.display().to_string(), line: i + 2, message };
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let (Some(t), Some(c), Some(file)) = (f.get(col[0]), f.get(col[1]), f.get(col[2])) else {
-            return Err(bad(format!("expected t_ns,camera,file, got {line:?}")));
-        };
-        let t_ns = t.parse::<i64>().map_err(|e| bad(format!("t_ns {t:?}: {e}")))?;
-        rows.push(FrameRow { t_ns, camera: c.to_string(), file: dataset.join(file) });
-    }
+    let records = csv_file::read::<FrameRecord>(&path, &["t_ns", "camera", "file"])?.all()?;
+    let mut rows: Vec<FrameRow> = records
+        .into_iter()
+        .map(|(_, r)| FrameRow { t_ns: r.t_ns, camera: r.camera, file: dataset.join(r.file) })
+        .collect();
     rows.sort_by_key(|r| r.t_ns);
     Ok(rows)
 }
@@ -75,33 +70,38 @@ pub struct AttitudeRow {
     pub euler: EulerDeg,
 }
 
+/// A line of `attitude.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AttitudeRecord {
+    pub t_ns: i64,
+    pub roll_deg: f64,
+    pub pitch_deg: f64,
+    pub yaw_deg: f64,
+}
+
 /// `attitude.csv` (`t_ns,roll_deg,pitch_deg,yaw_deg`), in time order. Lines that do not parse
 /// are returned as errors beside the good ones, so a reader can count and skip them.
 pub fn read_attitude(dataset: &Path) -> Result<(Vec<AttitudeRow>, Vec<DatasetError>), DatasetError> {
     let path = dataset.join("attitude.csv");
-    let text = read(&path)?;
-    let mut lines = text.lines();
-    let col = columns(&path, lines.next(), &["t_ns", "roll_deg", "pitch_deg", "yaw_deg"])?;
-    let (mut rows, mut bad) = (Vec::new(), Vec::new());
-    for (i, line) in lines.enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let num = |k: usize| f.get(col[k]).and_then(|x| x.parse::<f64>().ok());
-        let parsed = f.get(col[0]).and_then(|t| t.parse::<i64>().ok()).and_then(|t| {
-            let e = EulerDeg::new(num(1)?, num(2)?, num(3)?);
-            e.is_finite().then_some(AttitudeRow { t_ns: t, euler: e })
-        });
-        match parsed {
-            Some(r) => rows.push(r),
-            None => bad.push(DatasetError::Line {
+    let records = csv_file::read::<AttitudeRecord>(&path, &["t_ns", "roll_deg", "pitch_deg", "yaw_deg"])?;
+    let mut bad: Vec<DatasetError> = records.bad.into_iter().map(DatasetError::from).collect();
+    let mut rows = Vec::new();
+    for (line, r) in records.rows {
+        let euler = EulerDeg::new(r.roll_deg, r.pitch_deg, r.yaw_deg);
+        if euler.is_finite() {
+            rows.push(AttitudeRow { t_ns: r.t_ns, euler });
+        } else {
+            bad.push(DatasetError::Line {
                 path: path.display().to_string(),
-                line: i + 2,
-                message: format!("not t_ns,roll_deg,pitch_deg,yaw_deg with finite numbers: {line:?}"),
-            }),
+                line: line as usize,
+                message: format!("angles must be finite: {r:?}"),
+            });
         }
     }
+    bad.sort_by_key(|e| match e {
+        DatasetError::Line { line, .. } => *line,
+        _ => 0,
+    });
     rows.sort_by_key(|r| r.t_ns);
     Ok((rows, bad))
 }
@@ -189,6 +189,25 @@ mod tests {
         std::fs::write(d.path().join("attitude.csv"), "t_ns,heave_m,roll_deg,pitch_deg,yaw_deg\n0,0.5,1,2,3\n")
             .unwrap();
         assert_eq!(read_attitude(d.path()).unwrap().0[0].euler.pitch_deg, 2.0);
+    }
+
+    #[test]
+    fn frames_and_attitude_round_trip() {
+        let d = tempfile::tempdir().unwrap();
+        let frames = vec![FrameRecord { t_ns: 5, camera: "left".into(), file: "frames/left_000000.png".into() }];
+        csv_file::write(&d.path().join("frames.csv"), &frames).unwrap();
+        let back = read_frames(d.path()).unwrap();
+        assert_eq!((back[0].t_ns, back[0].camera.as_str()), (5, "left"));
+        assert_eq!(back[0].file, d.path().join("frames/left_000000.png"));
+        let samples = [AttitudeRecord { t_ns: -7, roll_deg: 0.1 + 0.2, pitch_deg: -1e-9, yaw_deg: 359.999_999_999 }];
+        csv_file::write(&d.path().join("attitude.csv"), samples).unwrap();
+        let (rows, bad) = read_attitude(d.path()).unwrap();
+        assert!(bad.is_empty());
+        let e = rows[0].euler;
+        assert_eq!(
+            [e.roll_deg, e.pitch_deg, e.yaw_deg],
+            [samples[0].roll_deg, samples[0].pitch_deg, samples[0].yaw_deg]
+        );
     }
 
     #[test]

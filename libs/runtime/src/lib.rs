@@ -7,6 +7,7 @@
 pub mod clock;
 pub mod config;
 pub mod contract;
+pub mod csv_file;
 pub mod dataset;
 pub mod ports;
 pub mod rig;

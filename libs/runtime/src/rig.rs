@@ -56,7 +56,7 @@ fn dist_array(d: &[f64]) -> Option<[f64; 5]> {
 }
 
 /// The intrinsic keys of a camera's table; any other key (the pose) is left to the caller.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 struct IntrinsicKeys {
     width: u32,
     height: u32,
@@ -224,8 +224,12 @@ impl Rig {
 
     pub fn from_raw(raw: RigToml, origin: &str) -> Result<Self, RigError> {
         let invalid = |message: String| RigError::Invalid { path: origin.into(), message };
-        if raw.cameras.len() != 2 {
-            return Err(invalid(format!("a rig needs exactly two [cameras.NAME] tables, found {}", raw.cameras.len())));
+        if !(2..=plumb_shm_types::MAX_CAMERAS).contains(&raw.cameras.len()) {
+            return Err(invalid(format!(
+                "a rig needs 2 to {} [cameras.NAME] tables, found {}",
+                plumb_shm_types::MAX_CAMERAS,
+                raw.cameras.len()
+            )));
         }
         let mut cameras = Vec::new();
         let mut pixel_formats = BTreeMap::new();
@@ -303,29 +307,50 @@ impl Rig {
         let cameras = self
             .cameras
             .iter()
-            .map(|(name, m)| {
-                let k = &m.intrinsics;
-                let camera = CameraToml {
-                    width: k.width,
-                    height: k.height,
-                    fx: k.fx,
-                    fy: k.fy,
-                    cx: k.cx,
-                    cy: k.cy,
-                    dist: k.dist.to_vec(),
-                    r_hull_cam: (0..9).map(|i| m.cam_from_hull[(i / 3, i % 3)]).collect(),
-                    t_hull_cam_mm: m.t_cam_from_hull_mm.iter().copied().collect(),
-                    sigma_rotation_deg: (m.rotation_sigma_rad > 0.0).then(|| m.rotation_sigma_rad.to_degrees()),
-                    pixel_format: self
-                        .pixel_formats
-                        .get(name)
-                        .map(|f| plumb_shm_types::pixel_format::name(*f).to_string()),
-                };
-                (name.clone(), camera)
-            })
+            .map(|(name, m)| (name.clone(), CameraToml::of(m, self.pixel_formats.get(name).copied())))
             .collect();
         RigToml { attitude: Some(attitude), cameras }
     }
+}
+
+impl CameraToml {
+    fn of(m: &CameraModel, pixel_format: Option<u32>) -> Self {
+        let k = &m.intrinsics;
+        Self {
+            width: k.width,
+            height: k.height,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            dist: k.dist.to_vec(),
+            r_hull_cam: (0..9).map(|i| m.cam_from_hull[(i / 3, i % 3)]).collect(),
+            t_hull_cam_mm: m.t_cam_from_hull_mm.iter().copied().collect(),
+            sigma_rotation_deg: (m.rotation_sigma_rad > 0.0).then(|| m.rotation_sigma_rad.to_degrees()),
+            pixel_format: pixel_format.map(|f| plumb_shm_types::pixel_format::name(f).to_string()),
+        }
+    }
+}
+
+/// One camera's `[cameras.NAME]` table as the rig file has it (the output of
+/// `calib extrinsics`), through the serde type that reads it, at full precision.
+pub fn camera_table_toml(name: &str, model: &CameraModel) -> Result<String, toml::ser::Error> {
+    let raw = RigToml { attitude: None, cameras: BTreeMap::from([(name.to_string(), CameraToml::of(model, None))]) };
+    toml::to_string(&raw)
+}
+
+/// A camera's intrinsic keys, flat (the output of `calib intrinsics`; [`intrinsics_from_table`]
+/// reads it back).
+pub fn intrinsics_toml(k: &Intrinsics) -> Result<String, toml::ser::Error> {
+    toml::to_string(&IntrinsicKeys {
+        width: k.width,
+        height: k.height,
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        dist: k.dist.to_vec(),
+    })
 }
 
 #[cfg(test)]
@@ -378,6 +403,23 @@ mod tests {
             assert_eq!(a.intrinsics, b.intrinsics);
             assert_eq!((a.cam_from_hull, a.t_cam_from_hull_mm), (b.cam_from_hull, b.t_cam_from_hull_mm));
             assert!((a.rotation_sigma_rad - b.rotation_sigma_rad).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn one_camera_tables_round_trip() {
+        let rig = Rig::from_toml_str(RIG, "t").unwrap();
+        let (name, cam) = &rig.cameras[1];
+        let k: toml::Table = toml::from_str(&intrinsics_toml(&cam.intrinsics).unwrap()).unwrap();
+        assert_eq!(intrinsics_from_table(&k, "t").unwrap(), cam.intrinsics);
+        let left = camera_table_toml(&rig.cameras[0].0, &rig.cameras[0].1).unwrap();
+        let right = camera_table_toml(name, cam).unwrap();
+        let again = Rig::from_toml_str(&format!("{left}\n{right}"), "t").unwrap();
+        for ((n, a), (m, b)) in again.cameras.iter().zip(&rig.cameras) {
+            assert_eq!(
+                (n, a.intrinsics, a.cam_from_hull, a.t_cam_from_hull_mm),
+                (m, b.intrinsics, b.cam_from_hull, b.t_cam_from_hull_mm)
+            );
         }
     }
 

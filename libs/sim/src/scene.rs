@@ -37,6 +37,22 @@ pub struct Layout {
     /// sits off the image centre.
     #[serde(default)]
     pub look_offset_deg: [[f64; 2]; 2],
+    /// More cameras beside left and right (`[[layout.extra_camera]]`), with `[camera]`'s
+    /// intrinsics, each aimed at the pile like the two.
+    #[serde(default)]
+    pub extra_camera: Vec<ExtraCamera>,
+}
+
+/// A camera beyond the two of the layout, e.g. one that sees past the crane.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtraCamera {
+    pub name: String,
+    /// Its optical centre, hull frame, mm (the pile stands at (0, S) on the water line).
+    pub at_hull_mm: [f64; 3],
+    /// Roll about its optical axis, degrees.
+    #[serde(default)]
+    pub roll_deg: f64,
 }
 
 fn default_camera_height() -> f64 {
@@ -683,6 +699,20 @@ impl Scene {
             }
             cameras.push(SimCamera { name: name.to_string(), model });
         }
+        for extra in &t.layout.extra_camera {
+            let centre = Vec3::from(extra.at_hull_mm);
+            let taken = cameras.iter().any(|c| c.name == extra.name);
+            if taken || extra.name.is_empty() || !centre.iter().all(|v| v.is_finite()) || !extra.roll_deg.is_finite() {
+                return Err(SceneError::Invalid(format!(
+                    "layout.extra_camera {:?}: needs a new name and a finite at_hull_mm and roll_deg",
+                    extra.name
+                )));
+            }
+            let model = look_at(t.camera, centre, aim_hull, extra.roll_deg)?;
+            cameras.push(SimCamera { name: extra.name.clone(), model });
+        }
+        // In name order, as a rig file lists them: a camera's index is the same either way.
+        cameras.sort_by(|a, b| a.name.cmp(&b.name));
         Ok(Self {
             pile_radius_mm: t.pile_diameter_mm / 2.0,
             pile_top_mm: t.pile_top_mm,

@@ -252,13 +252,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
             let mut m = solve::measure(&pair, &cameras, &interp, &solve_params);
             m.latest_sample_deg =
                 solve::angles_with(&m, attitude.latest_arrived_by(pair.exposure_ns, sensor_latency_ns).as_ref());
-            let narrow_px = pair
-                .obs
-                .iter()
-                .flatten()
-                .zip(&cameras)
-                .map(|(o, c)| 2.0 * o.half_angle_rad * c.intrinsics.fx)
-                .fold(f64::INFINITY, f64::min);
+            let narrow_px = solve::narrowest_width_px(&pair, &cameras, &m);
             radii.check(&mut m, narrow_px, &solve_params);
             solve::null_unless_ok(&mut m);
             m.seq = seq;
@@ -271,17 +265,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
             }
             let end = mono_ns();
             m.trace.push(Stage::Fusion, NO_CAMERA, start, end);
-            let normals: Vec<Option<plumb_model::Vec3>> = pair
-                .obs
-                .iter()
-                .map(|o| o.filter(|o| o.status == axis_status::OK).map(|o| o.plane_normal_hull.into()))
-                .collect();
-            viz::log_measurement(
-                viz,
-                &m,
-                (&normals, &cameras, &camera_names),
-                (end - start, pairing.late, rejected_attitude),
-            );
+            viz::log_measurement(viz, &m, (&cameras, &camera_names), (end - start, pairing.late, rejected_attitude));
             let slot = (m.status as usize).min(counts.len() - 1);
             counts[slot] += 1;
             if m.status == measurement_status::ATTITUDE_EXTRAPOLATED || m.status == measurement_status::ATTITUDE_STALE {

@@ -5,7 +5,7 @@
 use nalgebra::{Rotation3, UnitQuaternion};
 use plumb_model::angles::upward;
 use plumb_model::camera::CameraModel;
-use plumb_model::plane::{axis_from_planes, plane_intersection_sine};
+use plumb_model::plane::{axis_from_planes_weighted, plane_intersection_sine, point_on_axis};
 use plumb_model::{Mat3, PileAngles, Vec3};
 use plumb_shm_types::{
     attitude_flags, axis_status, fixed_text, measurement_flags, measurement_status, text_of, AttitudeSample,
@@ -329,10 +329,6 @@ impl AttitudeBuffer {
     }
 }
 
-fn skew(v: &Vec3) -> Mat3 {
-    Mat3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
-}
-
 /// 1σ of the inclination (= of the verticality), degrees, for a unit global axis with
 /// direction covariance `cov`.
 pub fn inclination_sigma_deg(axis: &Vec3, cov: &Mat3) -> f64 {
@@ -379,26 +375,59 @@ impl Default for SolveParams {
     }
 }
 
-/// The pile as the two cameras see it together: the radius each implies (mm: the distance
-/// from the camera to the axis line, where the two axis planes meet, times the sine of the
-/// camera's apparent half-angle), the pile's apparent width in each image (px), and the axis
-/// line's point nearest the hull origin (hull frame, mm).
-pub fn implied_radii(obs: [&AxisObservation; 2], cameras: &[CameraModel]) -> Option<([f64; 2], [f64; 2], Vec3)> {
-    let (c0, c1) = (cameras.first()?, cameras.get(1)?);
-    let (n0, n1) = (Vec3::from(obs[0].plane_normal_hull), Vec3::from(obs[1].plane_normal_hull));
-    let (p0, p1) = (c0.centre_in_hull_mm(), c1.centre_in_hull_mm());
-    let dir = n0.cross(&n1).try_normalize(1e-12)?;
-    // A point of the axis line: on both planes, nearest the origin along `dir`.
-    let a = Mat3::from_rows(&[n0.transpose(), n1.transpose(), dir.transpose()]);
-    let point = a.try_inverse()? * Vec3::new(n0.dot(&p0), n1.dot(&p1), 0.0);
-    let mut radii = [0.0; 2];
-    let mut widths = [0.0; 2];
-    for (i, (c, o)) in [(p0, obs[0]), (p1, obs[1])].into_iter().enumerate() {
-        let d = (c - point).cross(&dir).norm();
-        radii[i] = d * o.half_angle_rad.sin();
-        widths[i] = 2.0 * o.half_angle_rad * cameras[i].intrinsics.fx;
+/// A plane further than this (in its σ) from the axis of the others leaves the measurement,
+/// when three or more cameras are left to measure with.
+pub const OUTLIER_SIGMAS: f64 = 5.0;
+
+/// The axis as the cameras in use see it together.
+struct Fit {
+    /// Unit axis, hull frame.
+    axis_hull: Vec3,
+    /// Its covariance from the planes (extractor and calibration).
+    cov_dir: Mat3,
+    /// Per camera in use: the plane's distance from the axis, in its σ.
+    residual_sigmas: Vec<f64>,
+    /// The axis line's point nearest the hull origin, hull frame, mm.
+    point: Vec3,
+}
+
+/// Uncertainty of an observation's plane: the extractor's, and the camera's orientation (a
+/// rotation δ of the camera turns its plane's normal by δ × n).
+fn plane_cov(o: &AxisObservation, cam: &CameraModel) -> Mat3 {
+    let n = Vec3::from(o.plane_normal_hull);
+    let s = cam.rotation_sigma_rad;
+    Mat3::from_row_slice(&o.plane_normal_cov) + s * s * (Mat3::identity() * n.norm_squared() - n * n.transpose())
+}
+
+/// The weighted intersection of the planes of the cameras `used` (indexes into `obs` and
+/// `cameras`), or why there is none.
+fn fit(used: &[usize], obs: &[AxisObservation], cameras: &[CameraModel], p: &SolveParams) -> Result<Fit, String> {
+    let normals: Vec<Vec3> = used.iter().map(|&i| Vec3::from(obs[i].plane_normal_hull)).collect();
+    let covs: Vec<Mat3> = used.iter().map(|&i| plane_cov(&obs[i], &cameras[i])).collect();
+    let centres: Vec<Vec3> = used.iter().map(|&i| cameras[i].centre_in_hull_mm()).collect();
+    let mut sine = 0.0f64;
+    for (k, a) in normals.iter().enumerate() {
+        for b in &normals[k + 1..] {
+            sine = sine.max(plane_intersection_sine(a, b));
+        }
     }
-    (radii.iter().chain(&widths).all(|v| v.is_finite() && *v > 0.0)).then_some((radii, widths, point))
+    let degenerate = |sine: f64| format!("the axis planes meet at {:.2}°", sine.clamp(0.0, 1.0).asin().to_degrees());
+    // A NaN sine is degenerate too.
+    if sine.is_nan() || sine < p.min_sine {
+        return Err(degenerate(sine));
+    }
+    let planes = axis_from_planes_weighted(&normals, &covs).ok_or_else(|| degenerate(sine))?;
+    let point = point_on_axis(&normals, &centres, &planes.axis, &Vec3::zeros()).ok_or_else(|| degenerate(sine))?;
+    Ok(Fit { axis_hull: planes.axis, cov_dir: planes.cov, residual_sigmas: planes.residual_sigmas, point })
+}
+
+/// The pile's radius a camera implies, mm: the distance from the camera to the axis line times
+/// the sine of its apparent half-angle; and its apparent width, px. `None` when the observation
+/// gives no size (an integrator's own extractor may not).
+fn implied_radius(o: &AxisObservation, cam: &CameraModel, f: &Fit) -> Option<(f64, f64)> {
+    let d = (cam.centre_in_hull_mm() - f.point).cross(&f.axis_hull).norm();
+    let (radius, width) = (d * o.half_angle_rad.sin(), 2.0 * o.half_angle_rad * cam.intrinsics.fx);
+    (o.half_angle_rad > 0.0 && radius.is_finite() && radius > 0.0 && width.is_finite()).then_some((radius, width))
 }
 
 /// Whether two radii agree within the share `tolerance`, or `tolerance_px` of apparent width
@@ -409,10 +438,49 @@ fn radii_agree(a: f64, b: f64, width_px: f64, p: &SolveParams) -> bool {
     (a - b).abs() <= share * mean
 }
 
+/// Whether the cameras `used` see one pile on the fitted axis: every plane within
+/// [`OUTLIER_SIGMAS`] of it, the implied radii in agreement, and with the configured diameter.
+fn agreement(
+    used: &[usize],
+    obs: &[AxisObservation],
+    cameras: &[CameraModel],
+    f: &Fit,
+    p: &SolveParams,
+) -> Result<(), String> {
+    if let Some((k, r)) = f.residual_sigmas.iter().enumerate().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) {
+        if r.abs() > OUTLIER_SIGMAS {
+            return Err(format!("camera {}'s plane is {:.1}σ off the axis", used[k], r.abs()));
+        }
+    }
+    // An observation without an apparent size cannot be checked this way.
+    if used.iter().any(|&i| obs[i].half_angle_rad <= 0.0) {
+        return Ok(());
+    }
+    let Some(sizes) = used.iter().map(|&i| implied_radius(&obs[i], &cameras[i], f)).collect::<Option<Vec<_>>>() else {
+        return Err("the axis planes do not give one pile in front of the cameras".into());
+    };
+    let (lo, hi) = sizes.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), (r, _)| (lo.min(*r), hi.max(*r)));
+    let narrow = sizes.iter().map(|(_, w)| *w).fold(f64::INFINITY, f64::min);
+    if !radii_agree(lo, hi, narrow, p) {
+        return Err(format!("diameter {:.0} mm vs {:.0} mm", 2.0 * lo, 2.0 * hi));
+    }
+    if let Some(d) = p.pile_diameter_mm {
+        if let Some((r, _)) = sizes.iter().find(|(r, w)| !radii_agree(*r, d / 2.0, *w, p)) {
+            return Err(format!("diameter {:.0} mm, the pile's is {d:.0} mm", 2.0 * r));
+        }
+    }
+    Ok(())
+}
+
 /// The measurement of one pair with the attitude at its exposure. Its status is the first check
 /// that fails, in this order: each camera's observation, the planes' angle, the cameras'
 /// agreement on the pile, the attitude. Angles are computed whenever the geometry allows (the
 /// node compares them with a "latest sample" fusion); [`null_unless_ok`] then clears them.
+///
+/// A rig of three or more cameras measures with any two or more of them: a camera whose
+/// observation failed is left out, and so is the one camera (if only one does) whose leaving
+/// makes the others agree. The measurement is then flagged
+/// [`measurement_flags::CAMERAS_LEFT_OUT`], and each camera's `used` says which.
 pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &SolveParams) -> PileMeasurement {
     let nan3 = [f64::NAN; 3];
     let mut m = PileMeasurement {
@@ -437,17 +505,16 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
                 status: o.status,
                 frame_seq: o.seq,
                 coverage: o.coverage,
-                radius_mm: f64::NAN,
                 detail: o.detail,
+                ..CameraQuality::default()
             },
             None => CameraQuality {
                 residual_rms_px: f64::NAN,
-                inliers: 0,
                 status: u32::MAX,
                 frame_seq: u64::MAX,
                 coverage: f64::NAN,
-                radius_mm: f64::NAN,
                 detail: fixed_text("no frame paired"),
+                ..CameraQuality::default()
             },
         };
     }
@@ -458,8 +525,12 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
         m.status = status;
         m.detail = fixed_text(&detail);
     };
-    let lost = pair.obs.iter().position(|o| o.is_none_or(|o| o.status != axis_status::OK));
-    if let Some(i) = lost.or((cameras.len() < 2).then_some(0)) {
+    let n = pair.obs.len().min(cameras.len()).min(MAX_CAMERAS);
+    let obs: Vec<AxisObservation> = pair.obs[..n].iter().map(|o| o.unwrap_or_default()).collect();
+    let mut used: Vec<usize> = (0..n).filter(|&i| pair.obs[i].is_some_and(|o| o.status == axis_status::OK)).collect();
+    if used.len() < 2 {
+        let lost = pair.obs.iter().position(|o| o.is_none_or(|o| o.status != axis_status::OK));
+        let i = lost.unwrap_or(0);
         m.status_camera = i as u32;
         let (status, detail) = match pair.obs.get(i).copied().flatten() {
             None => (measurement_status::CAMERA_LOST, "no frame of this camera paired".to_string()),
@@ -476,38 +547,57 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
         fail(&mut m, status, detail);
         return m;
     }
-    let obs: Vec<&AxisObservation> = pair.obs.iter().flatten().collect();
-    let (n_l, n_r) = (Vec3::from(obs[0].plane_normal_hull), Vec3::from(obs[1].plane_normal_hull));
-    let a = axis_from_planes(&n_l, &n_r);
-    let sine = plane_intersection_sine(&n_l, &n_r);
-    let Some(mut axis_hull) = a.try_normalize(1e-300).filter(|_| sine >= p.min_sine) else {
-        let angle = sine.clamp(0.0, 1.0).asin().to_degrees();
-        fail(&mut m, measurement_status::DEGENERATE_GEOMETRY, format!("the axis planes meet at {angle:.2}°"));
-        return m;
+    // The cameras must see one pile: each plane on the axis of the others, and the radius each
+    // implies against the others and the configured diameter. With three or more in use, a
+    // camera is left out when it is the only one whose leaving makes the rest agree; otherwise
+    // (and always with two) the disagreement is the measurement's status.
+    let fit_and_check = |used: &[usize]| -> Result<(Fit, Result<(), String>), String> {
+        let f = fit(used, &obs, cameras, p)?;
+        let checked = agreement(used, &obs, cameras, &f, p);
+        Ok((f, checked))
     };
-    // The cameras must see one pile: the radius each implies, against each other and the
-    // configured diameter.
     let mut inconsistent = None;
-    // An observation without an apparent size (an integrator's own extractor may not give it)
-    // cannot be checked this way.
-    let sized = obs.iter().all(|o| o.half_angle_rad > 0.0);
-    match implied_radii([obs[0], obs[1]], cameras).filter(|_| sized) {
-        Some((radii, widths, point)) => {
-            m.cameras[0].radius_mm = radii[0];
-            m.cameras[1].radius_mm = radii[1];
-            m.axis_point_hull_mm = point.into();
-            let narrow = widths[0].min(widths[1]);
-            if !radii_agree(radii[0], radii[1], narrow, p) {
-                inconsistent = Some(format!("diameter {:.0} mm vs {:.0} mm", 2.0 * radii[0], 2.0 * radii[1]));
-            } else if let Some(d) = p.pile_diameter_mm {
-                if let Some(i) = (0..2).find(|&i| !radii_agree(radii[i], d / 2.0, widths[i], p)) {
-                    inconsistent = Some(format!("diameter {:.0} mm, the pile's is {d:.0} mm", 2.0 * radii[i]));
-                }
+    let f = loop {
+        let (f, checked) = match fit_and_check(&used) {
+            Ok(v) => v,
+            Err(why) => {
+                fail(&mut m, measurement_status::DEGENERATE_GEOMETRY, why);
+                return m;
+            }
+        };
+        let Err(why) = checked else { break f };
+        let agree_without = |k: usize| {
+            let rest: Vec<usize> = used.iter().copied().filter(|&i| i != used[k]).collect();
+            matches!(fit_and_check(&rest), Ok((_, Ok(()))))
+        };
+        let culprits: Vec<usize> =
+            if used.len() >= 3 { (0..used.len()).filter(|&k| agree_without(k)).collect() } else { vec![] };
+        match culprits.as_slice() {
+            [k] => {
+                let i = used.remove(*k);
+                m.cameras[i].detail = fixed_text(&format!("left out: {why}"));
+            }
+            _ => {
+                inconsistent = Some(why);
+                break f;
             }
         }
-        None if sized => inconsistent = Some("the axis planes do not give one pile in front of both cameras".into()),
-        None => {}
+    };
+    if used.len() < n {
+        m.flags |= measurement_flags::CAMERAS_LEFT_OUT;
     }
+    for &i in &used {
+        m.cameras[i].used = 1;
+    }
+    for ((q, o), cam) in m.cameras.iter_mut().zip(&pair.obs[..n]).zip(cameras) {
+        if let Some((radius, _)) = o.and_then(|o| implied_radius(&o, cam, &f)) {
+            q.radius_mm = radius;
+        }
+    }
+    if used.iter().all(|&i| implied_radius(&obs[i], &cameras[i], &f).is_some()) {
+        m.axis_point_hull_mm = f.point.into();
+    }
+    let mut axis_hull = f.axis_hull;
     let Some(r) = att.global_from_hull else {
         let (status, detail) = match inconsistent {
             Some(why) => (measurement_status::INCONSISTENT_CAMERAS, why),
@@ -526,18 +616,7 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
         fail(&mut m, measurement_status::DEGENERATE_GEOMETRY, "no axis direction".into());
         return m;
     };
-    // Uncertainty of each plane: the extractor's, and the camera's orientation (a rotation δ of
-    // the camera turns its plane's normal by δ × n).
-    let plane_cov = |o: &AxisObservation, cam: Option<&CameraModel>| {
-        let n = Vec3::from(o.plane_normal_hull);
-        let s = cam.map_or(0.0, |c| c.rotation_sigma_rad);
-        Mat3::from_row_slice(&o.plane_normal_cov) + s * s * (Mat3::identity() * n.norm_squared() - n * n.transpose())
-    };
-    let (c_l, c_r) = (plane_cov(obs[0], cameras.first()), plane_cov(obs[1], cameras.get(1)));
-    // da = dn_l × n_r + n_l × dn_r, then onto the unit sphere and into G.
-    let cov_a = skew(&n_r) * c_l * skew(&n_r).transpose() + skew(&n_l) * c_r * skew(&n_l).transpose();
-    let proj = Mat3::identity() - axis_hull * axis_hull.transpose();
-    let cov_dir = proj * cov_a * proj / a.norm_squared();
+    let cov_dir = f.cov_dir;
     let mut cov_g = r * cov_dir * r.transpose();
     // The attitude's noise: a roll error turns the axis about Rz·Ry·x̂, pitch about Rz·ŷ, yaw
     // about ẑ, each scaled by how the samples were combined.
@@ -575,6 +654,17 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
         None => m.status = measurement_status::OK,
     }
     m
+}
+
+/// The pile's apparent width in the narrowest view of the cameras the measurement used, px
+/// (how finely its radius can be told).
+pub fn narrowest_width_px(pair: &Pair, cameras: &[CameraModel], m: &PileMeasurement) -> f64 {
+    pair.obs
+        .iter()
+        .zip(cameras)
+        .zip(&m.cameras)
+        .filter_map(|((o, c), q)| o.filter(|_| q.used == 1).map(|o| 2.0 * o.half_angle_rad * c.intrinsics.fx))
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Clears the angles, axes and σ of a measurement that is not ok: only an ok measurement
@@ -628,7 +718,8 @@ impl PileHistory {
                 | measurement_status::ATTITUDE_STALE
                 | measurement_status::NO_ATTITUDE
         );
-        let radius = 0.5 * (m.cameras[0].radius_mm + m.cameras[1].radius_mm);
+        let used: Vec<f64> = m.cameras.iter().filter(|q| q.used == 1).map(|q| q.radius_mm).collect();
+        let radius = used.iter().sum::<f64>() / used.len() as f64;
         let point = Vec3::from(m.axis_point_hull_mm);
         if !vision_ok || !radius.is_finite() || !point.iter().all(|v| v.is_finite()) {
             return;
@@ -748,9 +839,9 @@ mod tests {
         assert!(!b.add(nan));
     }
 
-    /// Two cameras at `centres` (hull frame, mm) seeing a vertical pile of radius `r` through
+    /// Cameras at `centres` (hull frame, mm) seeing a vertical pile of radius `r` through
     /// (0, 30 m, 0): their cameras and observations (axis planes and apparent half-angles).
-    fn rig(centres: [Vec3; 2], r: f64) -> (Vec<CameraModel>, Vec<AxisObservation>) {
+    fn rig(centres: &[Vec3], r: f64) -> (Vec<CameraModel>, Vec<AxisObservation>) {
         let k = plumb_model::camera::Intrinsics {
             width: 2048,
             height: 4096,
@@ -782,17 +873,90 @@ mod tests {
     }
 
     #[test]
+    fn three_cameras_measure_without_a_blinded_or_a_stray_one() {
+        let p = SolveParams::default();
+        let att = Interpolated::exact(Mat3::identity());
+        let centres = [Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0), Vec3::new(0.0, -10_000.0, 0.0)];
+        // 10 µrad of plane noise, so a plane's distance from the axis has a scale.
+        let noisy = |obs: &mut [AxisObservation]| {
+            for o in obs {
+                let n = Vec3::from(o.plane_normal_hull);
+                let c = (Mat3::identity() - n * n.transpose()) * 1e-10;
+                o.plane_normal_cov.copy_from_slice(c.transpose().as_slice());
+            }
+        };
+        let (cams, mut obs) = rig(&centres, 2500.0);
+        noisy(&mut obs);
+        let all = measure(&pair_of(&obs), &cams, &att, &p);
+        assert_eq!(all.status, measurement_status::OK, "{}", text_of(&all.detail));
+        assert_eq!(all.flags & measurement_flags::CAMERAS_LEFT_OUT, 0);
+        assert!(all.cameras[..3].iter().all(|q| q.used == 1) && all.cameras[3].used == 0);
+        // (Two cameras 90° apart give the same σ in every direction; the third narrows one of
+        // them, which the worst-direction σ of a vertical pile does not show.)
+        let two = measure(&pair_of(&obs[..2]), &cams[..2], &att, &p);
+        assert!(all.sigma_deg <= two.sigma_deg * (1.0 + 1e-9), "{} vs {}", all.sigma_deg, two.sigma_deg);
+
+        // Blinded: the middle camera sees nothing, the other two still measure, flagged.
+        let mut blind = obs.clone();
+        blind[2].status = axis_status::PILE_NOT_FOUND;
+        let m = measure(&pair_of(&blind), &cams, &att, &p);
+        assert_eq!(m.status, measurement_status::OK, "{}", text_of(&m.detail));
+        assert_ne!(m.flags & measurement_flags::CAMERAS_LEFT_OUT, 0);
+        assert_eq!([m.cameras[0].used, m.cameras[1].used, m.cameras[2].used], [1, 1, 0]);
+        assert!((m.verticality_deg - 90.0).abs() < 1e-9);
+        // Lost altogether: the same.
+        let lost = measure(&Pair { obs: vec![Some(obs[0]), Some(obs[1]), None], ..pair_of(&obs) }, &cams, &att, &p);
+        assert_eq!(lost.status, measurement_status::OK);
+        assert_eq!(lost.cameras[2].used, 0);
+
+        // Stray: one camera took another edge (its plane tilted 0.03°, 50σ). Three planes show that
+        // they disagree but not which one is wrong (any two meet), so it is not ok ...
+        let tilt = |o: &mut AxisObservation| {
+            let n = Vec3::from(o.plane_normal_hull);
+            o.plane_normal_hull = (n + Vec3::z() * 5e-4).normalize().into();
+        };
+        let mut stray = obs.clone();
+        tilt(&mut stray[0]);
+        let m = measure(&pair_of(&stray), &cams, &att, &p);
+        assert_eq!(m.status, measurement_status::INCONSISTENT_CAMERAS, "{}", text_of(&m.detail));
+        assert!(text_of(&m.detail).contains("off the axis"), "{}", text_of(&m.detail));
+        // ... while four cameras tell, and leave it out.
+        let mut four_at = centres.to_vec();
+        four_at.push(Vec3::new(10_000.0, -12_000.0, 0.0));
+        let (cams4, mut obs4) = rig(&four_at, 2500.0);
+        noisy(&mut obs4);
+        tilt(&mut obs4[0]);
+        let m = measure(&pair_of(&obs4), &cams4, &att, &p);
+        assert_eq!(m.status, measurement_status::OK, "{}", text_of(&m.detail));
+        assert_eq!(m.cameras.map(|q| q.used), [0, 1, 1, 1]);
+        assert!(text_of(&m.cameras[0].detail).starts_with("left out: "), "{}", text_of(&m.cameras[0].detail));
+        assert!((m.verticality_deg - 90.0).abs() < 1e-9);
+
+        // Another diameter in one camera (a sleeve): left out the same way.
+        let mut sleeve = obs.clone();
+        sleeve[1].half_angle_rad *= 1.3;
+        let m = measure(&pair_of(&sleeve), &cams, &att, &p);
+        assert_eq!(m.status, measurement_status::OK, "{}", text_of(&m.detail));
+        assert_eq!([m.cameras[0].used, m.cameras[1].used, m.cameras[2].used], [1, 0, 1]);
+
+        // Two of three blinded: nothing to measure with, and the first camera at fault is named.
+        blind[1].status = axis_status::POOR_FIT;
+        let m = measure(&pair_of(&blind), &cams, &att, &p);
+        assert_eq!((m.status, m.status_camera), (measurement_status::POOR_FIT, 1));
+    }
+
+    #[test]
     fn every_check_names_what_failed() {
         let p = SolveParams::default();
         let att = Interpolated::exact(Mat3::identity());
-        let (cams, obs) = rig([Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0)], 2500.0);
+        let (cams, obs) = rig(&[Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0)], 2500.0);
         let ok = measure(&pair_of(&obs), &cams, &att, &p);
         assert_eq!(ok.status, measurement_status::OK, "{}", text_of(&ok.detail));
         assert!((ok.verticality_deg - 90.0).abs() < 1e-9);
         assert!((ok.cameras[0].radius_mm - 2500.0).abs() < 1e-6 && (ok.cameras[1].radius_mm - 2500.0).abs() < 1e-6);
 
         // Cameras nearly in line: the planes meet at a tiny angle.
-        let (c2, o2) = rig([Vec3::new(-500.0, 0.0, 0.0), Vec3::new(500.0, 0.0, 0.0)], 2500.0);
+        let (c2, o2) = rig(&[Vec3::new(-500.0, 0.0, 0.0), Vec3::new(500.0, 0.0, 0.0)], 2500.0);
         let mut flat = measure(&pair_of(&o2), &c2, &att, &p);
         assert_eq!(flat.status, measurement_status::DEGENERATE_GEOMETRY);
         null_unless_ok(&mut flat);
@@ -844,7 +1008,7 @@ mod tests {
 
     #[test]
     fn sigma_grows_with_the_attitude_noise_and_the_calibration() {
-        let (mut cams, mut obs) = rig([Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0)], 2500.0);
+        let (mut cams, mut obs) = rig(&[Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0)], 2500.0);
         for o in &mut obs {
             // 1e-5 rad of plane noise, isotropic in the plane's tangent space.
             let n = Vec3::from(o.plane_normal_hull);
@@ -870,8 +1034,10 @@ mod tests {
         let mut h = PileHistory::new(15);
         let at = |r: f64| {
             let mut m = PileMeasurement { axis_point_hull_mm: [0.0, 30_000.0, 0.0], ..PileMeasurement::default() };
-            m.cameras[0].radius_mm = r;
-            m.cameras[1].radius_mm = r;
+            for q in &mut m.cameras[..2] {
+                q.radius_mm = r;
+                q.used = 1;
+            }
             m
         };
         for i in 0..10 {

@@ -52,16 +52,6 @@ pub fn log_rig(viz: &Viz, names: &[String], cameras: &[CameraModel]) {
     });
 }
 
-/// The point of the axis nearest the cameras' midpoint: the crossing line of the two planes
-/// through the camera centres `c` with normals `n`.
-fn point_on_axis(c: [Vec3; 2], n: [Vec3; 2]) -> Option<Vec3> {
-    let m = (c[0] + c[1]) / 2.0;
-    let a = nalgebra::Matrix2::new(n[0].dot(&n[0]), n[0].dot(&n[1]), n[1].dot(&n[0]), n[1].dot(&n[1]));
-    let rhs = nalgebra::Vector2::new(n[0].dot(&(c[0] - m)), n[1].dot(&(c[1] - m)));
-    let ab = a.try_inverse()? * rhs;
-    Some(m + n[0] * ab.x + n[1] * ab.y)
-}
-
 /// One measurement: series always; the 3-D axis and planes when it is ok.
 ///
 /// `counts` are fusion's own drop counters: observations that came too late to pair, and
@@ -69,7 +59,7 @@ fn point_on_axis(c: [Vec3; 2], n: [Vec3; 2]) -> Option<Vec3> {
 pub fn log_measurement(
     viz: &Viz,
     m: &PileMeasurement,
-    (normals_hull, cameras, names): (&[Option<Vec3>], &[CameraModel], &[String]),
+    (cameras, names): (&[CameraModel], &[String]),
     (busy_ns, late, rejected): (i64, u64, u64),
 ) {
     if !viz.enabled() {
@@ -77,14 +67,20 @@ pub fn log_measurement(
     }
     let tol = viz.settings.tolerance_deg;
     let (m, node) = (*m, viz.node().to_string());
-    let centres: Vec<Vec3> = cameras.iter().map(CameraModel::centre_in_hull_mm).collect();
-    let geometry = match (normals_hull, centres.as_slice()) {
-        ([Some(n0), Some(n1), ..], [c0, c1, ..]) if m.status == measurement_status::OK => {
-            point_on_axis([*c0, *c1], [*n0, *n1]).map(|p| (p, centres.clone()))
-        }
-        _ => None,
-    };
-    let names = names.to_vec();
+    // The planes of the cameras in use, drawn through the axis point nearest their centroid.
+    let used: Vec<(String, Vec3)> = names
+        .iter()
+        .zip(cameras)
+        .zip(&m.cameras)
+        .filter(|(_, q)| q.used == 1)
+        .map(|((n, c), _)| (n.clone(), c.centre_in_hull_mm()))
+        .collect();
+    let (point, axis) = (Vec3::from(m.axis_point_hull_mm), Vec3::from(m.axis_hull));
+    let geometry = (m.status == measurement_status::OK && !used.is_empty() && point.iter().all(|v| v.is_finite()))
+        .then(|| {
+            let centroid = used.iter().map(|(_, c)| c).sum::<Vec3>() / used.len() as f64;
+            (point + axis * axis.dot(&(centroid - point)), used)
+        });
     viz.log_at(m.seq, m.t_ns, move |rec| {
         rec.log(format!("latency/{node}_ms"), &rerun::Scalars::single(busy_ns as f64 / 1e6))?;
         rec.log(format!("drops/{node}/late_observations"), &rerun::Scalars::single(late as f64))?;
@@ -101,13 +97,12 @@ pub fn log_measurement(
         rec.log("series/roll_pitch/pitch_deg", &rerun::Scalars::single(m.pitch_deg))?;
         rec.log("series/azimuth/azimuth_deg", &rerun::Scalars::single(m.azimuth_deg))?;
         let Some((p, centres)) = geometry else { return Ok(()) };
-        let axis = Vec3::from(m.axis_hull);
         let (lo, hi) = (p - axis * AXIS_HALF_MM, p + axis * AXIS_HALF_MM);
         rec.log(
             "world/hull/axis",
             &rerun::Arrows3D::from_vectors([v3(&(hi - lo))]).with_origins([v3(&lo)]).with_colors([[255, 140, 0]]),
         )?;
-        for (name, c) in names.iter().zip(&centres) {
+        for (name, c) in &centres {
             rec.log(
                 format!("world/hull/planes/{name}"),
                 &rerun::LineStrips3D::new([[v3(c), v3(&lo), v3(&hi), v3(c)]]).with_colors([[0, 200, 255]]),
@@ -125,23 +120,4 @@ pub fn log_measurement(
                 .with_colors([[40, 220, 40]]),
         )
     });
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_point_lies_on_both_planes() {
-        let c = [Vec3::new(-30_000.0, 0.0, 20_000.0), Vec3::new(30_000.0, 0.0, 20_000.0)];
-        let p_true = Vec3::new(1_000.0, 30_000.0, 5_000.0);
-        let axis = Vec3::new(0.01, 0.02, 1.0).normalize();
-        let n = c.map(|ci| (p_true - ci).cross(&axis).normalize());
-        let p = point_on_axis(c, n).unwrap();
-        for i in 0..2 {
-            assert!(n[i].dot(&(p - c[i])).abs() < 1e-6);
-        }
-        // On the axis line: p − p_true is along the axis.
-        assert!((p - p_true).cross(&axis).norm() < 1e-6);
-    }
 }

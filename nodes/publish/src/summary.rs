@@ -63,7 +63,8 @@ pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
                 "coverage": num(q.coverage),
                 "diameter_mm": num(2.0 * q.radius_mm),
             });
-            if q.status != axis_status::OK {
+            c["used"] = json!(q.used == 1);
+            if q.status != axis_status::OK || (q.used == 0 && m.status == measurement_status::OK) {
                 c["detail"] = json!(text_of(&q.detail));
             }
             cams.insert(name.clone(), c);
@@ -92,6 +93,7 @@ pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
             "pitch_deg": num(m.latest_sample_deg[2]),
         },
         "cameras": cams,
+        "cameras_used": m.cameras.iter().take(cameras.len()).filter(|q| q.used == 1).count(),
         "latency_us": lat,
     })
 }
@@ -151,8 +153,9 @@ pub struct Summary {
     total: u64,
     by_status: BTreeMap<String, u64>,
     latencies: BTreeMap<String, Vec<f64>>,
-    /// Per camera: frames seen in measurements, first and last frame sequence numbers.
-    frames: Vec<(u64, u64, u64)>,
+    /// Per camera: frames seen in measurements, first and last frame sequence numbers, and ok
+    /// measurements that it went into.
+    frames: Vec<(u64, u64, u64, u64)>,
     errors: BTreeMap<&'static str, ErrorStats>,
     /// Of the ok measurements: σ, and whether |verticality error| ≤ 3σ.
     sigmas: Vec<f64>,
@@ -163,7 +166,7 @@ pub struct Summary {
 
 impl Summary {
     pub fn new(cameras: Vec<String>, truth: Option<PileAngles>) -> Self {
-        let frames = vec![(0, u64::MAX, 0); cameras.len()];
+        let frames = vec![(0, u64::MAX, 0, 0); cameras.len()];
         Self {
             cameras,
             truth,
@@ -192,6 +195,7 @@ impl Summary {
                 f.1 = f.1.min(q.frame_seq);
                 f.2 = f.2.max(q.frame_seq);
             }
+            f.3 += u64::from(q.used == 1 && m.status == measurement_status::OK);
         }
         self.first_t_ns.get_or_insert(m.t_ns);
         self.last_t_ns = Some(m.t_ns);
@@ -229,9 +233,12 @@ impl Summary {
 
     pub fn to_json(&self) -> Value {
         let mut frames = Map::new();
-        for (name, (seen, first, last)) in self.cameras.iter().zip(&self.frames) {
+        for (name, (seen, first, last, used)) in self.cameras.iter().zip(&self.frames) {
             let span = if *seen > 0 { last - first + 1 } else { 0 };
-            frames.insert(name.clone(), json!({ "in_measurements": seen, "dropped": span.saturating_sub(*seen) }));
+            frames.insert(
+                name.clone(),
+                json!({ "in_measurements": seen, "dropped": span.saturating_sub(*seen), "in_ok": used }),
+            );
         }
         let latency: Map<String, Value> = self.latencies.iter().map(|(k, v)| (k.clone(), latency_json(v))).collect();
         let mut out = json!({

@@ -91,16 +91,37 @@ pub fn read_intrinsics(path: &Path) -> Result<(String, Intrinsics)> {
 /// A surveyed target: its id, hull-frame centre (mm) and pixel centre (when the CSV has one).
 type Target = (String, Vec3, Option<(f64, f64)>);
 
+/// A line of a targets CSV: `id,x_mm,y_mm,z_mm[,u_px,v_px]`.
+#[derive(Debug, serde::Deserialize)]
+struct TargetRecord {
+    id: String,
+    x_mm: f64,
+    y_mm: f64,
+    z_mm: f64,
+    #[serde(default)]
+    u_px: Option<f64>,
+    #[serde(default)]
+    v_px: Option<f64>,
+}
+
 /// Targets from `id,x_mm,y_mm,z_mm[,u_px,v_px]`; the pixel columns are required when
-/// `need_pixels`.
+/// `need_pixels`. Every number must be finite.
 fn read_targets(path: &Path, need_pixels: bool) -> Result<Vec<Target>> {
     let names: &[&str] =
         if need_pixels { &["id", "x_mm", "y_mm", "z_mm", "u_px", "v_px"] } else { &["id", "x_mm", "y_mm", "z_mm"] };
-    let csv = crate::csv::Csv::read(path, names)?;
-    csv.rows()
-        .map(|r| {
-            let pixel = if need_pixels { Some((r.num(4)?, r.num(5)?)) } else { None };
-            Ok((r.str(0)?.to_string(), Vec3::new(r.num(1)?, r.num(2)?, r.num(3)?), pixel))
+    let rows = plumb_runtime::csv_file::read::<TargetRecord>(path, names)?.all()?;
+    rows.into_iter()
+        .map(|(line, r)| {
+            let pixel = match (need_pixels, r.u_px, r.v_px) {
+                (false, ..) => None,
+                (true, Some(u), Some(v)) => Some((u, v)),
+                _ => bail!("{}:{line}: target {} has no u_px,v_px", path.display(), r.id),
+            };
+            let p = Vec3::new(r.x_mm, r.y_mm, r.z_mm);
+            if !p.iter().chain(pixel.iter().flat_map(|(u, v)| [u, v])).all(|v| v.is_finite()) {
+                bail!("{}:{line}: target {}: every number must be finite", path.display(), r.id);
+            }
+            Ok((r.id, p, pixel))
         })
         .collect()
 }
@@ -269,7 +290,7 @@ fn intrinsics(
         "# plumb calib intrinsics: {} views of {cols}x{rows} corners, {square_mm} mm squares, from {label}; RMS {:.4} px\n{}",
         found.len(),
         fit.rms_px,
-        crate::sim::intrinsics_toml(&k)
+        plumb_runtime::rig::intrinsics_toml(&k)?
     );
     std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
     if json {
@@ -512,12 +533,16 @@ pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
             if off.len() == 1 { "s" } else { "" }
         ));
     }
-    let r: Vec<String> = (0..9).map(|i| format!("{:.9}", cam.cam_from_hull[(i / 3, i % 3)])).collect();
     let t = &cam.t_cam_from_hull_mm;
     let sigma_deg = fit.rotation_sigma_rad.to_degrees();
+    let mut with_sigma = *cam;
+    with_sigma.rotation_sigma_rad = fit.rotation_sigma_rad;
+    // sigma_rotation_deg is the orientation's 1σ from the targets' residuals: it goes into every
+    // measurement's σ.
     let table = format!(
-        "[cameras.{name}]\nwidth = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\nR_hull_cam = [{}]\nt_hull_cam_mm = [{:.3}, {:.3}, {:.3}]\n# 1σ of the orientation from the targets' residuals: it goes into every measurement's σ\nsigma_rotation_deg = {sigma_deg:.6}\n",
-        k.width, k.height, k.fx, k.fy, k.cx, k.cy, k.dist, r.join(", "), t.x, t.y, t.z
+        "# plumb calib extrinsics: {} targets, orientation 1σ {sigma_deg:.6}°\n{}",
+        targets.len(),
+        plumb_runtime::rig::camera_table_toml(&name, &with_sigma)?
     );
     std::fs::write(&out, &table).with_context(|| format!("writing {}", out.display()))?;
     if json {

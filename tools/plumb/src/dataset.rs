@@ -5,7 +5,8 @@
 use anyhow::{bail, Context, Result};
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use image::ImageEncoder;
-use plumb_runtime::dataset::{read_frames, write_truth};
+use plumb_runtime::csv_file;
+use plumb_runtime::dataset::{read_frames, write_truth, AttitudeRecord, FrameRecord};
 use plumb_runtime::Rig;
 use plumb_sim::{Renderer, Scene};
 use std::fmt::Write as _;
@@ -68,7 +69,7 @@ pub fn record(
         .with_context(|| format!("writing {}/rig.toml", dataset.display()))?;
     let period = (1e9 / rate_hz).round() as i64;
     let frames = ((seconds * rate_hz).round() as usize).max(1);
-    let mut csv = String::from("t_ns,camera,file\n");
+    let mut frame_rows = Vec::new();
     let mut renderers: Vec<Renderer> = scene.cameras.iter().map(|_| Renderer::new()).collect();
     for k in 0..frames {
         let t = T0_NS + k as i64 * period;
@@ -86,14 +87,14 @@ pub fn record(
             PngEncoder::new_with_quality(out, CompressionType::Fast, FilterType::Sub)
                 .write_image(&img, w, h, colour)
                 .with_context(|| format!("writing {}", path.display()))?;
-            writeln!(csv, "{t},{},{file}", cam.name)?;
+            frame_rows.push(FrameRecord { t_ns: t, camera: cam.name.clone(), file });
         }
     }
-    std::fs::write(dataset.join("frames.csv"), csv)?;
+    csv_file::write(&dataset.join("frames.csv"), &frame_rows)?;
     // The simulated sensor, bracketing the frames by half a second on each side: attitude.csv
     // stamped on the sensor's time, or attitude.log stamped on arrival (time + latency).
     let mut noise = plumb_sim::Gauss::new(scene.look.seed ^ 0xA771);
-    let mut lines = String::new();
+    let (mut lines, mut samples) = (String::new(), Vec::new());
     let step = 1e9 / attitude_hz;
     // The sensor is not synchronised with the cameras: its samples fall 17 ms off the frame grid.
     let (first, last) = (T0_NS - 483_000_000, T0_NS + (frames as i64 - 1) * period + 500_000_000);
@@ -107,7 +108,12 @@ pub fn record(
         let t_s = (t - T0_NS) as f64 / 1e9;
         let e = plumb_sim::sensor_reading(&scene, t_s, &mut noise);
         match attitude_log {
-            None => writeln!(lines, "{t},{},{},{}", e.roll_deg, e.pitch_deg, e.yaw_deg)?,
+            None => samples.push(AttitudeRecord {
+                t_ns: t,
+                roll_deg: e.roll_deg,
+                pitch_deg: e.pitch_deg,
+                yaw_deg: e.yaw_deg,
+            }),
             Some(p) => {
                 let tod = t.rem_euclid(86_400_000_000_000) as f64 / 1e9;
                 for sentence in plumb_sensors::write_sentence(p, &e, scene.heave_at(t_s) / 1e3, tod) {
@@ -142,7 +148,7 @@ pub fn record(
         lines = all.into_iter().map(|(t, s)| format!("{t}\t{s}\n")).collect();
     }
     match attitude_log {
-        None => std::fs::write(dataset.join("attitude.csv"), format!("t_ns,roll_deg,pitch_deg,yaw_deg\n{lines}"))?,
+        None => csv_file::write(&dataset.join("attitude.csv"), &samples)?,
         Some(_) => std::fs::write(dataset.join("attitude.log"), lines)?,
     }
     write_truth(dataset, &scene.axis_global)?;

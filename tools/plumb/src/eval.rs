@@ -6,8 +6,10 @@
 //! so CI can hold the accuracy line.
 
 use anyhow::{Context, Result};
-use plumb_fusion::solve::{measure, null_unless_ok, Interpolated, Pair, PileHistory, SolveParams};
+use plumb_fusion::solve::{measure, narrowest_width_px, null_unless_ok, Interpolated, Pair, PileHistory, SolveParams};
+use plumb_model::angles::upward;
 use plumb_model::angles::wrap_diff_half_turn_deg;
+use plumb_model::plane::axis_from_planes_weighted;
 use plumb_model::stats::{median, ErrorStats};
 use plumb_model::{PileAngles, Vec3};
 use plumb_shm_types::{axis_status, fixed_text, measurement_status, AxisObservation};
@@ -32,8 +34,10 @@ pub struct Targets {
 }
 
 /// Errors of one method on one scene.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 struct Stats {
+    /// Cameras per pair (for the time per frame).
+    cameras: usize,
     total: usize,
     ok: usize,
     vert: ErrorStats,
@@ -78,7 +82,7 @@ impl Stats {
         median(&self.sigmas)
     }
     fn ms_per_frame(&self) -> f64 {
-        1e3 * self.seconds / (2 * self.total.max(1)) as f64
+        1e3 * self.seconds / (self.cameras.max(1) * self.total.max(1)) as f64
     }
     fn statuses(&self) -> String {
         self.by_status.iter().map(|(k, v)| format!("{v} {k}")).collect::<Vec<_>>().join(", ")
@@ -174,11 +178,12 @@ fn eval_scene(
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     let output = scene.optics.output;
     let bpp = output.bytes_per_pixel();
-    let mut renderers = [Renderer::new(), Renderer::new()];
-    let mut extractors = [Extractor::new(ExtractParams::default()), Extractor::new(ExtractParams::default())];
+    let mut renderers: Vec<Renderer> = cams.iter().map(|_| Renderer::new()).collect();
+    let mut extractors: Vec<Extractor> = cams.iter().map(|_| Extractor::new(ExtractParams::default())).collect();
     let mut bufs: Vec<Vec<u8>> =
         cams.iter().map(|c| vec![0u8; (c.intrinsics.width * c.intrinsics.height) as usize * bpp]).collect();
-    let (mut ours, mut base) = (Stats::default(), Stats::default());
+    let per_pair = Stats { cameras: cams.len(), ..Stats::default() };
+    let (mut ours, mut base) = (per_pair.clone(), per_pair);
     let params = *params;
     let mut radii = PileHistory::new(15);
     for f in 0..frames {
@@ -186,9 +191,9 @@ fn eval_scene(
         // the attitude sensor's part is measured by record → replay.
         let t_s = f as f64 * 0.1;
         let r_sg = scene.vessel_at(t_s).global_from_hull();
-        let mut pair = Pair { exposure_ns: f as i64, obs: vec![None, None], arrived_mono_ns: 0 };
-        let mut base_normals = [None, None];
-        for c in 0..2 {
+        let mut pair = Pair { exposure_ns: f as i64, obs: vec![None; cams.len()], arrived_mono_ns: 0 };
+        let mut base_normals = vec![None; cams.len()];
+        for c in 0..cams.len() {
             let cam = &cams[c];
             let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
             renderers[c].render(scene, cam, c, t_s, f as u64, &mut bufs[c], w * bpp);
@@ -238,14 +243,8 @@ fn eval_scene(
         // The pipeline's own checks, in its order: the pair, the history of radii, then angles
         // only when ok.
         let mut m = measure(&pair, &cams, &Interpolated::exact(r_sg), &params);
-        let narrow = pair
-            .obs
-            .iter()
-            .flatten()
-            .zip(&cams)
-            .map(|(o, c)| 2.0 * o.half_angle_rad * c.intrinsics.fx)
-            .fold(f64::INFINITY, f64::min);
-        radii.check(&mut m, narrow, &params);
+        let narrow_px = narrowest_width_px(&pair, &cams, &m);
+        radii.check(&mut m, narrow_px, &params);
         null_unless_ok(&mut m);
         let status = measurement_status::name(m.status, names.get(m.status_camera as usize).map(String::as_str));
         if verbose && m.status != measurement_status::OK {
@@ -272,12 +271,12 @@ fn eval_scene(
         }
         ours.add(got, &truth, status);
         if baseline {
-            let got_base = match base_normals {
-                [Some(a), Some(b)] => {
-                    PileAngles::from_axis_global(&(r_sg * Vec3::cross(&a, &b))).map(|a| (a, f64::NAN))
-                }
-                _ => None,
-            };
+            // Every camera's midline plane, met unweighted (for two, Eq. 5's cross product).
+            let normals: Option<Vec<Vec3>> = base_normals.iter().copied().collect();
+            let got_base = normals
+                .and_then(|n| axis_from_planes_weighted(&n, &vec![plumb_model::Mat3::zeros(); n.len()]))
+                .and_then(|a| PileAngles::from_axis_global(&upward(&(r_sg * a.axis))))
+                .map(|a| (a, f64::NAN));
             let status = if got_base.is_some() { "ok" } else { "not found" };
             base.add(got_base, &truth, status.into());
         }

@@ -4,7 +4,6 @@
 
 pub mod blueprint;
 pub mod calib;
-pub mod csv;
 pub mod dataset;
 pub mod eval;
 pub mod launcher;

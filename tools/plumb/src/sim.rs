@@ -37,7 +37,7 @@ pub enum SimCommand {
     Preview {
         /// The scene file (e.g. scenes/full_gripper.toml).
         scene: PathBuf,
-        /// left or right.
+        /// A camera of the scene (left, right, or an extra one).
         #[arg(long, default_value = "left")]
         camera: String,
         /// Shrink the image by this factor (1 = full size).
@@ -105,14 +105,6 @@ pub fn parse_board(s: &str) -> Result<(u32, u32)> {
     }
 }
 
-/// A camera's keys as a flat table: what `calib intrinsics` writes and the truth files hold.
-pub fn intrinsics_toml(k: &Intrinsics) -> String {
-    format!(
-        "width = {}\nheight = {}\nfx = {}\nfy = {}\ncx = {}\ncy = {}\ndist = {:?}\n",
-        k.width, k.height, k.fx, k.fy, k.cx, k.cy, k.dist
-    )
-}
-
 fn save_gray(path: &Path, w: u32, h: u32, pixels: Vec<u8>) -> Result<()> {
     let img = image::GrayImage::from_raw(w, h, pixels).context("image buffer")?;
     img.save(path).with_context(|| format!("writing {}", path.display()))
@@ -160,7 +152,7 @@ fn write_chessboards(
         "# The lens these views were rendered through ({views} views of {}x{} inner corners, {square_mm} mm squares).\n{}",
         board.0,
         board.1,
-        intrinsics_toml(intrinsics)
+        plumb_runtime::rig::intrinsics_toml(intrinsics)?
     );
     std::fs::write(dir.join("truth.toml"), truth).with_context(|| format!("writing {}/truth.toml", dir.display()))?;
     Ok(())

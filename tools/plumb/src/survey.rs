@@ -45,12 +45,25 @@ fn point(s: &str) -> Result<Vec3> {
 /// A surveyed point and the CSV line it came from.
 type Point = (usize, Vec3);
 
-/// Points by section from the CSV (columns found by name).
+/// A line of the survey CSV: `section,x_mm,y_mm,z_mm`.
+#[derive(Debug, serde::Deserialize)]
+struct PointRecord {
+    section: String,
+    x_mm: f64,
+    y_mm: f64,
+    z_mm: f64,
+}
+
+/// Points by section from the CSV (columns found by name); every coordinate must be finite.
 fn read_points(path: &Path) -> Result<BTreeMap<String, Vec<Point>>> {
-    let csv = crate::csv::Csv::read(path, &["section", "x_mm", "y_mm", "z_mm"])?;
+    let rows = plumb_runtime::csv_file::read::<PointRecord>(path, &["section", "x_mm", "y_mm", "z_mm"])?.all()?;
     let mut out: BTreeMap<String, Vec<Point>> = BTreeMap::new();
-    for r in csv.rows() {
-        out.entry(r.str(0)?.to_string()).or_default().push((r.line(), Vec3::new(r.num(1)?, r.num(2)?, r.num(3)?)));
+    for (line, r) in rows {
+        let p = Vec3::new(r.x_mm, r.y_mm, r.z_mm);
+        if !p.iter().all(|v| v.is_finite()) {
+            bail!("{}:{line}: section {}: every coordinate must be finite", path.display(), r.section);
+        }
+        out.entry(r.section).or_default().push((line as usize, p));
     }
     Ok(out)
 }
