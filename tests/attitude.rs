@@ -59,7 +59,7 @@ signs = [-1.0, 1.0, -1.0]
 "#;
 
 fn summary(out: &std::path::Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    read_summary(out)
 }
 
 fn max_error(s: &serde_json::Value, key: &str) -> f64 {

@@ -155,8 +155,7 @@ fn a_rig_calibrated_by_the_tools_measures_within_a_fiftieth_of_a_degree() {
         Duration::from_secs(120),
     );
     assert!(status.success(), "replay failed: {status}\n{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     for angle in ["verticality_deg", "roll_deg", "pitch_deg"] {
         let e = summary["error"][angle]["max_abs"].as_f64().unwrap();
         assert!(e < 0.02, "{angle}: max error {e}° with the calibrated rig");

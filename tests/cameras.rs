@@ -113,8 +113,7 @@ fn three_cameras_measure_with_any_two() {
         }
     }
     // Every ok pair, with three cameras or two, within 0.01° of the truth.
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     let err = &summary["error"]["verticality_deg"];
     assert_eq!(err["n"], 9, "{summary}");
     assert!(err["max_abs"].as_f64().unwrap() <= 0.01, "{summary}");
@@ -162,8 +161,7 @@ fn a_live_three_camera_pipeline() {
     let ok: Vec<_> = lines.iter().filter(|l| l["status"] == "ok").collect();
     assert!(ok.len() >= 10, "{} of {} ok", ok.len(), lines.len());
     assert!(ok.iter().all(|l| l["cameras_used"] == 3), "{ok:?}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     assert!(summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap() <= 0.01, "{summary}");
     // Every camera's nodes logged their own recording.
     for node in ["camera-mid", "axis-mid", "fusion"] {

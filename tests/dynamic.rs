@@ -50,8 +50,7 @@ fn rolling_vessel_through_tss1_sentences_with_garbage() {
         "{:?}",
         lines.iter().map(|l| l["status"].clone()).collect::<Vec<_>>()
     );
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     let aligned = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
     let latest = summary["error"]["latest_sample.verticality_deg"]["max_abs"].as_f64().unwrap();
     assert!(aligned <= 0.02, "aligned in time: max {aligned}°");

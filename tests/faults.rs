@@ -121,8 +121,7 @@ fn sigterm_stops_the_run_cleanly() {
     });
     assert!(sent);
     assert!(status.success(), "SIGTERM is a clean stop: {status}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     assert!(summary["measurements"].as_u64().unwrap() > 10);
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }

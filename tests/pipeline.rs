@@ -67,8 +67,7 @@ fn default_pipeline_runs_seven_processes_and_measures_the_tilt() {
 
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
     assert!(lines.len() >= 50, "only {} measurements", lines.len());
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     let truth = summary["truth"]["verticality_deg"].as_f64().expect("the simulator's truth in summary.json");
     assert!((truth - 89.5).abs() < 1e-9, "truth {truth}");
     let mut ok = 0;
@@ -139,7 +138,6 @@ fn default_pipeline_runs_seven_processes_and_measures_the_tilt() {
     let text = String::from_utf8_lossy(&human.stdout);
     assert!(human.status.success() && text.contains("p99") && text.contains("axis:left"), "{text}");
     assert!(sb.out().join("latency_cdf.png").is_file());
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     assert!(summary["report"]["latency_us"]["total"]["p99_us"].is_number(), "the table is in summary.json");
 }

@@ -40,8 +40,7 @@ fn replay_measures_every_pair_and_matches_eval() {
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
     assert_eq!(lines.len(), 15, "one line per frame pair");
     assert!(lines.iter().all(|l| l["status"] == "ok"), "{lines:?}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     let max_v = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
     assert!(max_v <= 0.01, "max verticality error {max_v}");
     assert_eq!(summary["frames"]["left"]["dropped"], 0);

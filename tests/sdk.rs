@@ -39,8 +39,7 @@ fn an_exec_source_and_sink_join_the_pipeline() {
     assert!(lines.len() >= 20, "{} measurements", lines.len());
     let ok = lines.iter().filter(|l| l["status"] == "ok").count();
     assert!(ok * 10 >= lines.len() * 9, "{ok} of {} ok", lines.len());
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(sb.out().join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value = read_summary(&sb.out());
     let vert = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
     assert!(vert < 0.01, "with the source's level vessel: {vert}°");
     // The sink saw what publish wrote, line for line.

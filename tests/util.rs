@@ -118,9 +118,29 @@ pub fn run_to_end(cmd: &mut Command, watchdog: Duration) -> (ExitStatus, String,
     (status, join(out), join(err))
 }
 
+/// The lines of a `measurements.jsonl`, each checked against the format's serde type (every
+/// key known, every type right) and given back as JSON for the test to look into.
 pub fn read_jsonl(path: &Path) -> Vec<serde_json::Value> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    text.lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad line {l}: {e}"))).collect()
+    text.lines()
+        .map(|l| {
+            let typed: plumb_runtime::output::MeasurementLine =
+                serde_json::from_str(l).unwrap_or_else(|e| panic!("not a measurement line: {e}: {l}"));
+            let back = serde_json::to_value(&typed).unwrap();
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            assert_eq!(back, v, "the line reads back to itself");
+            v
+        })
+        .collect()
+}
+
+/// A run's `summary.json`, checked against the format's serde type.
+pub fn read_summary(out: &Path) -> serde_json::Value {
+    let path = out.join("summary.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let _typed: plumb_runtime::output::SummaryFile =
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("not a summary: {e}: {text}"));
+    serde_json::from_str(&text).unwrap()
 }
 
 pub fn send_signal(pid: u32, signal: i32) {

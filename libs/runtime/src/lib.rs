@@ -9,6 +9,7 @@ pub mod config;
 pub mod contract;
 pub mod csv_file;
 pub mod dataset;
+pub mod output;
 pub mod ports;
 pub mod rig;
 pub mod status;

@@ -141,8 +141,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             let start = mono_ns();
             // The publish stage is stamped before the line is formatted, so the line carries it.
             m.trace.push(Stage::Publish, NO_CAMERA, start, start);
-            let line = summary::measurement_json(&m, &camera_names);
-            if let Err(e) = writeln!(jsonl, "{line}").and_then(|_| jsonl.flush()) {
+            let line =
+                serde_json::to_string(&summary::measurement_line(&m, &camera_names)).map_err(std::io::Error::other);
+            if let Err(e) = line.and_then(|line| writeln!(jsonl, "{line}")).and_then(|_| jsonl.flush()) {
                 error = Some(anyhow!("writing {}: {e}", jsonl_path.display()));
             }
             if let Some(last) = m.trace.stamps.get_mut((m.trace.len as usize).saturating_sub(1)) {
@@ -181,7 +182,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     let result = plumb_runtime::serve(&[&inlet.listener], None, step);
     // Whatever ended the run, the summary is written.
     let path = out_dir.join("summary.json");
-    let report = summary.to_json();
+    let report = summary.to_file();
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", summary.human());

@@ -4,18 +4,11 @@
 use plumb_model::angles::{wrap_diff_deg, wrap_diff_half_turn_deg};
 use plumb_model::stats::{quantile, ErrorStats};
 use plumb_model::PileAngles;
+use plumb_runtime::output::{
+    finite, CameraLine, ErrorLine, FramesLine, LatencyLine, LatestSample, MeasurementLine, SigmaLine, SummaryFile,
+};
 use plumb_shm_types::{axis_status, measurement_flags, measurement_status, text_of, PileMeasurement, Stage, NO_CAMERA};
-use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
-
-/// A finite number, or JSON null (NaN is not JSON).
-fn num(v: f64) -> Value {
-    if v.is_finite() {
-        json!(v)
-    } else {
-        Value::Null
-    }
-}
 
 /// Per-stage latencies of a measurement in µs: each stage's own work (end − start), keyed
 /// `stage` or `stage:camera`, and `total` from the earliest camera start to the publish stamp.
@@ -45,84 +38,60 @@ pub fn latencies_us(m: &PileMeasurement, cameras: &[String]) -> BTreeMap<String,
 }
 
 /// One line of `measurements.jsonl` (INTERFACES.md §5).
-pub fn measurement_json(m: &PileMeasurement, cameras: &[String]) -> Value {
-    let mut cams = Map::new();
-    for (i, name) in cameras.iter().enumerate() {
-        if let Some(q) = m.cameras.get(i) {
-            let status = match q.status {
-                axis_status::OK => "ok",
-                axis_status::PILE_NOT_FOUND => "pile_not_found",
-                axis_status::POOR_FIT => "poor_fit",
-                axis_status::BAD_FRAME => "bad_frame",
-                _ => "lost",
-            };
-            let mut c = json!({
-                "residual_px": num(q.residual_rms_px),
-                "inliers": q.inliers,
-                "status": status,
-                "coverage": num(q.coverage),
-                "diameter_mm": num(2.0 * q.radius_mm),
-            });
-            c["used"] = json!(q.used == 1);
-            if q.status != axis_status::OK || (q.used == 0 && m.status == measurement_status::OK) {
-                c["detail"] = json!(text_of(&q.detail));
-            }
-            cams.insert(name.clone(), c);
-        }
+pub fn measurement_line(m: &PileMeasurement, cameras: &[String]) -> MeasurementLine {
+    let mut cams = BTreeMap::new();
+    for (name, q) in cameras.iter().zip(&m.cameras) {
+        let status = match q.status {
+            axis_status::OK => "ok",
+            axis_status::PILE_NOT_FOUND => "pile_not_found",
+            axis_status::POOR_FIT => "poor_fit",
+            axis_status::BAD_FRAME => "bad_frame",
+            _ => "lost",
+        };
+        let says_why = q.status != axis_status::OK || (q.used == 0 && m.status == measurement_status::OK);
+        let camera = CameraLine {
+            residual_px: finite(q.residual_rms_px),
+            inliers: q.inliers,
+            status: status.to_string(),
+            coverage: finite(q.coverage),
+            diameter_mm: finite(2.0 * q.radius_mm),
+            used: q.used == 1,
+            detail: says_why.then(|| text_of(&q.detail)),
+        };
+        cams.insert(name.clone(), camera);
     }
-    let lat: Map<String, Value> = latencies_us(m, cameras).into_iter().map(|(k, v)| (k, json!(v.round()))).collect();
+    let lat = latencies_us(m, cameras).into_iter().map(|(k, v)| (k, v.round())).collect();
     let camera = cameras.get(m.status_camera as usize).map(String::as_str);
-    json!({
-        "t_ns": m.t_ns,
-        "seq": m.seq,
-        "verticality_deg": num(m.verticality_deg),
-        "roll_deg": num(m.roll_deg),
-        "pitch_deg": num(m.pitch_deg),
-        "inclination_deg": num(m.inclination_deg),
-        "azimuth_deg": num(m.azimuth_deg),
-        "axis_global": m.axis_global.iter().map(|v| num(*v)).collect::<Vec<_>>(),
-        "axis_hull": m.axis_hull.iter().map(|v| num(*v)).collect::<Vec<_>>(),
-        "axis_point_hull_mm": m.axis_point_hull_mm.iter().map(|v| num(*v)).collect::<Vec<_>>(),
-        "sigma_deg": num(m.sigma_deg),
-        "status": measurement_status::name(m.status, camera),
-        "status_detail": if m.status == measurement_status::OK { Value::Null } else { json!(text_of(&m.detail)) },
-        "azimuth_reference": if m.flags & measurement_flags::NO_HEADING != 0 { "hull" } else { "global" },
-        "latest_sample": {
-            "verticality_deg": num(m.latest_sample_deg[0]),
-            "roll_deg": num(m.latest_sample_deg[1]),
-            "pitch_deg": num(m.latest_sample_deg[2]),
+    let three = |v: [f64; 3]| v.map(finite);
+    MeasurementLine {
+        t_ns: m.t_ns,
+        seq: m.seq,
+        verticality_deg: finite(m.verticality_deg),
+        roll_deg: finite(m.roll_deg),
+        pitch_deg: finite(m.pitch_deg),
+        inclination_deg: finite(m.inclination_deg),
+        azimuth_deg: finite(m.azimuth_deg),
+        axis_global: three(m.axis_global),
+        axis_hull: three(m.axis_hull),
+        axis_point_hull_mm: three(m.axis_point_hull_mm),
+        sigma_deg: finite(m.sigma_deg),
+        status: measurement_status::name(m.status, camera),
+        status_detail: (m.status != measurement_status::OK).then(|| text_of(&m.detail)),
+        azimuth_reference: if m.flags & measurement_flags::NO_HEADING != 0 { "hull" } else { "global" }.into(),
+        latest_sample: LatestSample {
+            verticality_deg: finite(m.latest_sample_deg[0]),
+            roll_deg: finite(m.latest_sample_deg[1]),
+            pitch_deg: finite(m.latest_sample_deg[2]),
         },
-        "cameras": cams,
-        "cameras_used": m.cameras.iter().take(cameras.len()).filter(|q| q.used == 1).count(),
-        "latency_us": lat,
-    })
-}
-
-/// Max |e| and RMS of a series of errors.
-trait ErrorJson {
-    fn json(&self) -> Value;
-}
-
-impl ErrorJson for ErrorStats {
-    fn json(&self) -> Value {
-        if self.n == 0 {
-            return json!({ "n": 0 });
-        }
-        json!({ "n": self.n, "max_abs": self.max_abs, "rms": self.rms() })
+        cameras: cams,
+        cameras_used: m.cameras.iter().take(cameras.len()).filter(|q| q.used == 1).count(),
+        latency_us: lat,
     }
 }
 
-/// Latency statistics of one stage: count, p50, p90, p99, max (µs).
-pub fn latency_json(v: &[f64]) -> Value {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    json!({
-        "count": s.len(),
-        "p50_us": quantile(&s, 0.50),
-        "p90_us": quantile(&s, 0.90),
-        "p99_us": quantile(&s, 0.99),
-        "max_us": s.last().copied().unwrap_or(f64::NAN),
-    })
+fn error_line(e: &ErrorStats) -> ErrorLine {
+    let some = |v: f64| (e.n > 0).then_some(v).and_then(finite);
+    ErrorLine { n: e.n, max_abs: some(e.max_abs), rms: some(e.rms()) }
 }
 
 /// Stage names in graph order, then the end-to-end total (for tables and plots).
@@ -231,41 +200,39 @@ impl Summary {
         self.by_status.get("ok").copied().unwrap_or(0)
     }
 
-    pub fn to_json(&self) -> Value {
-        let mut frames = Map::new();
-        for (name, (seen, first, last, used)) in self.cameras.iter().zip(&self.frames) {
-            let span = if *seen > 0 { last - first + 1 } else { 0 };
-            frames.insert(
-                name.clone(),
-                json!({ "in_measurements": seen, "dropped": span.saturating_sub(*seen), "in_ok": used }),
-            );
-        }
-        let latency: Map<String, Value> = self.latencies.iter().map(|(k, v)| (k.clone(), latency_json(v))).collect();
-        let mut out = json!({
-            "measurements": self.total,
-            "by_status": self.by_status,
-            "frames": frames,
-            "latency_us": latency,
-            "duration_s": match (self.first_t_ns, self.last_t_ns) { (Some(a), Some(b)) => json!((b - a) as f64 / 1e9), _ => Value::Null },
-        });
-        if let Some(t) = &self.truth {
-            out["truth"] = json!(t);
-            out["error"] = self.errors.iter().map(|(k, v)| ((*k).to_string(), v.json())).collect::<Map<_, _>>().into();
-            out["sigma"] = self.sigma_json();
-        }
-        out
-    }
-
-    /// How honest σ was: the share of ok measurements whose verticality error is within 3σ,
-    /// and the median σ.
-    fn sigma_json(&self) -> Value {
+    pub fn to_file(&self) -> SummaryFile {
+        let frames = self
+            .cameras
+            .iter()
+            .zip(&self.frames)
+            .map(|(name, (seen, first, last, used))| {
+                let span = if *seen > 0 { last - first + 1 } else { 0 };
+                (name.clone(), FramesLine { in_measurements: *seen, dropped: span.saturating_sub(*seen), in_ok: *used })
+            })
+            .collect();
+        let truth = self.truth.is_some();
         let mut s = self.sigmas.clone();
         s.sort_by(f64::total_cmp);
-        json!({
-            "n": s.len(),
-            "within_3_sigma": if s.is_empty() { Value::Null } else { json!(self.within_3_sigma as f64 / s.len() as f64) },
-            "median_deg": num(quantile(&s, 0.5)),
-        })
+        SummaryFile {
+            measurements: self.total,
+            by_status: self.by_status.clone(),
+            frames,
+            latency_us: self.latencies.iter().map(|(k, v)| (k.clone(), LatencyLine::of(v))).collect(),
+            duration_s: match (self.first_t_ns, self.last_t_ns) {
+                (Some(a), Some(b)) => Some((b - a) as f64 / 1e9),
+                _ => None,
+            },
+            truth: self.truth,
+            error: truth.then(|| self.errors.iter().map(|(k, v)| ((*k).to_string(), error_line(v))).collect()),
+            // How honest σ was: the share of ok measurements whose verticality error is within
+            // 3σ, and the median σ.
+            sigma: truth.then(|| SigmaLine {
+                n: s.len(),
+                within_3_sigma: (!s.is_empty()).then(|| self.within_3_sigma as f64 / s.len() as f64),
+                median_deg: finite(quantile(&s, 0.5)),
+            }),
+            more: Default::default(),
+        }
     }
 
     /// The final summary for a person.
@@ -344,12 +311,13 @@ mod tests {
         };
         let mut s = Summary::new(cams.clone(), Some(truth));
         s.add(&m);
-        let j = s.to_json();
-        assert!((j["error"]["verticality_deg"]["max_abs"].as_f64().unwrap() - 0.1).abs() < 1e-9);
+        let j = s.to_file();
+        let err = j.error.unwrap();
+        assert!((err["verticality_deg"].max_abs.unwrap() - 0.1).abs() < 1e-9);
         // Roll wraps at ±90°: −89.9 is 0.2° from 89.9.
-        assert!((j["error"]["roll_deg"]["max_abs"].as_f64().unwrap() - 0.2).abs() < 1e-9);
-        let line = measurement_json(&m, &cams);
-        assert_eq!(line["status"], "ok");
-        assert!(line["sigma_deg"].is_number());
+        assert!((err["roll_deg"].max_abs.unwrap() - 0.2).abs() < 1e-9);
+        let line = measurement_line(&m, &cams);
+        assert_eq!(line.status, "ok");
+        assert!(line.sigma_deg.is_some());
     }
 }

@@ -4,8 +4,9 @@
 
 use crate::plot::{Chart, Series, PALETTE};
 use anyhow::{bail, Context, Result};
-use plumb_publish::summary::{latency_json, latency_table, stage_order};
-use serde_json::{json, Map, Value};
+use plumb_publish::summary::{latency_table, stage_order};
+use plumb_runtime::output::LatencyLine;
+use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::ExitCode;
@@ -115,7 +116,7 @@ pub fn run(dir: &Path, json_out: bool) -> Result<ExitCode> {
     let mut summary: Option<Value> =
         std::fs::read_to_string(&summary_path).ok().and_then(|t| serde_json::from_str(&t).ok());
     let drops = drops(dir, summary.as_ref());
-    let table: Map<String, Value> = latencies.iter().map(|(k, v)| (k.clone(), latency_json(v))).collect();
+    let table: BTreeMap<String, LatencyLine> = latencies.iter().map(|(k, v)| (k.clone(), LatencyLine::of(v))).collect();
     let mut rerun = Vec::new();
     for r in read_recording(dir) {
         match r {
