@@ -313,3 +313,84 @@ pub fn targets_in_view(camera: &CameraModel, count: usize, near_mm: f64, far_mm:
         })
         .collect()
 }
+/// A calibration campaign of a scene's rig, as a surveyor and an operator would produce it:
+/// targets placed in every camera's view and surveyed with noise; per camera, the image of the
+/// targets and the pixel centres an operator would pick (with noise). The true rig is the
+/// scene's.
+#[derive(Debug)]
+pub struct Campaign {
+    /// Each target's id and its surveyed centre, hull frame, mm.
+    pub survey: Vec<(u32, Vec3)>,
+    pub cameras: Vec<CampaignCamera>,
+}
+
+/// One camera's part of a [`Campaign`].
+#[derive(Debug)]
+pub struct CampaignCamera {
+    pub name: String,
+    /// The targets' image through the camera (8-bit grey, `width × height`).
+    pub targets_image: Vec<u8>,
+    /// The targets the camera sees: id, surveyed centre (mm) and picked pixel centre.
+    pub picks: Vec<(u32, Vec3, (f64, f64))>,
+}
+
+/// Renders a campaign: `count` targets per camera between 12 and 45 m, each a 700 mm marker
+/// whose `side × side` bitmap `marker(id)` gives (the simulator draws no markers itself: the
+/// dictionary is the vision library's).
+pub fn campaign<E>(
+    scene: &crate::Scene,
+    count: usize,
+    (survey_noise_mm, pixel_noise_px): (f64, f64),
+    side: u32,
+    marker: impl Fn(u32) -> Result<Vec<u8>, E>,
+) -> Result<Campaign, E> {
+    let mut gauss = Gauss::new(7);
+    let mut targets = Vec::new();
+    for (i, cam) in scene.cameras.iter().enumerate() {
+        targets.extend(targets_in_view(&cam.model, count, 12_000.0, 45_000.0, (i * count) as u32));
+    }
+    // Markers of 700 mm: about 110 px wide at 45 m through the default lens.
+    let size_mm = 700.0;
+    let planes: Vec<Plane> = targets
+        .iter()
+        .map(|t| {
+            Ok(Plane {
+                world_from_plane: t.world_from_plane,
+                origin_mm: t.centre_hull_mm,
+                pattern: Pattern::Bitmap {
+                    pixels: marker(t.id)?,
+                    side: side as usize,
+                    size_mm,
+                    margin_mm: size_mm / 6.0,
+                },
+            })
+        })
+        .collect::<Result<_, E>>()?;
+    let survey: Vec<(u32, Vec3)> = targets
+        .iter()
+        .map(|t| {
+            let n = Vec3::new(gauss.sample(), gauss.sample(), gauss.sample()) * survey_noise_mm;
+            // Reported to 0.01 mm, as a survey file has them.
+            (t.id, (t.centre_hull_mm + n).map(|v| (v * 100.0).round() / 100.0))
+        })
+        .collect();
+    let mut cameras = Vec::new();
+    for cam in &scene.cameras {
+        let k = cam.model.intrinsics;
+        let targets_image =
+            render_planes(&LensRays::new(k), &cam.model, &planes, &Imaging { seed: 99, ..Imaging::default() });
+        let mut picks = Vec::new();
+        for (t, (id, surveyed)) in targets.iter().zip(&survey) {
+            let Some(q) = cam.model.project(&t.centre_hull_mm) else { continue };
+            if q.x < 0.0 || q.y < 0.0 || q.x > f64::from(k.width) - 1.0 || q.y > f64::from(k.height) - 1.0 {
+                continue;
+            }
+            // Picked to 0.001 px.
+            let pick = |v: f64, g: f64| ((v + pixel_noise_px * g) * 1000.0).round() / 1000.0;
+            let (gu, gv) = (gauss.sample(), gauss.sample());
+            picks.push((*id, *surveyed, (pick(q.x, gu), pick(q.y, gv))));
+        }
+        cameras.push(CampaignCamera { name: cam.name.clone(), targets_image, picks });
+    }
+    Ok(Campaign { survey, cameras })
+}

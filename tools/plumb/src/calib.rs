@@ -9,6 +9,7 @@ use plumb_model::camera::Intrinsics;
 use plumb_model::Vec3;
 use plumb_vision::calib::pose_from_targets;
 use plumb_vision::chessboard::{find_chessboard, Detector, LensModel};
+use plumb_vision::workflow::{intrinsics_from_views, parse_board, pose_warnings};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -178,7 +179,7 @@ fn intrinsics(
     (max_view_rms_px, model): (f64, LensModel),
     json: bool,
 ) -> Result<ExitCode> {
-    let (cols, rows) = crate::sim::parse_board(board)?;
+    let (cols, rows) = parse_board(board).map_err(|e| anyhow::anyhow!("--board: {e}"))?;
     if !(square_mm.is_finite() && square_mm > 0.0) {
         bail!("--square-mm must be a positive length, got {square_mm}");
     }
@@ -233,58 +234,14 @@ fn intrinsics(
         let hint = board_hint(&files, (cols, rows)).unwrap_or_default();
         bail!("{label}: no view shows the {cols}x{rows} chessboard whole ({} images){hint}", files.len());
     };
-    const MIN_VIEWS: usize = 5;
-    if found.len() < MIN_VIEWS {
-        bail!(
-            "{label}: only {} of {} views are usable; a calibration needs at least {MIN_VIEWS} (10–20 is usual), the board tilted and moved over the whole image",
-            found.len(),
-            files.len()
-        );
+    let report =
+        intrinsics_from_views((found, files.len()), ((cols, rows), square_mm), (width, height), model, max_view_rms_px)
+            .with_context(|| label.clone())?;
+    for (name, e) in &report.rejected {
+        eprintln!("rejected {name}: reprojects {e:.3} px RMS (limit {:.3} px)", report.limit_px);
     }
-    let corners: Vec<Vec<(f64, f64)>> = found.iter().map(|(_, c)| c.clone()).collect();
-    let mut fit =
-        plumb_vision::chessboard::calibrate_intrinsics(&corners, (cols, rows), square_mm, (width, height), model)?;
-    // Drop the views that disagree with the rest (a moved board, motion blur, a mis-ordered
-    // detection) and calibrate again on the others.
-    let mut sorted = fit.view_rms_px.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
-    let limit = max_view_rms_px.min((3.0 * median).max(0.25));
-    let keep: Vec<bool> = fit.view_rms_px.iter().map(|e| *e <= limit).collect();
-    let mut rejected: Vec<(String, f64)> = Vec::new();
-    if keep.iter().any(|k| !k) {
-        for ((name, _), (e, k)) in found.iter().zip(fit.view_rms_px.iter().zip(&keep)) {
-            if !k {
-                rejected.push((name.clone(), *e));
-                eprintln!("rejected {name}: reprojects {e:.3} px RMS (limit {limit:.3} px)");
-            }
-        }
-        let kept: Vec<(String, Vec<(f64, f64)>)> =
-            found.into_iter().zip(&keep).filter(|(_, k)| **k).map(|(v, _)| v).collect();
-        if kept.len() < MIN_VIEWS {
-            bail!(
-                "{label}: only {} views are left after rejecting {} outliers; a calibration needs at least {MIN_VIEWS}",
-                kept.len(),
-                rejected.len()
-            );
-        }
-        let corners: Vec<Vec<(f64, f64)>> = kept.iter().map(|(_, c)| c.clone()).collect();
-        fit =
-            plumb_vision::chessboard::calibrate_intrinsics(&corners, (cols, rows), square_mm, (width, height), model)?;
-        found = kept;
-    }
-    let corners: Vec<Vec<(f64, f64)>> = found.iter().map(|(_, c)| c.clone()).collect();
-    let coverage = plumb_vision::chessboard::coverage(&corners, width, height);
-    let mut warnings = Vec::new();
-    if found.len() < 10 {
-        warnings.push(format!("only {} views: 10–20 views give firmer intrinsics", found.len()));
-    }
-    if coverage < 0.5 {
-        warnings.push(format!(
-            "the corners cover only {:.0}% of the image (6×6 cells): the distortion near the edges is guessed; add views with the board near the edges and corners",
-            100.0 * coverage
-        ));
-    }
+    let (fit, found, rejected, coverage, warnings) =
+        (&report.fit, &report.used, &report.rejected, report.coverage, report.warnings.clone());
     let k = fit.intrinsics;
     let text = format!(
         "# plumb calib intrinsics: {} views of {cols}x{rows} corners, {square_mm} mm squares, from {label}; RMS {:.4} px\n{}",
@@ -337,30 +294,23 @@ fn detect_views(
     detector: Detector,
     bar: &indicatif::ProgressBar,
 ) -> Vec<Option<View>> {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<std::sync::Mutex<Option<View>>> = which.iter().map(|_| std::sync::Mutex::new(None)).collect();
-    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(which.len());
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| loop {
-                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(file) = which.get(k).and_then(|i| files.get(*i)) else { break };
-                let view = match read_gray(file) {
-                    Err(e) => View::Unreadable(crate::error_chain(&e)),
-                    Ok(img) => match find_chessboard(img.as_raw(), img.width(), img.height(), board, detector) {
-                        Ok(Some(corners)) => View::Corners { size: img.dimensions(), corners },
-                        Ok(None) => View::NotFound,
-                        Err(e) => View::Unreadable(format!("{}: {e}", file.display())),
-                    },
-                };
-                if let Ok(mut slot) = results[k].lock() {
-                    *slot = Some(view);
-                }
-                bar.inc(1);
-            });
-        }
-    });
-    results.into_iter().map(|slot| slot.into_inner().ok().flatten()).collect()
+    use rayon::prelude::*;
+    which
+        .par_iter()
+        .map(|&i| {
+            let file = files.get(i)?;
+            let view = match read_gray(file) {
+                Err(e) => View::Unreadable(crate::error_chain(&e)),
+                Ok(img) => match find_chessboard(img.as_raw(), img.width(), img.height(), board, detector) {
+                    Ok(Some(corners)) => View::Corners { size: img.dimensions(), corners },
+                    Ok(None) => View::NotFound,
+                    Err(e) => View::Unreadable(format!("{}: {e}", file.display())),
+                },
+            };
+            bar.inc(1);
+            Some(view)
+        })
+        .collect()
 }
 
 /// When no view shows the board asked for: the size a few views do show, as a hint (the usual
@@ -511,28 +461,8 @@ pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
     let pairs: Vec<(Vec3, (f64, f64))> = targets.iter().filter_map(|(_, p, q)| q.map(|q| (*p, q))).collect();
     let fit = pose_from_targets(&k, &pairs)?;
     let cam = &fit.camera;
-    let mut warnings = Vec::new();
-    if targets.len() < 6 {
-        warnings.push(format!("only {} targets: the pose has little redundancy", targets.len()));
-    }
-    if fit.planarity < 0.05 {
-        warnings
-            .push(format!("the targets are nearly coplanar (off-plane spread {:.3} of their extent)", fit.planarity));
-    }
-    let off: Vec<String> = targets
-        .iter()
-        .zip(&fit.residuals_px)
-        .filter(|(_, r)| **r > 2.0)
-        .map(|((id, _, _), r)| format!("{id} ({r:.2} px)"))
-        .collect();
-    if !off.is_empty() {
-        warnings.push(format!(
-            "target{} {} reproject{} more than 2 px off: check the survey and the pixel centre",
-            if off.len() == 1 { "" } else { "s" },
-            off.join(", "),
-            if off.len() == 1 { "s" } else { "" }
-        ));
-    }
+    let ids: Vec<&str> = targets.iter().map(|(id, _, _)| id.as_str()).collect();
+    let warnings = pose_warnings(&fit, &ids);
     let t = &cam.t_cam_from_hull_mm;
     let sigma_deg = fit.rotation_sigma_rad.to_degrees();
     let mut with_sigma = *cam;

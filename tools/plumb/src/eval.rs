@@ -298,13 +298,18 @@ pub fn run(
         }
         params.max_sigma_deg = s;
     }
-    let mut rows = Vec::new();
-    for path in &scenes {
-        let scene = Scene::from_file(path)?;
-        let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().to_string());
-        let (ours, base) = eval_scene(&scene, &name, frames, (baseline, verbose), (dump.as_deref(), &params))?;
-        rows.push((name, scene.truth(), ours, base));
-    }
+    // Scenes on every core (each scene's noise is its own, so the figures do not depend on the
+    // order), in the order given.
+    use rayon::prelude::*;
+    let rows = scenes
+        .par_iter()
+        .map(|path| {
+            let scene = Scene::from_file(path)?;
+            let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().to_string());
+            let (ours, base) = eval_scene(&scene, &name, frames, (baseline, verbose), (dump.as_deref(), &params))?;
+            Ok((name, scene.truth(), ours, base))
+        })
+        .collect::<Result<Vec<_>>>()?;
     let mut missed = Vec::new();
     for (name, _, ours, _) in &rows {
         for why in ours.misses(&targets) {

@@ -5,8 +5,9 @@ use anyhow::{bail, Context, Result};
 use clap::Subcommand;
 use plumb_model::camera::{CameraModel, Intrinsics};
 use plumb_model::{Mat3, Vec3};
-use plumb_sim::calib::{chessboard_views, render_planes, targets_in_view, Imaging, LensRays, Pattern, Plane};
-use plumb_sim::{Gauss, Renderer, Scene};
+use plumb_runtime::csv_file;
+use plumb_sim::calib::{chessboard_views, render_planes, Imaging, LensRays};
+use plumb_sim::{Renderer, Scene};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -92,19 +93,6 @@ pub enum SimCommand {
     },
 }
 
-/// `COLSxROWS` (inner corners) as numbers.
-pub fn parse_board(s: &str) -> Result<(u32, u32)> {
-    let parsed = s
-        .split_once(['x', 'X', '×'])
-        .and_then(|(c, r)| Some((c.trim().parse::<u32>().ok()?, r.trim().parse::<u32>().ok()?)));
-    match parsed {
-        // A square board is fine for intrinsics: a view's corner order may turn by 90°, which
-        // is only another pose of the same plane.
-        Some((c, r)) if c >= 2 && r >= 2 => Ok((c, r)),
-        _ => bail!("--board {s:?}: expected COLSxROWS inner corners, e.g. 11x8"),
-    }
-}
-
 fn save_gray(path: &Path, w: u32, h: u32, pixels: Vec<u8>) -> Result<()> {
     let img = image::GrayImage::from_raw(w, h, pixels).context("image buffer")?;
     img.save(path).with_context(|| format!("writing {}", path.display()))
@@ -125,26 +113,12 @@ fn write_chessboards(
     let camera = CameraModel::new(*intrinsics, Mat3::identity(), Vec3::zeros())?;
     let planes = chessboard_views(intrinsics, board.0, board.1, square_mm, views);
     let bar = crate::progress(planes.len() as u64, "rendering chessboards");
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(planes.len().max(1));
-    std::thread::scope(|scope| -> Result<()> {
-        let handles: Vec<_> = (0..workers)
-            .map(|_| {
-                scope.spawn(|| -> Result<()> {
-                    loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(plane) = planes.get(i) else { return Ok(()) };
-                        let imaging = Imaging { noise, seed: 1000 + i as u64, ..Imaging::default() };
-                        let img = render_planes(&rays, &camera, std::slice::from_ref(plane), &imaging);
-                        save_gray(&dir.join(format!("view_{i:02}.png")), intrinsics.width, intrinsics.height, img)?;
-                        bar.inc(1);
-                    }
-                })
-            })
-            .collect();
-        for h in handles {
-            h.join().map_err(|_| anyhow::anyhow!("a render thread failed"))??;
-        }
+    use rayon::prelude::*;
+    planes.par_iter().enumerate().try_for_each(|(i, plane)| -> Result<()> {
+        let imaging = Imaging { noise, seed: 1000 + i as u64, ..Imaging::default() };
+        let img = render_planes(&rays, &camera, std::slice::from_ref(plane), &imaging);
+        save_gray(&dir.join(format!("view_{i:02}.png")), intrinsics.width, intrinsics.height, img)?;
+        bar.inc(1);
         Ok(())
     })?;
     bar.finish_and_clear();
@@ -158,61 +132,50 @@ fn write_chessboards(
     Ok(())
 }
 
-/// A calibration campaign of a scene's rig (see `SimCommand::Calib`).
+/// A line of a campaign's `survey.csv`, and with the pixel centres, of a camera's
+/// `targets.csv` (the inputs of `calib extrinsics`).
+#[derive(Debug, serde::Serialize)]
+struct TargetRow {
+    id: u32,
+    x_mm: f64,
+    y_mm: f64,
+    z_mm: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    u_px: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    v_px: Option<f64>,
+}
+
+impl TargetRow {
+    fn new(id: u32, p: &Vec3, pixel: Option<(f64, f64)>) -> Self {
+        Self { id, x_mm: p.x, y_mm: p.y, z_mm: p.z, u_px: pixel.map(|q| q.0), v_px: pixel.map(|q| q.1) }
+    }
+}
+
+/// Writes a calibration campaign of a scene's rig (see `SimCommand::Calib`; the simulator
+/// renders it): per camera its chessboard views, its targets' image and picks; the survey; the
+/// true rig.
 fn write_campaign(
     dir: &Path,
     scene: &Scene,
-    views: usize,
-    count: usize,
+    (views, count): (usize, usize),
     dictionary: &str,
-    survey_noise_mm: f64,
-    pixel_noise_px: f64,
+    noise: (f64, f64),
 ) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut gauss = Gauss::new(7);
-    let mut targets = Vec::new();
-    for (i, cam) in scene.cameras.iter().enumerate() {
-        targets.extend(targets_in_view(&cam.model, count, 12_000.0, 45_000.0, (i * count) as u32));
-    }
-    // Markers of 700 mm: about 110 px wide at 45 m through the default lens.
-    let size_mm = 700.0;
-    let planes: Vec<Plane> = targets
-        .iter()
-        .map(|t| {
-            let side = 120;
-            let pixels = plumb_vision::aruco::marker_image(dictionary, t.id, side)?;
-            Ok(Plane {
-                world_from_plane: t.world_from_plane,
-                origin_mm: t.centre_hull_mm,
-                pattern: Pattern::Bitmap { pixels, side: side as usize, size_mm, margin_mm: size_mm / 6.0 },
-            })
-        })
-        .collect::<Result<_>>()?;
-    let mut survey = String::from("id,x_mm,y_mm,z_mm\n");
-    for t in &targets {
-        let p = t.centre_hull_mm;
-        let n = Vec3::new(gauss.sample(), gauss.sample(), gauss.sample()) * survey_noise_mm;
-        survey.push_str(&format!("{},{:.2},{:.2},{:.2}\n", t.id, p.x + n.x, p.y + n.y, p.z + n.z));
-    }
-    std::fs::write(dir.join("survey.csv"), &survey).with_context(|| format!("writing {}/survey.csv", dir.display()))?;
-    for cam in &scene.cameras {
+    let side = 120;
+    let campaign = plumb_sim::calib::campaign(scene, count, noise, side, |id| {
+        plumb_vision::aruco::marker_image(dictionary, id, side)
+    })?;
+    let survey = campaign.survey.iter().map(|(id, p)| TargetRow::new(*id, p, None));
+    csv_file::write(&dir.join("survey.csv"), survey)?;
+    for (cam, shot) in scene.cameras.iter().zip(&campaign.cameras) {
         let k = cam.model.intrinsics;
-        let cam_dir = dir.join(&cam.name);
+        let cam_dir = dir.join(&shot.name);
         write_chessboards(&cam_dir.join("chessboard"), &k, (11, 8), 30.0, views, 2.0)?;
-        let rays = LensRays::new(k);
-        let img = render_planes(&rays, &cam.model, &planes, &Imaging { seed: 99, ..Imaging::default() });
-        save_gray(&cam_dir.join("targets.png"), k.width, k.height, img)?;
-        // The pixel centres an operator would pick, for the CSV route.
-        let mut csv = String::from("id,x_mm,y_mm,z_mm,u_px,v_px\n");
-        for (t, line) in targets.iter().zip(survey.lines().skip(1)) {
-            let Some(q) = cam.model.project(&t.centre_hull_mm) else { continue };
-            if q.x < 0.0 || q.y < 0.0 || q.x > f64::from(k.width) - 1.0 || q.y > f64::from(k.height) - 1.0 {
-                continue;
-            }
-            let (u, v) = (q.x + pixel_noise_px * gauss.sample(), q.y + pixel_noise_px * gauss.sample());
-            csv.push_str(&format!("{line},{u:.3},{v:.3}\n"));
-        }
-        std::fs::write(cam_dir.join("targets.csv"), csv).with_context(|| format!("writing {}", cam_dir.display()))?;
+        save_gray(&cam_dir.join("targets.png"), k.width, k.height, shot.targets_image.clone())?;
+        let picks = shot.picks.iter().map(|(id, p, q)| TargetRow::new(*id, p, Some(*q)));
+        csv_file::write(&cam_dir.join("targets.csv"), picks)?;
     }
     let rig = plumb_runtime::Rig {
         cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
@@ -227,7 +190,7 @@ fn write_campaign(
 pub fn run(cmd: SimCommand) -> Result<ExitCode> {
     match cmd {
         SimCommand::Chessboard { dir, scene, camera, intrinsics, views, board, square_mm, noise } => {
-            let board = parse_board(&board)?;
+            let board = plumb_vision::workflow::parse_board(&board).map_err(|e| anyhow::anyhow!("--board: {e}"))?;
             if !(square_mm.is_finite() && square_mm > 0.0 && noise.is_finite() && noise >= 0.0) || views == 0 {
                 bail!("--square-mm must be > 0, --noise ≥ 0 and --views ≥ 1");
             }
@@ -247,7 +210,7 @@ pub fn run(cmd: SimCommand) -> Result<ExitCode> {
             if targets < 4 || views == 0 {
                 bail!("--targets must be ≥ 4 and --views ≥ 1");
             }
-            write_campaign(&dir, &s, views, targets, &dictionary, survey_noise_mm, pixel_noise_px)?;
+            write_campaign(&dir, &s, (views, targets), &dictionary, (survey_noise_mm, pixel_noise_px))?;
             println!(
                 "wrote {}: survey.csv, truth.toml and per camera chessboard/, targets.png, targets.csv",
                 dir.display()
