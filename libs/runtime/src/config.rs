@@ -3,7 +3,7 @@
 
 use crate::rig::{Rig, RigError};
 pub use plumb_sdk::Qos;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// A pipeline file that cannot be run, naming the key at fault.
@@ -34,7 +34,7 @@ pub type SceneRig<'a> = &'a dyn Fn(&toml::Table) -> Result<SceneCameras, String>
 /// What the stages log to Rerun (`[rerun]`), and where. Logging runs on a thread of its own
 /// behind a bounded queue: when the queue is full, a log call is dropped and counted, never
 /// waited for.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RerunSettings {
     /// Log at all.
@@ -74,13 +74,13 @@ impl Default for RerunSettings {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 struct NodeToml {
     name: String,
     kind: String,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     camera: Option<String>,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     exec: Option<PathBuf>,
     #[serde(flatten)]
     params: toml::Table,
@@ -107,7 +107,7 @@ impl NodeSpec {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RunToml {
     #[serde(default = "default_prefix")]
@@ -124,27 +124,28 @@ fn default_out() -> PathBuf {
     PathBuf::from("out")
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RigRefToml {
     /// A rig file, relative to the pipeline file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     file: Option<PathBuf>,
     /// Use the simulated scene's own cameras (a perfectly calibrated rig).
     #[serde(default)]
     from_scene: bool,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct PipelineToml {
     pipeline: RunToml,
     #[serde(default)]
     services: Qos,
     rig: RigRefToml,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     scene: Option<toml::Table>,
     /// `[attitude]` of a rig that comes from the scene.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     attitude: Option<crate::rig::AttitudeToml>,
     #[serde(default)]
     rerun: RerunSettings,
@@ -292,5 +293,26 @@ impl PipelineConfig {
             .try_into()
             .map_err(|e| format!("iceoryx prefix {:?}: {e:?}", self.iceoryx_prefix))?;
         Ok(cfg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pipeline_file_round_trips_through_its_serde_types() {
+        let text = include_str!("../../../pipeline.toml");
+        let first: PipelineToml = toml::from_str(text).unwrap();
+        let written = toml::to_string(&first).unwrap();
+        let again: PipelineToml = toml::from_str(&written).unwrap();
+        assert_eq!(toml::to_string(&again).unwrap(), written);
+        // Every node and its own keys, the QoS and the scene survive.
+        assert_eq!(again.node.len(), first.node.len());
+        let axis = again.node.iter().find(|n| n.name == "axis-left").unwrap();
+        assert_eq!(axis.params.get("row_step").and_then(toml::Value::as_integer), Some(2));
+        assert_eq!(again.services, first.services);
+        assert_eq!(again.scene, first.scene);
+        assert_eq!(again.rerun, first.rerun);
     }
 }

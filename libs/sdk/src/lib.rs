@@ -23,7 +23,7 @@ pub use serve::{serve, Flow};
 
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 /// The environment the launcher gives every node it starts.
@@ -42,7 +42,7 @@ pub mod env {
 
 /// QoS of the graph's services. Every process creates or opens its services from these numbers
 /// (iceoryx2 refuses an opener that asks for more than the creator configured).
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Qos {
     /// Frames a subscriber buffers; when full, the oldest is overwritten (a slow extractor
