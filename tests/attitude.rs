@@ -115,17 +115,7 @@ fn replayed_attitude_in_every_protocol_with_flipped_signs() {
     let sb = Sandbox::new("signsds");
     let scene = sb.dir.path().join("moving.toml");
     std::fs::write(&scene, MOVING_SCENE).unwrap();
-    let base = sb.dir.path().join("base");
-    let rec = sb
-        .command()
-        .args(["sim", "record"])
-        .arg(&base)
-        .arg("--scene")
-        .arg(&scene)
-        .args(["--seconds", "1"])
-        .output()
-        .unwrap();
-    assert!(rec.status.success(), "{}", String::from_utf8_lossy(&rec.stderr));
+    let base = sim_record(&sb, "base", &scene, &["--seconds", "1"]);
     let rig = std::fs::read_to_string(base.join("rig.toml")).unwrap();
     assert!(rig.contains("signs = [-1.0, 1.0, -1.0]"), "the record writes the device's signs: {rig}");
     let samples = readings(&base);

@@ -60,17 +60,7 @@ fn three_cameras_measure_with_any_two() {
     let sb = Sandbox::new("three");
     let scene = sb.dir.path().join("three.toml");
     std::fs::write(&scene, SCENE).unwrap();
-    let ds = sb.dir.path().join("ds");
-    let out = sb
-        .command()
-        .args(["sim", "record"])
-        .arg(&ds)
-        .arg("--scene")
-        .arg(&scene)
-        .args(["--seconds", "1.0"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ds = sim_record(&sb, "ds", &scene, &["--seconds", "1.0"]);
     let rig = std::fs::read_to_string(ds.join("rig.toml")).unwrap();
     assert!(rig.contains("[cameras.mid]"), "{rig}");
     // Pairs 2–4: mid blinded; pair 6: left blinded; pair 8: left and right blinded.

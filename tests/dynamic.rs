@@ -13,17 +13,8 @@ use util::*;
 fn rolling_vessel_through_tss1_sentences_with_garbage() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("dyn");
-    let ds = sb.dir.path().join("ds");
-    let rec = sb
-        .command()
-        .args(["sim", "record"])
-        .arg(&ds)
-        .arg("--scene")
-        .arg(repo().join("scenes/full_swell.toml"))
-        .args(["--seconds", "1.5", "--attitude-log", "tss1"])
-        .output()
-        .unwrap();
-    assert!(rec.status.success(), "{}", String::from_utf8_lossy(&rec.stderr));
+    let ds =
+        sim_record(&sb, "ds", &repo().join("scenes/full_swell.toml"), &["--seconds", "1.5", "--attitude-log", "tss1"]);
     // Garble every 7th sentence and add lines that are not sentences at all.
     let log = std::fs::read_to_string(ds.join("attitude.log")).unwrap();
     let mut garbled = String::new();

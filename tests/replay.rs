@@ -10,18 +10,7 @@ use std::time::Duration;
 use util::*;
 
 fn record(sb: &Sandbox, scene: &str, seconds: &str) -> std::path::PathBuf {
-    let ds = sb.dir.path().join("ds");
-    let out = sb
-        .command()
-        .args(["sim", "record"])
-        .arg(&ds)
-        .arg("--scene")
-        .arg(repo().join("scenes").join(scene))
-        .args(["--seconds", seconds, "--rate", "10"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    ds
+    sim_record(sb, "ds", &repo().join("scenes").join(scene), &["--seconds", seconds, "--rate", "10"])
 }
 
 fn replay(sb: &Sandbox, ds: &std::path::Path) -> (std::process::ExitStatus, String) {

@@ -58,18 +58,7 @@ blur_sigma_px = 0.8
 fn record(sb: &Sandbox, name: &str, diameter_mm: f64, seconds: &str) -> PathBuf {
     let path = sb.dir.path().join(format!("{name}.toml"));
     std::fs::write(&path, scene(diameter_mm)).unwrap();
-    let ds = sb.dir.path().join(name);
-    let out = sb
-        .command()
-        .args(["sim", "record"])
-        .arg(&ds)
-        .arg("--scene")
-        .arg(&path)
-        .args(["--seconds", seconds])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    ds
+    sim_record(sb, name, &path, &["--seconds", seconds])
 }
 
 fn replay(sb: &Sandbox, ds: &Path) -> Vec<serde_json::Value> {

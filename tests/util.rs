@@ -118,6 +118,15 @@ pub fn run_to_end(cmd: &mut Command, watchdog: Duration) -> (ExitStatus, String,
     (status, join(out), join(err))
 }
 
+/// `plumb sim record` of `scene` into the sandbox's folder `name`, with more `args`
+/// (`--seconds`, `--attitude-log`, ...); the test fails with the tool's stderr if it does.
+pub fn sim_record(sb: &Sandbox, name: &str, scene: &Path, args: &[&str]) -> PathBuf {
+    let ds = sb.dir.path().join(name);
+    let out = sb.command().args(["sim", "record"]).arg(&ds).arg("--scene").arg(scene).args(args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    ds
+}
+
 /// The lines of a `measurements.jsonl`, each checked against the format's serde type (every
 /// key known, every type right) and given back as JSON for the test to look into.
 pub fn read_jsonl(path: &Path) -> Vec<serde_json::Value> {

@@ -447,10 +447,9 @@ fn agreement(
     f: &Fit,
     p: &SolveParams,
 ) -> Result<(), String> {
-    if let Some((k, r)) = f.residual_sigmas.iter().enumerate().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) {
-        if r.abs() > OUTLIER_SIGMAS {
-            return Err(format!("camera {}'s plane is {:.1}σ off the axis", used[k], r.abs()));
-        }
+    let worst = f.residual_sigmas.iter().map(|r| r.abs()).fold(0.0, f64::max);
+    if worst > OUTLIER_SIGMAS {
+        return Err(format!("the planes do not meet in one line: one is {worst:.1}σ off the axis"));
     }
     // An observation without an apparent size cannot be checked this way.
     if used.iter().any(|&i| obs[i].half_angle_rad <= 0.0) {
