@@ -593,7 +593,8 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
             q.radius_mm = radius;
         }
     }
-    if used.iter().all(|&i| implied_radius(&obs[i], &cameras[i], &f).is_some()) {
+    // Where the axis stands only when every camera in use gave the pile a size there.
+    if used.iter().all(|&i| m.cameras[i].radius_mm.is_finite()) {
         m.axis_point_hull_mm = f.point.into();
     }
     let mut axis_hull = f.axis_hull;
