@@ -51,10 +51,11 @@ fn heading() -> toml::Table {
 #[test]
 fn a_bad_value_is_refused_by_its_kind() {
     let sb = Sandbox::new("badvalue");
-    let edits: [(&str, &str, toml::Value, &str); 7] = [
+    let edits: [(&str, &str, toml::Value, &str); 8] = [
         ("camera-left", "source", "usb".into(), "\"usb\" is not one of"),
         ("attitude", "rate_hz", 0.0.into(), "rate_hz"),
         ("axis-right", "row_step", 0.into(), "row_step"),
+        ("axis-left", "gamma", 9.0.into(), "gamma must be in [0.2, 5], got 9"),
         ("fusion", "max_sigma_deg", (-1.0).into(), "max_sigma_deg"),
         ("publish", "print_every_s", f64::NAN.into(), "print_every_s"),
         ("publish", "truth_from", "no/such/dataset".into(), "truth_from \"no/such/dataset\" is not a folder"),

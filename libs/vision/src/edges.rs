@@ -1,8 +1,10 @@
 //! Silhouette edge points: along each row, the step nearest a predicted edge, located to a
-//! fraction of a pixel by the area method on the frame's colours projected onto the colour
-//! difference across the edge (grey frames: the grey level itself).
+//! fraction of a pixel by the area method on the frame's colours (decoded to linear light when
+//! the camera's tone curve is known) projected onto the colour difference across the edge (grey
+//! frames: the grey level itself).
 
 use crate::image::ImageView;
+use crate::tone::ToneCurve;
 
 /// How edges are located along rows.
 #[derive(Debug, Clone, Copy)]
@@ -23,6 +25,9 @@ pub struct EdgeParams {
     /// A point whose flanks are not flat (another edge, a wire, texture) is dropped: their
     /// residual RMS may be at most this share of the step.
     pub max_flank_residual: f32,
+    /// The camera's tone curve exponent (1: linear output): levels are decoded as
+    /// `255·(level/255)^gamma` before an edge is located (see [`crate::tone`]).
+    pub gamma: f32,
 }
 
 impl Default for EdgeParams {
@@ -35,6 +40,7 @@ impl Default for EdgeParams {
             search_px: 8,
             row_average: 5,
             max_flank_residual: 0.25,
+            gamma: 1.0,
         }
     }
 }
@@ -58,6 +64,8 @@ pub struct EdgeScratch {
     segment: Vec<f32>,
     grad: Vec<f32>,
     proj: Vec<f32>,
+    /// The decoding table of `EdgeParams::gamma`, built on first use.
+    tone: Option<ToneCurve>,
 }
 
 /// The least-squares line through samples at x = first_x, first_x + 1, …: (intercept, slope).
@@ -233,10 +241,39 @@ pub fn edge_points_near(
         let (a, b) = (i - hw - fl, i + hw + fl);
         s.proj.clear();
         s.proj.resize(n, 0.0);
-        for x in a..=b {
-            s.proj[x] = (0..nc).map(|ch| d[ch] * seg[ch * n + x]).sum::<f32>() / norm;
-        }
-        let Some((u, step, residual)) = subpixel_edge(&s.proj, i, p) else { continue };
+        let located = if p.gamma == 1.0 {
+            for x in a..=b {
+                s.proj[x] = (0..nc).map(|ch| d[ch] * seg[ch * n + x]).sum::<f32>() / norm;
+            }
+            subpixel_edge(&s.proj, i, p)
+        } else {
+            // In linear light: the colour difference and the profile from decoded levels. The
+            // contrast floor was met in the camera's levels; the step reported stays in them
+            // (weights, stretches, status), and the flanks' residual keeps its share of it.
+            if s.tone.as_ref().is_none_or(|t| t.gamma() != p.gamma) {
+                s.tone = Some(ToneCurve::new(p.gamma));
+            }
+            let Some(tone) = s.tone.as_ref() else { continue };
+            let mut dl = [0.0f32; 3];
+            for (ch, dc) in dl.iter_mut().enumerate().take(nc) {
+                let row = &seg[ch * n..(ch + 1) * n];
+                let l: f32 = row[a..i - hw].iter().map(|&y| tone.linear(y)).sum();
+                let r: f32 = row[i + hw + 1..=b].iter().map(|&y| tone.linear(y)).sum();
+                *dc = (r - l) / fl as f32;
+            }
+            let norm_l = dl.iter().map(|x| x * x).sum::<f32>().sqrt();
+            if norm_l <= 1e-3 {
+                continue;
+            }
+            for x in a..=b {
+                s.proj[x] = (0..nc).map(|ch| dl[ch] * tone.linear(seg[ch * n + x])).sum::<f32>() / norm_l;
+            }
+            subpixel_edge(&s.proj, i, &EdgeParams { min_contrast: 1e-3, ..*p }).map(|(u, step, residual)| {
+                let scale = norm / step.abs().max(1e-3);
+                (u, step.signum() * norm, residual * scale)
+            })
+        };
+        let Some((u, step, residual)) = located else { continue };
         if residual > p.max_flank_residual * step.abs() {
             continue;
         }

@@ -15,6 +15,7 @@ pub mod edges;
 pub mod fit;
 pub mod image;
 pub mod search;
+pub mod tone;
 pub mod workflow;
 
 pub use edges::EdgeParams;

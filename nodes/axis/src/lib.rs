@@ -30,6 +30,14 @@ struct Params {
     /// The operator's region of interest `[u0, v0, u1, v1]`, pixels.
     #[serde(default)]
     roi: Option<[usize; 4]>,
+    /// The camera's tone curve exponent when it is known (its `Gamma` feature; about 2.2 for
+    /// sRGB output): levels are decoded as `255·(level/255)^gamma` before edges are located.
+    #[serde(default = "default_gamma")]
+    gamma: f32,
+}
+
+fn default_gamma() -> f32 {
+    1.0
 }
 
 fn default_track() -> bool {
@@ -77,6 +85,9 @@ impl Params {
         if self.min_points < 8 || self.row_step == 0 || !(self.min_contrast.is_finite() && self.min_contrast > 0.0) {
             return Err("min_points must be ≥ 8, row_step ≥ 1 and min_contrast > 0".into());
         }
+        if !(self.gamma.is_finite() && (0.2..=5.0).contains(&self.gamma)) {
+            return Err(format!("gamma must be in [0.2, 5], got {}", self.gamma));
+        }
         match self.roi {
             Some([u0, v0, u1, v1]) if u1 > u0 && v1 > v0 => Ok(Some(Roi { u0, v0, u1, v1 })),
             Some(r) => Err(format!("roi {r:?} must be [u0, v0, u1, v1] with u1 > u0 and v1 > v0")),
@@ -119,6 +130,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
         edges: EdgeParams {
             row_step: params.row_step.max(1),
             min_contrast: params.min_contrast,
+            gamma: params.gamma,
             ..EdgeParams::default()
         },
         min_points: params.min_points,

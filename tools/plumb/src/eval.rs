@@ -15,7 +15,7 @@ use plumb_model::{PileAngles, Vec3};
 use plumb_shm_types::{axis_status, fixed_text, measurement_status, AxisObservation};
 use plumb_sim::{Output, Renderer, Scene};
 use plumb_vision::baseline::baseline_plane;
-use plumb_vision::{ExtractParams, Extractor, ImageView, Layout};
+use plumb_vision::{EdgeParams, ExtractParams, Extractor, ImageView, Layout};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -165,13 +165,42 @@ fn dump_edges(
     Ok(())
 }
 
+/// The tone curve that edges are decoded by: `--gamma`.
+#[derive(Debug, Clone, Copy)]
+pub enum Tone {
+    /// This exponent for every scene (1: the camera's levels as they are).
+    Known(f32),
+    /// Each scene's own.
+    Scene,
+}
+
+impl Tone {
+    pub fn parse(arg: Option<&str>) -> Result<Self> {
+        match arg {
+            None => Ok(Self::Known(1.0)),
+            Some("scene") => Ok(Self::Scene),
+            Some(x) => match x.parse::<f32>() {
+                Ok(g) if g.is_finite() && (0.2..=5.0).contains(&g) => Ok(Self::Known(g)),
+                _ => anyhow::bail!("--gamma must be a number in [0.2, 5] or `scene`, got {x:?}"),
+            },
+        }
+    }
+
+    fn gamma(self, scene: &Scene) -> f32 {
+        match self {
+            Self::Known(g) => g,
+            Self::Scene => scene.look.gamma,
+        }
+    }
+}
+
 /// One scene, `frames` pairs: plumb's statistics and the baseline's (when run).
 fn eval_scene(
     scene: &Scene,
     name: &str,
     frames: usize,
     (baseline, verbose): (bool, bool),
-    (dump, params): (Option<&std::path::Path>, &SolveParams),
+    (dump, params, tone): (Option<&std::path::Path>, &SolveParams, Tone),
 ) -> Result<(Stats, Stats)> {
     let truth = scene.truth();
     let cams: Vec<_> = scene.cameras.iter().map(|c| c.model).collect();
@@ -179,7 +208,11 @@ fn eval_scene(
     let output = scene.optics.output;
     let bpp = output.bytes_per_pixel();
     let mut renderers: Vec<Renderer> = cams.iter().map(|_| Renderer::new()).collect();
-    let mut extractors: Vec<Extractor> = cams.iter().map(|_| Extractor::new(ExtractParams::default())).collect();
+    let extract = ExtractParams {
+        edges: EdgeParams { gamma: tone.gamma(scene), ..EdgeParams::default() },
+        ..ExtractParams::default()
+    };
+    let mut extractors: Vec<Extractor> = cams.iter().map(|_| Extractor::new(extract)).collect();
     let mut bufs: Vec<Vec<u8>> =
         cams.iter().map(|c| vec![0u8; (c.intrinsics.width * c.intrinsics.height) as usize * bpp]).collect();
     let per_pair = Stats { cameras: cams.len(), ..Stats::default() };
@@ -289,7 +322,7 @@ pub fn run(
     frames: usize,
     (json_out, verbose, baseline): (bool, bool, bool),
     targets: Targets,
-    (dump, max_sigma_deg): (Option<PathBuf>, Option<f64>),
+    (dump, max_sigma_deg, tone): (Option<PathBuf>, Option<f64>, Tone),
 ) -> Result<ExitCode> {
     let mut params = SolveParams::default();
     if let Some(s) = max_sigma_deg {
@@ -306,7 +339,8 @@ pub fn run(
         .map(|path| {
             let scene = Scene::from_file(path)?;
             let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().to_string());
-            let (ours, base) = eval_scene(&scene, &name, frames, (baseline, verbose), (dump.as_deref(), &params))?;
+            let (ours, base) =
+                eval_scene(&scene, &name, frames, (baseline, verbose), (dump.as_deref(), &params, tone))?;
             Ok((name, scene.truth(), ours, base))
         })
         .collect::<Result<Vec<_>>>()?;

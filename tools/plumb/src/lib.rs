@@ -108,6 +108,11 @@ enum Command {
         /// Fusion's precision gate: a σ over this is `imprecise` (default: the fusion node's).
         #[arg(long)]
         max_sigma_deg: Option<f64>,
+        /// The cameras' tone curve exponent, as the axis node's `gamma` (default 1: edges are
+        /// located in the camera's levels); `scene` takes each scene's own, as an operator who
+        /// knows the camera's setting would.
+        #[arg(long)]
+        gamma: Option<String>,
     },
     /// The built-in simulator: preview a scene, record a dataset, render calibration views.
     Sim {
@@ -206,13 +211,16 @@ pub fn main() -> ExitCode {
             min_within_3_sigma,
             dump,
             max_sigma_deg,
-        } => eval::run(
-            scenes,
-            frames,
-            (json, verbose, !no_baseline),
-            eval::Targets { max_deg, min_ok, min_within_3_sigma },
-            (dump, max_sigma_deg),
-        ),
+            gamma,
+        } => eval::Tone::parse(gamma.as_deref()).and_then(|tone| {
+            eval::run(
+                scenes,
+                frames,
+                (json, verbose, !no_baseline),
+                eval::Targets { max_deg, min_ok, min_within_3_sigma },
+                (dump, max_sigma_deg, tone),
+            )
+        }),
     };
     match result {
         Ok(code) => code,
