@@ -21,7 +21,9 @@ use util::*;
 /// A small moving scene: the vessel heads 32° off north and rolls, pitches and yaws. The pile
 /// leans 10°, so its lean direction is well defined (at 0.5°, 0.002° of vision noise across the
 /// lean is already 0.2° of azimuth, and TSS1 resolves roll and pitch to 0.01° only).
-const MOVING_SCENE: &str = r#"
+fn moving_scene() -> String {
+    format!(
+        r#"
 pile_diameter_mm = 6000.0
 pile_top_mm = 25000.0
 inclination_deg = 10.0
@@ -30,22 +32,7 @@ vessel_deg = [0.8, -0.5, 32.0]
 [layout]
 distance_s_mm = 30000.0
 axis_angle_deg = 90.0
-[camera]
-width = 1024
-height = 1536
-fx = 3000.0
-fy = 3000.0
-cx = 512.0
-cy = 768.0
-[look]
-paint = "orange"
-ambient = 0.5
-sky = 200.0
-sea = 60.0
-sea_texture = 10.0
-noise_sigma = 1.5
-blur_sigma_px = 0.8
-[motion]
+{SMALL_CAMERA_AND_LOOK}[motion]
 roll_amplitude_deg = 2.0
 roll_period_s = 6.0
 pitch_amplitude_deg = 1.0
@@ -56,7 +43,9 @@ yaw_period_s = 20.0
 rate_hz = 20.0
 noise_deg = 0.003
 signs = [-1.0, 1.0, -1.0]
-"#;
+"#
+    )
+}
 
 fn summary(out: &std::path::Path) -> serde_json::Value {
     read_summary(out)
@@ -114,7 +103,7 @@ fn replayed_attitude_in_every_protocol_with_flipped_signs() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("signsds");
     let scene = sb.dir.path().join("moving.toml");
-    std::fs::write(&scene, MOVING_SCENE).unwrap();
+    std::fs::write(&scene, moving_scene()).unwrap();
     let base = sim_record(&sb, "base", &scene, &["--seconds", "1"]);
     let rig = std::fs::read_to_string(base.join("rig.toml")).unwrap();
     assert!(rig.contains("signs = [-1.0, 1.0, -1.0]"), "the record writes the device's signs: {rig}");

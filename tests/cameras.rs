@@ -15,7 +15,9 @@ use std::time::Duration;
 use util::*;
 
 /// A small static scene (1024×1536 per camera) with a third camera, `mid`, on the centre line.
-const SCENE: &str = r#"
+fn scene_toml() -> String {
+    format!(
+        r#"
 pile_diameter_mm = 5000.0
 pile_top_mm = 25000.0
 inclination_deg = 0.5
@@ -26,22 +28,9 @@ axis_angle_deg = 90.0
 [[layout.extra_camera]]
 name = "mid"
 at_hull_mm = [0.0, -10000.0, 17000.0]
-[camera]
-width = 1024
-height = 1536
-fx = 3000.0
-fy = 3000.0
-cx = 512.0
-cy = 768.0
-[look]
-paint = "orange"
-ambient = 0.5
-sky = 200.0
-sea = 60.0
-sea_texture = 10.0
-noise_sigma = 1.5
-blur_sigma_px = 0.8
-"#;
+{SMALL_CAMERA_AND_LOOK}"#
+    )
+}
 
 /// A dark frame in place of `file`: the lens covered.
 fn blind(ds: &Path, file: &str) {
@@ -59,7 +48,7 @@ fn three_cameras_measure_with_any_two() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("three");
     let scene = sb.dir.path().join("three.toml");
-    std::fs::write(&scene, SCENE).unwrap();
+    std::fs::write(&scene, scene_toml()).unwrap();
     let ds = sim_record(&sb, "ds", &scene, &["--seconds", "1.0"]);
     let rig = std::fs::read_to_string(ds.join("rig.toml")).unwrap();
     assert!(rig.contains("[cameras.mid]"), "{rig}");
@@ -122,7 +111,7 @@ fn a_live_three_camera_pipeline() {
              [[node]]\nname = \"axis-{cam}\"\nkind = \"axis\"\ncamera = \"{cam}\"\n\n"
         );
     }
-    let scene: String = SCENE
+    let scene: String = scene_toml()
         .lines()
         .map(|l| {
             // The scene's tables under [scene].

@@ -36,22 +36,7 @@ azimuth_deg = 40.0
 [layout]
 distance_s_mm = 30000.0
 axis_angle_deg = 90.0
-[camera]
-width = 1024
-height = 1536
-fx = 3000.0
-fy = 3000.0
-cx = 512.0
-cy = 768.0
-[look]
-paint = "orange"
-ambient = 0.5
-sky = 200.0
-sea = 60.0
-sea_texture = 10.0
-noise_sigma = 1.5
-blur_sigma_px = 0.8
-"#
+{SMALL_CAMERA_AND_LOOK}"#
     )
 }
 

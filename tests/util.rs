@@ -12,6 +12,26 @@ use std::time::{Duration, Instant};
 /// Pipelines use both cores; run them one at a time.
 pub static SERIAL: Mutex<()> = Mutex::new(());
 
+/// The camera and look of the tests' small scenes (a scene file's `[camera]` and `[look]`
+/// tables): 1024×1536 frames of an orange pile over a textured sea, light noise and blur.
+pub const SMALL_CAMERA_AND_LOOK: &str = r#"
+[camera]
+width = 1024
+height = 1536
+fx = 3000.0
+fy = 3000.0
+cx = 512.0
+cy = 768.0
+[look]
+paint = "orange"
+ambient = 0.5
+sky = 200.0
+sea = 60.0
+sea_texture = 10.0
+noise_sigma = 1.5
+blur_sigma_px = 0.8
+"#;
+
 pub fn plumb() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_plumb"))
 }
