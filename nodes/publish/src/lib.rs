@@ -57,11 +57,22 @@ fn log_measurement(viz: &Viz, m: &PileMeasurement, cameras: &[String], alarms: &
     }
     let node = viz.node().to_string();
     let (seq, t_ns) = (m.seq, m.t_ns);
-    // End to end, as the summary counts it: from the first camera's start to the publish stamp.
-    let e2e_ms = summary::latencies_us(m, cameras).get("total").map(|us| us / 1e3);
+    // End to end, as the summary counts it (from the first camera's start to the publish
+    // stamp), from the later frame's leaving its camera, and each hop between stages.
+    let lat = summary::latencies_us(m, cameras);
+    let ms = |k: &str| lat.get(k).map(|us| us / 1e3);
+    let (e2e_ms, out_ms) = (ms("total"), ms("frame_to_out"));
+    let hops: Vec<(String, f64)> =
+        lat.iter().filter_map(|(k, us)| Some((k.strip_prefix("hop:")?.replace(':', "_"), us / 1e3))).collect();
     viz.log_at(seq, t_ns, move |rec| {
         for (text, level) in texts {
             rec.log("log/status", &rerun::TextLog::new(text).with_level(level))?;
+        }
+        for (into, ms) in hops {
+            rec.log(format!("latency/hop/{into}_ms"), &rerun::Scalars::single(ms))?;
+        }
+        if let Some(ms) = out_ms {
+            rec.log("latency/frame_to_out_ms", &rerun::Scalars::single(ms))?;
         }
         match e2e_ms {
             Some(ms) => rec.log(format!("latency/{node}_end_to_end_ms"), &rerun::Scalars::single(ms)),

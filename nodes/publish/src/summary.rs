@@ -10,29 +10,60 @@ use plumb_runtime::output::{
 use plumb_shm_types::{axis_status, measurement_flags, measurement_status, text_of, PileMeasurement, Stage, NO_CAMERA};
 use std::collections::BTreeMap;
 
-/// Per-stage latencies of a measurement in µs: each stage's own work (end − start), keyed
-/// `stage` or `stage:camera`, and `total` from the earliest camera start to the publish stamp.
+/// Per-stage latencies of a measurement in µs, from the stamps of its trace:
+/// - each stage's own work (end − start), keyed `stage` or `stage:camera`;
+/// - each hop's transport and wait, from one stage's end to the next one's start, keyed
+///   `hop:` and the stage it goes into (`hop:axis:left` from camera:left, `hop:fusion:left`
+///   from axis:left, `hop:publish` from fusion);
+/// - `frame_to_out`, from the later frame leaving its camera to the publish stamp's end;
+/// - `total`, from the earliest camera start to the publish stamp's end.
+///
+/// Publish stamps its end after it has written the line, so a line carries its publish stage
+/// as it started (0 µs of its own) and the summary the whole.
 pub fn latencies_us(m: &PileMeasurement, cameras: &[String]) -> BTreeMap<String, f64> {
     let mut out = BTreeMap::new();
-    let mut first_camera = i64::MAX;
-    let mut publish_end = None;
+    let camera_name = |c: u8| cameras.get(c as usize).map_or("?", String::as_str).to_string();
+    let us = |from: i64, to: i64| (to - from) as f64 / 1e3;
+    let (mut camera_end, mut axis) = (BTreeMap::new(), BTreeMap::new());
+    let (mut fusion, mut publish) = (None, None);
     for s in m.trace.iter() {
         let Some(stage) = Stage::from_u8(s.stage) else { continue };
         let key = if s.camera == NO_CAMERA {
             stage.name().to_string()
         } else {
-            format!("{}:{}", stage.name(), cameras.get(s.camera as usize).map_or("?", String::as_str))
+            format!("{}:{}", stage.name(), camera_name(s.camera))
         };
-        out.insert(key, (s.end_mono_ns - s.start_mono_ns) as f64 / 1e3);
-        if stage == Stage::Camera {
-            first_camera = first_camera.min(s.start_mono_ns);
-        }
-        if stage == Stage::Publish {
-            publish_end = Some(s.end_mono_ns);
+        out.insert(key, us(s.start_mono_ns, s.end_mono_ns));
+        match stage {
+            Stage::Camera => {
+                camera_end.insert(s.camera, (s.start_mono_ns, s.end_mono_ns));
+            }
+            Stage::Axis => {
+                axis.insert(s.camera, (s.start_mono_ns, s.end_mono_ns));
+            }
+            Stage::Fusion => fusion = Some((s.start_mono_ns, s.end_mono_ns)),
+            Stage::Publish => publish = Some((s.start_mono_ns, s.end_mono_ns)),
+            Stage::Attitude => {}
         }
     }
-    if let Some(end) = publish_end.filter(|_| first_camera != i64::MAX) {
-        out.insert("total".into(), (end - first_camera) as f64 / 1e3);
+    for (c, (start, end)) in &axis {
+        if let Some((_, camera)) = camera_end.get(c) {
+            out.insert(format!("hop:axis:{}", camera_name(*c)), us(*camera, *start));
+        }
+        if let Some((fusion_start, _)) = fusion {
+            out.insert(format!("hop:fusion:{}", camera_name(*c)), us(*end, fusion_start));
+        }
+    }
+    if let (Some((_, fusion_end)), Some((publish_start, _))) = (fusion, publish) {
+        out.insert("hop:publish".into(), us(fusion_end, publish_start));
+    }
+    if let Some((_, publish_end)) = publish {
+        if let Some(later) = camera_end.values().map(|(_, end)| *end).max() {
+            out.insert("frame_to_out".into(), us(later, publish_end));
+        }
+        if let Some(first) = camera_end.values().map(|(start, _)| *start).min() {
+            out.insert("total".into(), us(first, publish_end));
+        }
     }
     out
 }
@@ -94,14 +125,21 @@ fn error_line(e: &ErrorStats) -> ErrorLine {
     ErrorLine { n: e.n, max_abs: some(e.max_abs), rms: some(e.rms()) }
 }
 
-/// Stage names in graph order, then the end-to-end total (for tables and plots).
+/// Stage names in graph order, each hop just before the stage it goes into, then the
+/// end-to-end figures (for tables and plots).
 pub fn stage_order(k: &str) -> (Option<usize>, String) {
-    (["camera", "attitude", "axis", "fusion", "publish", "total"].iter().position(|p| k.starts_with(p)), k.to_string())
+    const ORDER: [&str; 7] = ["camera", "attitude", "axis", "fusion", "publish", "frame_to_out", "total"];
+    let (hop, stage) = match k.strip_prefix("hop:") {
+        Some(rest) => (true, rest),
+        None => (false, k),
+    };
+    let rank = ORDER.iter().position(|p| stage.starts_with(p)).map(|i| 2 * i + usize::from(!hop));
+    (rank, stage.to_string())
 }
 
 /// The per-stage latency table (ms) for a person: count, p50, p90, p99, max.
 pub fn latency_table(latencies: &BTreeMap<String, Vec<f64>>) -> String {
-    let mut s = format!("{:<16} {:>6} {:>9} {:>9} {:>9} {:>9}", "latency (ms)", "count", "p50", "p90", "p99", "max");
+    let mut s = format!("{:<17} {:>6} {:>9} {:>9} {:>9} {:>9}", "latency (ms)", "count", "p50", "p90", "p99", "max");
     let mut keys: Vec<&String> = latencies.keys().collect();
     keys.sort_by_key(|k| stage_order(k));
     for k in keys {
@@ -109,7 +147,10 @@ pub fn latency_table(latencies: &BTreeMap<String, Vec<f64>>) -> String {
         v.sort_by(f64::total_cmp);
         let q = |p: f64| quantile(&v, p) / 1e3;
         let max = v.last().copied().unwrap_or(f64::NAN) / 1e3;
-        s.push_str(&format!("\n{k:<16} {:>6} {:>9.3} {:>9.3} {:>9.3} {max:>9.3}", v.len(), q(0.5), q(0.9), q(0.99)));
+        s.push_str(&format!("\n{k:<17} {:>6} {:>9.3} {:>9.3} {:>9.3} {max:>9.3}", v.len(), q(0.5), q(0.9), q(0.99)));
+    }
+    if latencies.keys().any(|k| k.starts_with("hop:")) {
+        s.push_str("\n(hop:X is the transport and wait into stage X; frame_to_out runs from the later frame leaving its camera)");
     }
     s
 }
@@ -289,7 +330,9 @@ mod tests {
         let mut trace = Trace::default();
         trace.push(Stage::Camera, 0, 1_000, 3_000);
         trace.push(Stage::Axis, 0, 4_000, 9_000);
-        trace.push(Stage::Camera, 1, 2_000, 3_000);
+        trace.push(Stage::Camera, 1, 2_000, 3_500);
+        trace.push(Stage::Axis, 1, 5_000, 8_000);
+        trace.push(Stage::Fusion, NO_CAMERA, 12_000, 13_000);
         trace.push(Stage::Publish, NO_CAMERA, 20_000, 21_000);
         let m = PileMeasurement {
             verticality_deg: 89.6,
@@ -301,7 +344,36 @@ mod tests {
         let lat = latencies_us(&m, &cams);
         assert_eq!(lat["camera:left"], 2.0);
         assert_eq!(lat["axis:left"], 5.0);
+        // Hops: camera end → axis start, axis end → fusion start, fusion end → publish start.
+        assert_eq!(lat["hop:axis:left"], 1.0);
+        assert_eq!(lat["hop:axis:right"], 1.5);
+        assert_eq!(lat["hop:fusion:left"], 3.0);
+        assert_eq!(lat["hop:fusion:right"], 4.0);
+        assert_eq!(lat["hop:publish"], 7.0);
+        // From the later frame's end (3.5 µs) and from the first camera's start (1 µs).
+        assert_eq!(lat["frame_to_out"], 17.5);
         assert_eq!(lat["total"], 20.0);
+        let mut keys: Vec<&String> = lat.keys().collect();
+        keys.sort_by_key(|k| stage_order(k));
+        let order: Vec<&str> = keys.iter().map(|k| k.as_str()).collect();
+        assert_eq!(
+            order,
+            [
+                "camera:left",
+                "camera:right",
+                "hop:axis:left",
+                "hop:axis:right",
+                "axis:left",
+                "axis:right",
+                "hop:fusion:left",
+                "hop:fusion:right",
+                "fusion",
+                "hop:publish",
+                "publish",
+                "frame_to_out",
+                "total"
+            ]
+        );
         let truth = PileAngles {
             verticality_deg: 89.5,
             roll_deg: 89.9,
