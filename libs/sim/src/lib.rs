@@ -25,5 +25,5 @@ pub fn live_time_s(t_ns: i64) -> f64 {
     t_ns.rem_euclid(86_400_000_000_000) as f64 / 1e9
 }
 
-pub use render::{render_clean, render_frame, Gauss, Renderer};
+pub use render::{render_clean, render_frame, FramePool, Gauss, Renderer};
 pub use scene::{Look, Motion, Occluder, Output, Scene, SceneError, SensorSim, SimCamera};

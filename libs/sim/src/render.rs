@@ -935,6 +935,61 @@ impl Renderer {
     }
 }
 
+/// A still scene's frames kept as they are rendered: the first `len` frames are rendered (and
+/// kept), and frame `seq` after them is a copy of frame `seq mod len`, so a live source runs at
+/// camera rate (a frame is a copy, not a render).
+///
+/// Why: rendering a frame's noise, tone curve and JPEG takes ~20 ms for 8 Mpx on this machine,
+/// which leaves no room for two cameras at 30 fps on two cores. A still scene's frames differ
+/// only by their noise, so a pool of them, repeating every `len` frames, is what a performance
+/// run needs. The pool fills as the frames are sent, so the first frames are on time. A moving
+/// scene is rendered frame by frame.
+#[derive(Debug)]
+pub struct FramePool {
+    renderer: Renderer,
+    /// Per slot: the frame's bytes and whether the pile was in view.
+    frames: Vec<Option<(Vec<u8>, bool)>>,
+}
+
+impl FramePool {
+    /// A pool of `len` frames (0: every frame rendered).
+    pub fn new(len: usize) -> Self {
+        Self { renderer: Renderer::new(), frames: vec![None; len] }
+    }
+
+    /// Frame `seq` at time `t_s` into `out` (rows `stride` bytes apart): copied from the pool
+    /// when it holds frame `seq mod len` of a still scene, else rendered (and kept when the
+    /// scene is still). Whether the pile is in view, as [`Renderer::render`] says.
+    #[allow(clippy::too_many_arguments)] // as `Renderer::render`'s: each is a distinct input of one frame
+    pub fn frame(
+        &mut self,
+        scene: &Scene,
+        cam: &CameraModel,
+        camera: usize,
+        t_s: f64,
+        seq: u64,
+        out: &mut [u8],
+        stride: usize,
+    ) -> bool {
+        let n = self.frames.len() as u64;
+        if n == 0 || scene.moves() {
+            return self.renderer.render(scene, cam, camera, t_s, seq, out, stride);
+        }
+        let slot = &mut self.frames[(seq % n) as usize];
+        match slot {
+            Some((kept, visible)) if kept.len() == out.len() => {
+                out.copy_from_slice(kept);
+                *visible
+            }
+            _ => {
+                let visible = self.renderer.render(scene, cam, camera, t_s, seq, out, stride);
+                *slot = Some((out.to_vec(), visible));
+                visible
+            }
+        }
+    }
+}
+
 /// Passes an 8-bit frame through JPEG at `quality` and back, in place (a camera or a
 /// recorder that compresses).
 fn jpeg_round_trip(out: &mut [u8], w: usize, h: usize, stride: usize, bpp: usize, quality: u8) {
@@ -994,6 +1049,34 @@ mod tests {
         )
         .unwrap();
         Scene::from_toml(&t).unwrap()
+    }
+
+    #[test]
+    fn a_pool_hands_out_its_noisy_frames_in_turn() {
+        let mut scene = default_scene();
+        scene.look.noise_sigma = 2.0;
+        let cam = scene.cameras[0].model;
+        let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+        let direct = |scene: &Scene, seq: u64| {
+            let mut out = vec![0u8; w * h];
+            Renderer::new().render(scene, &cam, 0, 0.0, seq, &mut out, w);
+            out
+        };
+        let mut pool = FramePool::new(3);
+        let mut frames = Vec::new();
+        for seq in 0..5 {
+            let mut out = vec![0u8; w * h];
+            assert!(pool.frame(&scene, &cam, 0, 0.0, seq, &mut out, w));
+            frames.push(out);
+        }
+        // The first three are rendered, with fresh noise each; then the pool repeats.
+        assert!(frames[1] == direct(&scene, 1) && frames[0] != frames[1]);
+        assert!(frames[3] == frames[0] && frames[4] == frames[1]);
+        // A moving scene is rendered frame by frame.
+        scene.motion.roll_amplitude_deg = 1.0;
+        let mut out = vec![0u8; w * h];
+        pool.frame(&scene, &cam, 0, 0.0, 4, &mut out, w);
+        assert!(out == direct(&scene, 4));
     }
 
     #[test]

@@ -38,10 +38,18 @@ struct Params {
     /// Stop after this many frames (0 = until stopped or the end of the source).
     #[serde(default)]
     max_frames: u64,
+    /// For `sim`: a still scene's frames are this many noise realisations rendered at start and
+    /// sent in turn (0: render every frame), so the source keeps up with the camera rate.
+    #[serde(default = "default_pool_frames")]
+    pool_frames: usize,
 }
 
 fn default_speed() -> f64 {
     1.0
+}
+
+fn default_pool_frames() -> usize {
+    16
 }
 
 impl Params {
@@ -284,11 +292,12 @@ fn run_sim(
     if scene.moves() {
         tracing::warn!(node = %spec.name, "the vessel moves: every frame is rendered anew (~0.3 s each on this machine), so the live rate drops; record and replay a moving scene for full rate");
     }
-    let mut renderer = plumb_sim::Renderer::new();
+    // A still scene's frames repeat after `pool_frames` of them: a copy each, not a render.
+    let mut pool = plumb_sim::FramePool::new(params.pool_frames);
     // Render the scene once before the first slot, so the first frames are not late (the
-    // noise-free image is kept while the pose stays).
+    // noise-free image is kept while the pose stays, and a still scene's first frame kept).
     let stride = header.stride as usize;
-    renderer.render(scene, &true_cam, index, plumb_sim::live_time_s(run_clock_ns()), 0, &mut vec![0u8; len], stride);
+    pool.frame(scene, &true_cam, index, plumb_sim::live_time_s(run_clock_ns()), 0, &mut vec![0u8; len], stride);
     // The first exposure is the first slot at or after the run's start (when the launcher set
     // one and this camera is ready by then), so all cameras of a run begin on the same slot.
     let first_slot = plumb_runtime::clock::run_start_ns().map_or(0, |t| (t + period_ns - 1).div_euclid(period_ns));
@@ -311,7 +320,7 @@ fn run_sim(
         let t_s = plumb_sim::live_time_s(hdr.exposure_ns);
         let mut visible = true;
         send_frame(&outlet, hdr, len, viz, |buf| {
-            visible = renderer.render(scene, &true_cam, index, t_s, slot as u64, buf, stride);
+            visible = pool.frame(scene, &true_cam, index, t_s, slot as u64, buf, stride);
             0
         })?;
         if !visible {
