@@ -9,7 +9,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev pkg-config)
+# OpenCV for calibration; Aravis (and what its pkg-config file needs) for GigE Vision and USB3
+# Vision cameras; its fake camera and `ip` for the tests that speak the protocol on loopback.
+packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev pkg-config
+  libaravis-dev aravis-tools libglib2.0-dev libusb-1.0-0-dev libxml2-dev iproute2)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

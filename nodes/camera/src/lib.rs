@@ -24,6 +24,8 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+mod gige;
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Params {
@@ -42,6 +44,30 @@ struct Params {
     /// sent in turn (0: render every frame), so the source keeps up with the camera rate.
     #[serde(default = "default_pool_frames")]
     pool_frames: usize,
+    /// For `aravis`: the camera's Aravis device id (an IP address, or vendor-model-serial).
+    #[serde(default)]
+    device: Option<String>,
+    /// For `aravis`: the GenICam pixel format to set (`Mono8`, `BayerRG8`, …).
+    #[serde(default)]
+    pixel_format: Option<String>,
+    /// For `aravis`: exposure time, µs, and gain, dB (the camera's own when absent).
+    #[serde(default)]
+    exposure_us: Option<f64>,
+    #[serde(default)]
+    gain_db: Option<f64>,
+    /// For `aravis`: `[x, y, width, height]` on the sensor.
+    #[serde(default)]
+    roi: Option<[u32; 4]>,
+    /// For `aravis`: GigE Vision packet size, bytes (negotiated when absent).
+    #[serde(default)]
+    packet_size: Option<u32>,
+    /// For `aravis`: `free` (the camera's rate) or `software` (fired on the run clock's grid).
+    #[serde(default = "default_trigger")]
+    trigger: String,
+}
+
+fn default_trigger() -> String {
+    "free".into()
 }
 
 fn default_speed() -> f64 {
@@ -67,7 +93,11 @@ impl Params {
                 Err(format!("speed must be ≥ 0, got {}", self.speed))
             }
             "dataset" => Ok(()),
-            other => Err(format!("source {other:?} is not one of \"sim\", \"dataset\"")),
+            "aravis" if self.device.as_deref().is_none_or(str::is_empty) => {
+                Err("source = \"aravis\" needs device = \"ADDRESS\" (an IP address or an Aravis device id)".into())
+            }
+            "aravis" => gige::Trigger::parse(&self.trigger).map(|_| ()),
+            other => Err(format!("source {other:?} is not one of \"sim\", \"dataset\", \"aravis\"")),
         }
     }
 }
@@ -260,7 +290,8 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
             idle(&node);
             Ok(())
         }
-        other => bail!("node {}: source {other:?} is not one of \"sim\", \"dataset\"", spec.name),
+        "aravis" => run_aravis(cfg, spec, &params, camera, header, viz),
+        other => bail!("node {}: source {other:?} is not one of \"sim\", \"dataset\", \"aravis\"", spec.name),
     }
 }
 
@@ -335,5 +366,157 @@ fn run_sim(
         }
     }
     tracing::info!(node = %spec.name, "stopped after {sent} frames");
+    Ok(())
+}
+
+/// A camera that gives no frame for this long is taken to be gone, and reopened.
+const CAMERA_GONE_NS: i64 = 2_000_000_000;
+/// How often a gone camera is tried again.
+const REOPEN_EVERY_NS: i64 = 500_000_000;
+
+/// `source = "aravis"`: frames from a GigE Vision or USB3 Vision camera (see [`gige`]).
+fn run_aravis(
+    cfg: &PipelineConfig,
+    spec: &NodeSpec,
+    params: &Params,
+    camera: &str,
+    header: impl Fn(u32) -> FrameHeader,
+    viz: &Viz,
+) -> Result<()> {
+    let settings = gige::Settings {
+        device: params.device.clone().context("source = \"aravis\" needs device")?,
+        pixel_format: params.pixel_format.clone(),
+        exposure_us: params.exposure_us,
+        gain_db: params.gain_db,
+        roi: params.roi,
+        packet_size: params.packet_size,
+        trigger: gige::Trigger::parse(&params.trigger).map_err(|e| anyhow!(e))?,
+    };
+    let size = {
+        let h = header(pixel_format::GRAY8);
+        (h.width, h.height)
+    };
+    // Opened before anything else: a camera that is not there fails the run in one line.
+    let first = gige::Source::open(&settings, size).with_context(|| format!("camera {camera}"))?;
+    let header = header(first.format);
+    let len = (header.stride * header.height) as usize;
+    let mut source = Some(first);
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
+    let period_ns = cfg.frame_period_ns();
+    tracing::info!(node = %spec.name, service = %outlet.name(), "{}×{} {} frames from the camera at {} ({:?} trigger)", header.width, header.height, pixel_format::name(header.pixel_format), settings.device, settings.trigger);
+    let mut clock = gige::ClockOffset::default();
+    let mut pixels = Vec::with_capacity(len);
+    let (mut seq, mut sent, mut flagged) = (0u64, 0u64, 0u64);
+    let (mut last_frame, mut last_try, mut last_stats) = (mono_ns(), mono_ns(), mono_ns());
+    let mut last_slot = run_clock_ns() / period_ns;
+    let mut stats = gige::StreamStats::default();
+    let flagged_frame = |seq: u64, exposure_ns: i64| FrameHeader { seq, exposure_ns, ..header };
+    loop {
+        if node.wait(Duration::ZERO).is_err() {
+            break;
+        }
+        match &source {
+            Some(src) => {
+                if settings.trigger == gige::Trigger::Software {
+                    // Fire on the next slot of the run clock's grid, as the simulator exposes.
+                    let next = (last_slot + 1) * period_ns;
+                    if node.wait(Duration::from_nanos((next - run_clock_ns()).max(0) as u64)).is_err() {
+                        break;
+                    }
+                    last_slot = run_clock_ns() / period_ns;
+                    src.trigger()?;
+                }
+                match src.next(100_000, &mut pixels) {
+                    Some(Ok((camera_ns, _))) => {
+                        let exposure_ns = clock.exposure_ns(camera_ns, run_clock_ns());
+                        let hdr = FrameHeader { seq, exposure_ns, ..header };
+                        send_frame(&outlet, hdr, len, viz, |buf| {
+                            let n = pixels.len().min(buf.len());
+                            buf[..n].copy_from_slice(&pixels[..n]);
+                            if n == buf.len() {
+                                0
+                            } else {
+                                frame_flags::SOURCE_ERROR
+                            }
+                        })?;
+                        (seq, sent, last_frame) = (seq + 1, sent + 1, mono_ns());
+                    }
+                    Some(Err(status)) => {
+                        tracing::warn!(node = %spec.name, "camera {camera}: a frame came {status:?}");
+                        send_frame(&outlet, flagged_frame(seq, run_clock_ns()), 0, viz, |_| frame_flags::SOURCE_ERROR)?;
+                        (seq, flagged, last_frame) = (seq + 1, flagged + 1, mono_ns());
+                    }
+                    None => {}
+                }
+                if mono_ns() - last_frame > CAMERA_GONE_NS {
+                    tracing::warn!(node = %spec.name, "camera {camera} at {} sent nothing for 2 s: reopening it", settings.device);
+                    source = None;
+                    last_try = mono_ns();
+                    last_slot = run_clock_ns() / period_ns;
+                }
+            }
+            None => {
+                // While it is gone, each slot of the frame grid gets a flagged frame: downstream
+                // sees the gap for what it is.
+                let next = (last_slot + 1) * period_ns;
+                if node.wait(Duration::from_nanos((next - run_clock_ns()).clamp(0, REOPEN_EVERY_NS) as u64)).is_err() {
+                    break;
+                }
+                let slot = run_clock_ns() / period_ns;
+                if slot > last_slot {
+                    last_slot = slot;
+                    send_frame(&outlet, flagged_frame(seq, slot * period_ns), 0, viz, |_| frame_flags::SOURCE_ERROR)?;
+                    (seq, flagged) = (seq + 1, flagged + 1);
+                }
+                if mono_ns() - last_try >= REOPEN_EVERY_NS {
+                    last_try = mono_ns();
+                    match gige::Source::open(&settings, size) {
+                        Ok(src) => {
+                            tracing::info!(node = %spec.name, "camera {camera} is back");
+                            (clock, last_frame, stats) =
+                                (gige::ClockOffset::default(), mono_ns(), gige::StreamStats::default());
+                            source = Some(src);
+                        }
+                        Err(e) => tracing::debug!(node = %spec.name, "camera {camera}: {e:#}"),
+                    }
+                }
+            }
+        }
+        if let Some(src) = source.as_ref().filter(|_| mono_ns() - last_stats >= 1_000_000_000) {
+            last_stats = mono_ns();
+            let now = src.statistics();
+            if now.failures > stats.failures || now.missing_packets > stats.missing_packets {
+                tracing::warn!(node = %spec.name, "camera {camera}: {} frames failed, {} packets missing, {} resent so far", now.failures, now.missing_packets, now.resent_packets);
+            }
+            stats = now;
+            let (name, offset_ns) = (spec.name.clone(), clock.offset_ns());
+            viz.log_at(seq, run_clock_ns(), move |rec| {
+                for (key, v) in [
+                    ("completed", now.completed),
+                    ("failures", now.failures),
+                    ("underruns", now.underruns),
+                    ("resent_packets", now.resent_packets),
+                    ("missing_packets", now.missing_packets),
+                ] {
+                    rec.log(format!("stream/{name}/{key}"), &rerun::Scalars::single(v as f64))?;
+                }
+                match offset_ns {
+                    Some(ns) => rec.log(
+                        format!("stream/{name}/clock_offset_ms"),
+                        &rerun::Scalars::single((ns % 1_000_000_000) as f64 / 1e6),
+                    ),
+                    None => Ok(()),
+                }
+            });
+        }
+        if params.max_frames > 0 && sent >= params.max_frames {
+            send_frame(&outlet, flagged_frame(seq, run_clock_ns()), 0, viz, |_| frame_flags::END_OF_STREAM)?;
+            idle(&node);
+            break;
+        }
+    }
+    let stats = source.as_ref().map_or(stats, gige::Source::statistics);
+    tracing::info!(node = %spec.name, "stopped after {sent} frames ({flagged} flagged); stream: {} completed, {} failed, {} underruns, {} packets resent, {} missing", stats.completed, stats.failures, stats.underruns, stats.resent_packets, stats.missing_packets);
     Ok(())
 }

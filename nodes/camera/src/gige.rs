@@ -1,0 +1,265 @@
+//! `source = "aravis"`: a GigE Vision or USB3 Vision camera through Aravis, opened by its
+//! address or id (never discovered: discovery broadcasts on every interface), free-running or
+//! triggered by software on the run clock's grid. Each frame's exposure is the camera's own
+//! timestamp mapped onto the run clock; the stream's statistics are logged; a camera that stops
+//! answering is reopened, and the frame slots without frames are sent flagged.
+
+use anyhow::{anyhow, bail, Context, Result};
+use aravis::glib::prelude::Cast;
+use aravis::prelude::*;
+use aravis::{BufferStatus, PixelFormat};
+use plumb_shm_types::pixel_format;
+use std::collections::VecDeque;
+
+/// How a camera is opened and set up (the camera node's table).
+#[derive(Debug, Clone)]
+pub struct Settings {
+    /// An Aravis device id: an IP address, or vendor-model-serial.
+    pub device: String,
+    /// A GenICam pixel format name (`Mono8`, `BayerRG8`, …); the camera's own when `None`.
+    pub pixel_format: Option<String>,
+    pub exposure_us: Option<f64>,
+    pub gain_db: Option<f64>,
+    /// `[x, y, width, height]` on the sensor; the whole sensor when `None`.
+    pub roi: Option<[u32; 4]>,
+    /// GigE Vision packet size, bytes; negotiated with the camera when `None`.
+    pub packet_size: Option<u32>,
+    pub trigger: Trigger,
+}
+
+/// When the camera exposes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Trigger {
+    /// At its own rate.
+    Free,
+    /// When the node fires it, on the run clock's frame grid (cameras of a rig expose together).
+    Software,
+}
+
+impl Trigger {
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "free" => Ok(Self::Free),
+            "software" => Ok(Self::Software),
+            other => Err(format!("trigger {other:?} is not one of \"free\", \"software\"")),
+        }
+    }
+}
+
+/// plumb's pixel format of a camera's, for the 8-bit formats the extractor reads as they come.
+fn plumb_format(f: PixelFormat) -> Option<u32> {
+    Some(match f {
+        PixelFormat::MONO_8 => pixel_format::GRAY8,
+        PixelFormat::BAYER_RG_8 => pixel_format::BAYER_RG8,
+        PixelFormat::BAYER_BG_8 => pixel_format::BAYER_BG8,
+        PixelFormat::BAYER_GR_8 => pixel_format::BAYER_GR8,
+        PixelFormat::BAYER_GB_8 => pixel_format::BAYER_GB8,
+        _ => return None,
+    })
+}
+
+/// The run clock from a camera's clock: the offset is the smallest `arrival − camera stamp` of
+/// the last frames, so the quickest delivery counts as no delay (a frame's exposure is never
+/// put after its arrival), and a drift between the clocks is followed.
+#[derive(Debug, Default)]
+pub struct ClockOffset {
+    recent: VecDeque<i64>,
+}
+
+/// Frames whose delivery the offset is the least of.
+const OFFSET_WINDOW: usize = 64;
+
+impl ClockOffset {
+    /// The exposure on the run clock of a frame stamped `camera_ns` that arrived at `arrival_ns`.
+    pub fn exposure_ns(&mut self, camera_ns: u64, arrival_ns: i64) -> i64 {
+        let camera_ns = i64::try_from(camera_ns).unwrap_or(i64::MAX);
+        self.recent.push_back(arrival_ns.saturating_sub(camera_ns));
+        if self.recent.len() > OFFSET_WINDOW {
+            self.recent.pop_front();
+        }
+        camera_ns.saturating_add(self.offset_ns().unwrap_or(0))
+    }
+
+    pub fn offset_ns(&self) -> Option<i64> {
+        self.recent.iter().copied().min()
+    }
+}
+
+/// GigE Vision's control port.
+const GVCP_PORT: u16 = 3956;
+
+/// Whether a GigE Vision camera answers at `ip`: a discovery command sent to that address
+/// alone (unicast), its acknowledgement awaited for `timeout`.
+///
+/// Why: when the camera at an address does not answer, Aravis falls back to discovering devices
+/// by broadcast on every interface. plumb asks first, and opens only a camera that answered.
+pub fn answers(ip: std::net::Ipv4Addr, timeout: std::time::Duration) -> std::io::Result<bool> {
+    let socket = std::net::UdpSocket::bind((std::net::Ipv4Addr::UNSPECIFIED, 0))?;
+    socket.set_read_timeout(Some(timeout))?;
+    // GVCP header: key 0x42, flags (acknowledge), DISCOVERY_CMD 0x0002, no payload, request 1.
+    let cmd = [0x42u8, 0x01, 0x00, 0x02, 0x00, 0x00, 0x00, 0x01];
+    socket.send_to(&cmd, (ip, GVCP_PORT))?;
+    let mut ack = [0u8; 512];
+    let deadline = std::time::Instant::now() + timeout;
+    while std::time::Instant::now() < deadline {
+        match socket.recv_from(&mut ack) {
+            // DISCOVERY_ACK 0x0003, status 0, for request 1, from the address asked.
+            Ok((n, from)) if n >= 8 && from.ip() == ip && ack[2..4] == [0x00, 0x03] && ack[6..8] == [0x00, 0x01] => {
+                return Ok(true)
+            }
+            Ok(_) => {}
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
+                return Ok(false)
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => return Ok(false),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(false)
+}
+
+/// An open camera, acquiring.
+pub struct Source {
+    camera: aravis::Camera,
+    stream: aravis::Stream,
+    pub format: u32,
+    trigger: Trigger,
+}
+
+/// Buffers queued on the stream.
+const BUFFERS: usize = 4;
+
+impl Source {
+    /// Opens the camera at `s.device`, sets it up, checks it gives `(width, height)` frames, and
+    /// starts acquiring. Errors name the device and what it refused.
+    pub fn open(s: &Settings, (width, height): (u32, u32)) -> Result<Self> {
+        let dev = &s.device;
+        if let Ok(ip) = dev.parse::<std::net::Ipv4Addr>() {
+            let there = answers(ip, std::time::Duration::from_millis(500))
+                .map_err(|e| anyhow!("asking for a GigE Vision camera at {ip}: {e}"))?;
+            if !there {
+                bail!("no GigE Vision camera answers at {ip} (GVCP, UDP port {GVCP_PORT})");
+            }
+        }
+        let camera = aravis::Camera::new(Some(dev)).map_err(|e| anyhow!("no camera answers at {dev:?}: {e}"))?;
+        if let Some(f) = &s.pixel_format {
+            camera.set_pixel_format_from_string(f).map_err(|e| anyhow!("camera {dev}: pixel format {f:?}: {e}"))?;
+        }
+        if let Some([x, y, w, h]) = s.roi {
+            let as_i32 = |v: u32| i32::try_from(v).unwrap_or(i32::MAX);
+            camera
+                .set_region(as_i32(x), as_i32(y), as_i32(w), as_i32(h))
+                .map_err(|e| anyhow!("camera {dev}: roi {:?}: {e}", s.roi))?;
+        }
+        if let Some(us) = s.exposure_us {
+            camera.set_exposure_time(us).map_err(|e| anyhow!("camera {dev}: exposure {us} µs: {e}"))?;
+        }
+        if let Some(db) = s.gain_db {
+            camera.set_gain(db).map_err(|e| anyhow!("camera {dev}: gain {db} dB: {e}"))?;
+        }
+        if camera.is_gv_device() {
+            match s.packet_size {
+                Some(p) => camera
+                    .gv_set_packet_size(i32::try_from(p).unwrap_or(i32::MAX))
+                    .map_err(|e| anyhow!("camera {dev}: packet size {p}: {e}"))?,
+                None => camera.gv_auto_packet_size().map_err(|e| anyhow!("camera {dev}: packet size: {e}"))?,
+            }
+        }
+        let (_, _, w, h) = camera.region().map_err(|e| anyhow!("camera {dev}: region: {e}"))?;
+        let (w, h) = (u32::try_from(w).unwrap_or(0), u32::try_from(h).unwrap_or(0));
+        if (w, h) != (width, height) {
+            bail!("camera {dev} gives {w}×{h} frames, the rig says {width}×{height}");
+        }
+        let raw = camera.pixel_format().map_err(|e| anyhow!("camera {dev}: pixel format: {e}"))?;
+        let format = plumb_format(raw).with_context(|| {
+            format!("camera {dev}: pixel format 0x{:08x} is not one plumb reads (Mono8, Bayer 8-bit)", raw.raw())
+        })?;
+        camera.set_acquisition_mode(aravis::AcquisitionMode::Continuous).map_err(|e| anyhow!("camera {dev}: {e}"))?;
+        match s.trigger {
+            Trigger::Free => camera.clear_triggers().map_err(|e| anyhow!("camera {dev}: free run: {e}"))?,
+            Trigger::Software => {
+                camera.set_trigger("Software").map_err(|e| anyhow!("camera {dev}: software trigger: {e}"))?
+            }
+        }
+        let payload = camera.payload().map_err(|e| anyhow!("camera {dev}: payload: {e}"))? as usize;
+        let stream = camera.create_stream().map_err(|e| anyhow!("camera {dev}: stream: {e}"))?;
+        for _ in 0..BUFFERS {
+            stream.push_buffer(aravis::Buffer::new_allocate(payload));
+        }
+        camera.start_acquisition().map_err(|e| anyhow!("camera {dev}: start: {e}"))?;
+        Ok(Self { camera, stream, format, trigger: s.trigger })
+    }
+
+    /// Fires a software trigger (a free-running camera needs none).
+    pub fn trigger(&self) -> Result<()> {
+        if self.trigger == Trigger::Software {
+            self.camera.software_trigger().map_err(|e| anyhow!("software trigger: {e}"))?;
+        }
+        Ok(())
+    }
+
+    /// The next frame within `timeout_us`: `Some(Ok((camera stamp ns, frame id, bytes)))`, or
+    /// `Some(Err(status))` for a frame that came incomplete; `None` when none came. The buffer
+    /// goes back to the stream.
+    pub fn next(&self, timeout_us: u64, out: &mut Vec<u8>) -> Option<Result<(u64, u64), BufferStatus>> {
+        let buffer = self.stream.timeout_pop_buffer(timeout_us)?;
+        let status = buffer.status();
+        let result = if status == BufferStatus::Success {
+            out.clear();
+            out.extend_from_slice(&buffer.image_data());
+            Ok((buffer.timestamp(), buffer.frame_id()))
+        } else {
+            Err(status)
+        };
+        self.stream.push_buffer(buffer);
+        Some(result)
+    }
+
+    /// The stream's counts: frames completed, failed, underruns (no buffer free), and for
+    /// GigE Vision, packets resent and missing.
+    pub fn statistics(&self) -> StreamStats {
+        let (completed, failures, underruns) = self.stream.statistics();
+        let (resent, missing) = self.stream.downcast_ref::<aravis::GvStream>().map_or((0, 0), |gv| gv.statistics());
+        StreamStats { completed, failures, underruns, resent_packets: resent, missing_packets: missing }
+    }
+}
+
+impl Drop for Source {
+    fn drop(&mut self) {
+        // A camera that went away cannot be stopped; it is closed all the same.
+        let _ = self.camera.stop_acquisition();
+    }
+}
+
+/// A stream's counts since it was opened.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StreamStats {
+    pub completed: u64,
+    pub failures: u64,
+    pub underruns: u64,
+    pub resent_packets: u64,
+    pub missing_packets: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_offset_is_the_quickest_delivery_of_the_last_frames() {
+        let mut c = ClockOffset::default();
+        // Camera stamps 40 ms apart, delivered 5, 3 and 9 ms after them, 1000 s on.
+        let base = 1_000_000_000_000i64;
+        assert_eq!(c.exposure_ns(0, base + 5_000_000), base + 5_000_000);
+        assert_eq!(c.exposure_ns(40_000_000, base + 43_000_000), base + 43_000_000);
+        // The 3 ms delivery is the quickest so far: later stamps map by it, never after arrival.
+        assert_eq!(c.exposure_ns(80_000_000, base + 89_000_000), base + 83_000_000);
+        assert_eq!(c.offset_ns(), Some(base + 3_000_000));
+    }
+
+    #[test]
+    fn triggers_are_named() {
+        assert_eq!(Trigger::parse("software"), Ok(Trigger::Software));
+        assert!(Trigger::parse("line1").unwrap_err().contains("not one of"));
+    }
+}
