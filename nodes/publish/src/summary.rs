@@ -24,7 +24,7 @@ pub fn latencies_us(m: &PileMeasurement, cameras: &[String]) -> BTreeMap<String,
     let mut out = BTreeMap::new();
     let camera_name = |c: u8| cameras.get(c as usize).map_or("?", String::as_str).to_string();
     let us = |from: i64, to: i64| (to - from) as f64 / 1e3;
-    let (mut camera_end, mut axis) = (BTreeMap::new(), BTreeMap::new());
+    let (mut camera_stamps, mut axis) = (BTreeMap::new(), BTreeMap::new());
     let (mut fusion, mut publish) = (None, None);
     for s in m.trace.iter() {
         let Some(stage) = Stage::from_u8(s.stage) else { continue };
@@ -36,7 +36,7 @@ pub fn latencies_us(m: &PileMeasurement, cameras: &[String]) -> BTreeMap<String,
         out.insert(key, us(s.start_mono_ns, s.end_mono_ns));
         match stage {
             Stage::Camera => {
-                camera_end.insert(s.camera, (s.start_mono_ns, s.end_mono_ns));
+                camera_stamps.insert(s.camera, (s.start_mono_ns, s.end_mono_ns));
             }
             Stage::Axis => {
                 axis.insert(s.camera, (s.start_mono_ns, s.end_mono_ns));
@@ -47,7 +47,7 @@ pub fn latencies_us(m: &PileMeasurement, cameras: &[String]) -> BTreeMap<String,
         }
     }
     for (c, (start, end)) in &axis {
-        if let Some((_, camera)) = camera_end.get(c) {
+        if let Some((_, camera)) = camera_stamps.get(c) {
             out.insert(format!("hop:axis:{}", camera_name(*c)), us(*camera, *start));
         }
         if let Some((fusion_start, _)) = fusion {
@@ -58,10 +58,10 @@ pub fn latencies_us(m: &PileMeasurement, cameras: &[String]) -> BTreeMap<String,
         out.insert("hop:publish".into(), us(fusion_end, publish_start));
     }
     if let Some((_, publish_end)) = publish {
-        if let Some(later) = camera_end.values().map(|(_, end)| *end).max() {
+        if let Some(later) = camera_stamps.values().map(|(_, end)| *end).max() {
             out.insert("frame_to_out".into(), us(later, publish_end));
         }
-        if let Some(first) = camera_end.values().map(|(start, _)| *start).min() {
+        if let Some(first) = camera_stamps.values().map(|(start, _)| *start).min() {
             out.insert("total".into(), us(first, publish_end));
         }
     }
