@@ -91,7 +91,10 @@ pub fn measurement_line(m: &PileMeasurement, cameras: &[String]) -> MeasurementL
         };
         cams.insert(name.clone(), camera);
     }
-    let lat = latencies_us(m, cameras).into_iter().map(|(k, v)| (k, v.round())).collect();
+    // Publish's own time is not known until its line is written, so the line leaves it out
+    // (the summary has it).
+    let lat =
+        latencies_us(m, cameras).into_iter().filter(|(k, _)| k != "publish").map(|(k, v)| (k, v.round())).collect();
     let camera = cameras.get(m.status_camera as usize).map(String::as_str);
     let three = |v: [f64; 3]| v.map(finite);
     MeasurementLine {
@@ -390,6 +393,7 @@ mod tests {
         assert!((err["roll_deg"].max_abs.unwrap() - 0.2).abs() < 1e-9);
         let line = measurement_line(&m, &cams);
         assert_eq!(line.status, "ok");
+        assert!(!line.latency_us.contains_key("publish") && line.latency_us.contains_key("hop:publish"));
         assert!(line.sigma_deg.is_some());
     }
 }
