@@ -160,7 +160,7 @@ fn a_camera_that_goes_away_is_reopened_and_its_gap_flagged() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let _address = SecondAddress::ensure();
     let _left = FakeCamera::start("127.0.0.1", "PLUMB-L");
-    let mut right = Some(FakeCamera::start("127.0.0.2", "PLUMB-R"));
+    let right = FakeCamera::start("127.0.0.2", "PLUMB-R");
     let sb = Sandbox::new("gigegone");
     let path = pipeline(&sb, ["127.0.0.1", "127.0.0.2"]);
     let mut child = sb
@@ -177,9 +177,9 @@ fn a_camera_that_goes_away_is_reopened_and_its_gap_flagged() {
     let reader = std::thread::spawn(move || std::io::read_to_string(stderr).unwrap());
     // The cable is pulled after 2 s and plugged back 3 s later.
     std::thread::sleep(Duration::from_secs(2));
-    right = right.take().and(None);
+    drop(right); // the fake camera is killed as it is dropped
     std::thread::sleep(Duration::from_secs(3));
-    right = right.or_else(|| Some(FakeCamera::start("127.0.0.2", "PLUMB-R")));
+    let right = FakeCamera::start("127.0.0.2", "PLUMB-R");
     let status = wait_with(&mut child, Duration::from_secs(120), |_| {});
     let err = reader.join().unwrap();
     drop(right);
