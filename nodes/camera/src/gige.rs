@@ -46,14 +46,50 @@ impl Trigger {
     }
 }
 
-/// plumb's pixel format of a camera's, for the 8-bit formats the extractor reads as they come.
-fn plumb_format(f: PixelFormat) -> Option<u32> {
+/// How a camera's pixels become the 8-bit frame plumb sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unpack {
+    /// 8 bits a pixel, as they come.
+    Bytes,
+    /// 16 bits a pixel (little-endian) holding this many: the top 8 are kept.
+    Wide(u32),
+    /// GigE Vision's packed 10- or 12-bit mono: two pixels in three bytes, the first and third
+    /// byte each a pixel's top 8 bits.
+    Packed,
+}
+
+impl Unpack {
+    /// `raw` (one frame of the camera's bytes) as 8-bit pixels into `out`.
+    pub fn apply(self, raw: &[u8], out: &mut Vec<u8>) {
+        out.clear();
+        match self {
+            Self::Bytes => out.extend_from_slice(raw),
+            Self::Wide(bits) => {
+                let shift = bits.saturating_sub(8).min(8);
+                out.extend(raw.chunks_exact(2).map(|p| (u16::from_le_bytes([p[0], p[1]]) >> shift).min(255) as u8));
+            }
+            Self::Packed => {
+                for p in raw.chunks_exact(3) {
+                    out.push(p[0]);
+                    out.push(p[2]);
+                }
+            }
+        }
+    }
+}
+
+/// plumb's pixel format of a camera's, and how its pixels are unpacked to 8 bits.
+fn plumb_format(f: PixelFormat) -> Option<(u32, Unpack)> {
     Some(match f {
-        PixelFormat::MONO_8 => pixel_format::GRAY8,
-        PixelFormat::BAYER_RG_8 => pixel_format::BAYER_RG8,
-        PixelFormat::BAYER_BG_8 => pixel_format::BAYER_BG8,
-        PixelFormat::BAYER_GR_8 => pixel_format::BAYER_GR8,
-        PixelFormat::BAYER_GB_8 => pixel_format::BAYER_GB8,
+        PixelFormat::MONO_8 => (pixel_format::GRAY8, Unpack::Bytes),
+        PixelFormat::MONO_10 => (pixel_format::GRAY8, Unpack::Wide(10)),
+        PixelFormat::MONO_12 => (pixel_format::GRAY8, Unpack::Wide(12)),
+        PixelFormat::MONO_16 => (pixel_format::GRAY8, Unpack::Wide(16)),
+        PixelFormat::MONO_10_PACKED | PixelFormat::MONO_12_PACKED => (pixel_format::GRAY8, Unpack::Packed),
+        PixelFormat::BAYER_RG_8 => (pixel_format::BAYER_RG8, Unpack::Bytes),
+        PixelFormat::BAYER_BG_8 => (pixel_format::BAYER_BG8, Unpack::Bytes),
+        PixelFormat::BAYER_GR_8 => (pixel_format::BAYER_GR8, Unpack::Bytes),
+        PixelFormat::BAYER_GB_8 => (pixel_format::BAYER_GB8, Unpack::Bytes),
         _ => return None,
     })
 }
@@ -123,6 +159,7 @@ pub struct Source {
     camera: aravis::Camera,
     stream: aravis::Stream,
     pub format: u32,
+    unpack: Unpack,
     trigger: Trigger,
 }
 
@@ -171,8 +208,11 @@ impl Source {
             bail!("camera {dev} gives {w}×{h} frames, the rig says {width}×{height}");
         }
         let raw = camera.pixel_format().map_err(|e| anyhow!("camera {dev}: pixel format: {e}"))?;
-        let format = plumb_format(raw).with_context(|| {
-            format!("camera {dev}: pixel format 0x{:08x} is not one plumb reads (Mono8, Bayer 8-bit)", raw.raw())
+        let (format, unpack) = plumb_format(raw).with_context(|| {
+            format!(
+                "camera {dev}: pixel format 0x{:08x} is not one plumb reads (Mono8/10/12/16, Mono10/12 packed, Bayer 8-bit)",
+                raw.raw()
+            )
         })?;
         camera.set_acquisition_mode(aravis::AcquisitionMode::Continuous).map_err(|e| anyhow!("camera {dev}: {e}"))?;
         match s.trigger {
@@ -187,7 +227,7 @@ impl Source {
             stream.push_buffer(aravis::Buffer::new_allocate(payload));
         }
         camera.start_acquisition().map_err(|e| anyhow!("camera {dev}: start: {e}"))?;
-        Ok(Self { camera, stream, format, trigger: s.trigger })
+        Ok(Self { camera, stream, format, unpack, trigger: s.trigger })
     }
 
     /// Fires a software trigger (a free-running camera needs none).
@@ -205,8 +245,7 @@ impl Source {
         let buffer = self.stream.timeout_pop_buffer(timeout_us)?;
         let status = buffer.status();
         let result = if status == BufferStatus::Success {
-            out.clear();
-            out.extend_from_slice(&buffer.image_data());
+            self.unpack.apply(&buffer.image_data(), out);
             Ok((buffer.timestamp(), buffer.frame_id()))
         } else {
             Err(status)
@@ -255,6 +294,21 @@ mod tests {
         // The 3 ms delivery is the quickest so far: later stamps map by it, never after arrival.
         assert_eq!(c.exposure_ns(80_000_000, base + 89_000_000), base + 83_000_000);
         assert_eq!(c.offset_ns(), Some(base + 3_000_000));
+    }
+
+    #[test]
+    fn wide_and_packed_pixels_keep_their_top_8_bits() {
+        let mut out = Vec::new();
+        // Mono12 little-endian: 0xABC → 0xAB; Mono10: 0x3FF → 0xFF.
+        Unpack::Wide(12).apply(&[0xBC, 0x0A, 0x00, 0x00], &mut out);
+        assert_eq!(out, [0xAB, 0x00]);
+        Unpack::Wide(10).apply(&[0xFF, 0x03], &mut out);
+        assert_eq!(out, [0xFF]);
+        // Mono12Packed: pixels 0xABC and 0x123 as [0xAB, 0x3C, 0x12].
+        Unpack::Packed.apply(&[0xAB, 0x3C, 0x12], &mut out);
+        assert_eq!(out, [0xAB, 0x12]);
+        Unpack::Bytes.apply(&[7, 8, 9], &mut out);
+        assert_eq!(out, [7, 8, 9]);
     }
 
     #[test]
