@@ -59,22 +59,32 @@ pub enum Unpack {
 }
 
 impl Unpack {
-    /// `raw` (one frame of the camera's bytes) as 8-bit pixels into `out`.
-    pub fn apply(self, raw: &[u8], out: &mut Vec<u8>) {
-        out.clear();
+    /// `raw` (one frame of the camera's bytes) as 8-bit pixels into `out`: whether they filled
+    /// it exactly.
+    pub fn apply(self, raw: &[u8], out: &mut [u8]) -> bool {
+        let pixels = match self {
+            Self::Bytes => raw.len(),
+            Self::Wide(_) => raw.len() / 2,
+            Self::Packed => raw.len() / 3 * 2,
+        };
+        if pixels != out.len() {
+            return false;
+        }
         match self {
-            Self::Bytes => out.extend_from_slice(raw),
+            Self::Bytes => out.copy_from_slice(raw),
             Self::Wide(bits) => {
                 let shift = bits.saturating_sub(8).min(8);
-                out.extend(raw.chunks_exact(2).map(|p| (u16::from_le_bytes([p[0], p[1]]) >> shift).min(255) as u8));
+                for (o, p) in out.iter_mut().zip(raw.chunks_exact(2)) {
+                    *o = (u16::from_le_bytes([p[0], p[1]]) >> shift).min(255) as u8;
+                }
             }
             Self::Packed => {
-                for p in raw.chunks_exact(3) {
-                    out.push(p[0]);
-                    out.push(p[2]);
+                for (o, p) in out.chunks_exact_mut(2).zip(raw.chunks_exact(3)) {
+                    (o[0], o[1]) = (p[0], p[2]);
                 }
             }
         }
+        true
     }
 }
 
@@ -238,15 +248,13 @@ impl Source {
         Ok(())
     }
 
-    /// The next frame within `timeout_us`: `Some(Ok((camera stamp ns, frame id, bytes)))`, or
-    /// `Some(Err(status))` for a frame that came incomplete; `None` when none came. The buffer
-    /// goes back to the stream.
-    pub fn next(&self, timeout_us: u64, out: &mut Vec<u8>) -> Option<Result<(u64, u64), BufferStatus>> {
+    /// The next frame within `timeout_us`: `Some(Ok(frame))`, or `Some(Err(status))` for a
+    /// frame that came incomplete; `None` when none came. The buffer goes back to the stream.
+    pub fn next(&self, timeout_us: u64) -> Option<Result<Frame, BufferStatus>> {
         let buffer = self.stream.timeout_pop_buffer(timeout_us)?;
         let status = buffer.status();
         let result = if status == BufferStatus::Success {
-            self.unpack.apply(&buffer.image_data(), out);
-            Ok((buffer.timestamp(), buffer.frame_id()))
+            Ok(Frame { camera_ns: buffer.timestamp(), raw: buffer.image_data(), unpack: self.unpack })
         } else {
             Err(status)
         };
@@ -267,6 +275,21 @@ impl Drop for Source {
     fn drop(&mut self) {
         // A camera that went away cannot be stopped; it is closed all the same.
         let _ = self.camera.stop_acquisition();
+    }
+}
+
+/// A frame as the camera sent it: its stamp on the camera's clock, and its bytes, unpacked to
+/// 8-bit pixels where they go ([`Frame::unpack_into`]: straight into the loaned sample).
+pub struct Frame {
+    pub camera_ns: u64,
+    raw: Vec<u8>,
+    unpack: Unpack,
+}
+
+impl Frame {
+    /// The frame's 8-bit pixels into `out`: whether they filled it exactly.
+    pub fn unpack_into(&self, out: &mut [u8]) -> bool {
+        self.unpack.apply(&self.raw, out)
     }
 }
 
@@ -298,17 +321,19 @@ mod tests {
 
     #[test]
     fn wide_and_packed_pixels_keep_their_top_8_bits() {
-        let mut out = Vec::new();
+        let mut out = [0u8; 2];
         // Mono12 little-endian: 0xABC → 0xAB; Mono10: 0x3FF → 0xFF.
-        Unpack::Wide(12).apply(&[0xBC, 0x0A, 0x00, 0x00], &mut out);
+        assert!(Unpack::Wide(12).apply(&[0xBC, 0x0A, 0x00, 0x00], &mut out));
         assert_eq!(out, [0xAB, 0x00]);
-        Unpack::Wide(10).apply(&[0xFF, 0x03], &mut out);
-        assert_eq!(out, [0xFF]);
+        assert!(Unpack::Wide(10).apply(&[0xFF, 0x03, 0xFF, 0x03], &mut out));
+        assert_eq!(out, [0xFF, 0xFF]);
         // Mono12Packed: pixels 0xABC and 0x123 as [0xAB, 0x3C, 0x12].
-        Unpack::Packed.apply(&[0xAB, 0x3C, 0x12], &mut out);
+        assert!(Unpack::Packed.apply(&[0xAB, 0x3C, 0x12], &mut out));
         assert_eq!(out, [0xAB, 0x12]);
-        Unpack::Bytes.apply(&[7, 8, 9], &mut out);
-        assert_eq!(out, [7, 8, 9]);
+        assert!(Unpack::Bytes.apply(&[7, 8], &mut out));
+        assert_eq!(out, [7, 8]);
+        // A frame of the wrong size fills nothing.
+        assert!(!Unpack::Bytes.apply(&[7, 8, 9], &mut out));
     }
 
     #[test]

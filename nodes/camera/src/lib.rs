@@ -406,7 +406,6 @@ fn run_aravis(
     let period_ns = cfg.frame_period_ns();
     tracing::info!(node = %spec.name, service = %outlet.name(), "{}×{} {} frames from the camera at {} ({:?} trigger)", header.width, header.height, pixel_format::name(header.pixel_format), settings.device, settings.trigger);
     let mut clock = gige::ClockOffset::default();
-    let mut pixels = Vec::with_capacity(len);
     let (mut seq, mut sent, mut flagged) = (0u64, 0u64, 0u64);
     let (mut last_frame, mut last_try, mut last_stats) = (mono_ns(), mono_ns(), mono_ns());
     let mut last_slot = run_clock_ns() / period_ns;
@@ -427,14 +426,12 @@ fn run_aravis(
                     last_slot = run_clock_ns() / period_ns;
                     src.trigger()?;
                 }
-                match src.next(100_000, &mut pixels) {
-                    Some(Ok((camera_ns, _))) => {
-                        let exposure_ns = clock.exposure_ns(camera_ns, run_clock_ns());
+                match src.next(100_000) {
+                    Some(Ok(frame)) => {
+                        let exposure_ns = clock.exposure_ns(frame.camera_ns, run_clock_ns());
                         let hdr = FrameHeader { seq, exposure_ns, ..header };
                         send_frame(&outlet, hdr, len, viz, |buf| {
-                            let n = pixels.len().min(buf.len());
-                            buf[..n].copy_from_slice(&pixels[..n]);
-                            if n == buf.len() {
+                            if frame.unpack_into(buf) {
                                 0
                             } else {
                                 frame_flags::SOURCE_ERROR
