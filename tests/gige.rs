@@ -29,10 +29,27 @@ impl FakeCamera {
             .stderr(Stdio::null())
             .spawn()
             .unwrap_or_else(|e| panic!("{FAKE} (apt-get install aravis-tools, or tools/setup.sh --deps-only): {e}"));
-        // It answers once its sockets are bound.
-        std::thread::sleep(Duration::from_millis(500));
+        // It answers once its sockets are bound: asked as the camera node asks, by unicast.
+        assert!(answers_within(ip, Duration::from_secs(10)), "{FAKE} on {ip} does not answer");
         Self(child)
     }
+}
+
+/// Whether a GigE Vision camera at `ip` acknowledges a unicast discovery command (GVCP) within
+/// `timeout`, asking every 100 ms.
+fn answers_within(ip: &str, timeout: Duration) -> bool {
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+    let deadline = std::time::Instant::now() + timeout;
+    let mut ack = [0u8; 512];
+    while std::time::Instant::now() < deadline {
+        // GVCP: key 0x42, flags (acknowledge), DISCOVERY_CMD, no payload, request id 1.
+        let _ = socket.send_to(&[0x42, 0x01, 0x00, 0x02, 0x00, 0x00, 0x00, 0x01], (ip, 3956));
+        if matches!(socket.recv_from(&mut ack), Ok((n, _)) if n >= 8 && ack[2..4] == [0x00, 0x03]) {
+            return true;
+        }
+    }
+    false
 }
 
 impl Drop for FakeCamera {
@@ -192,5 +209,77 @@ fn a_camera_that_goes_away_is_reopened_and_its_gap_flagged() {
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
     let last = &lines[lines.len().saturating_sub(10)..];
     assert!(last.iter().all(|l| !l["status"].as_str().unwrap().ends_with(":right")), "{last:?}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}
+
+/// `plumb sim gige`: one camera of a dataset served by Aravis's fake camera in that process, at
+/// `ip`; killed when dropped.
+struct ServedCamera(Child);
+
+impl ServedCamera {
+    fn start(ds: &std::path::Path, camera: &str, ip: &str) -> Self {
+        use std::io::BufRead;
+        let mut child = Command::new(plumb())
+            .args(["sim", "gige"])
+            .arg(ds)
+            .args(["--camera", camera, "--address", ip])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        // It prints once the camera answers.
+        let mut line = String::new();
+        std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        assert!(line.starts_with("serving"), "plumb sim gige: {line:?}");
+        Self(child)
+    }
+}
+
+impl Drop for ServedCamera {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn a_pile_is_measured_through_gige_vision() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _address = SecondAddress::ensure();
+    let sb = Sandbox::new("gigepile");
+    let scene = sb.dir.path().join("small.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "pile_diameter_mm = 5000.0\npile_top_mm = 25000.0\ninclination_deg = 0.5\nazimuth_deg = 40.0\n\
+             [layout]\ndistance_s_mm = 30000.0\naxis_angle_deg = 90.0\n{SMALL_CAMERA_AND_LOOK}"
+        ),
+    )
+    .unwrap();
+    let ds = sim_record(&sb, "ds", &scene, &["--seconds", "1.0", "--rate", "10"]);
+    let (_l, _r) = (ServedCamera::start(&ds, "left", "127.0.0.1"), ServedCamera::start(&ds, "right", "127.0.0.2"));
+    let sources = ["\"aravis\"\ndevice = \"127.0.0.1\"", "\"aravis\"\ndevice = \"127.0.0.2\""];
+    let path = pipeline_with_sources(&sb, "gige.toml", sources, 10.0, &ds);
+    let (status, _, err) = run_to_end(
+        sb.command()
+            .arg("run")
+            .arg(&path)
+            .arg("--scene")
+            .arg(&scene)
+            .args(["--seconds", "5", "--no-rerun", "--out"])
+            .arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    assert!(status.success(), "{err}");
+    for node in ["camera-left", "camera-right"] {
+        let (sent, flagged, _) = camera_counts(&err, node);
+        assert!(sent >= 30 && flagged == 0, "{node}: {sent} sent, {flagged} flagged");
+    }
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    let ok = lines.iter().filter(|l| l["status"] == "ok").count();
+    assert!(ok >= 30, "{ok} ok of {}: {lines:?}", lines.len());
+    let summary = read_summary(&sb.out());
+    let max_v = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
+    assert!(max_v <= 0.01, "max verticality error {max_v}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }

@@ -188,3 +188,24 @@ pub fn exec_node(name: &str, exec: &str, inputs: &[&str], outputs: &[&str]) -> t
     n.insert("outputs".into(), list(outputs));
     toml::Value::Table(n)
 }
+
+/// The default pipeline with its two camera nodes reading `sources` (the lines after
+/// `source = `, e.g. `"rtsp"\nurl = "rtsp://…"`), at `rate_hz`, pairing frames within half a
+/// period (cameras that are not triggered together), and publish comparing with the truth of
+/// the dataset `truth_from`; run it with `--scene` of the scene the dataset was recorded from.
+pub fn pipeline_with_sources(sb: &Sandbox, name: &str, sources: [&str; 2], rate_hz: f64, truth_from: &Path) -> PathBuf {
+    let mut s = std::fs::read_to_string(repo().join("pipeline.toml")).unwrap();
+    for (from, to) in [
+        ("camera = \"left\"\nsource = \"sim\"", format!("camera = \"left\"\nsource = {}", sources[0])),
+        ("camera = \"right\"\nsource = \"sim\"", format!("camera = \"right\"\nsource = {}", sources[1])),
+        ("frame_rate_hz = 10.0", format!("frame_rate_hz = {rate_hz:.1}")),
+        ("pair_tolerance_ms = 20.0", format!("pair_tolerance_ms = {:.1}", 500.0 / rate_hz)),
+        ("kind = \"publish\"", format!("kind = \"publish\"\ntruth_from = {:?}", truth_from.display().to_string())),
+    ] {
+        assert!(s.contains(from), "pipeline.toml changed: {from}");
+        s = s.replace(from, &to);
+    }
+    let path = sb.dir.path().join(name);
+    std::fs::write(&path, s).unwrap();
+    path
+}

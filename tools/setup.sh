@@ -10,9 +10,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # OpenCV for calibration; Aravis (and what its pkg-config file needs) for GigE Vision and USB3
-# Vision cameras; its fake camera and `ip` for the tests that speak the protocol on loopback.
+# Vision cameras; its fake camera and `ip` for the tests that speak the protocol on loopback;
+# gst-rtsp-server (through Python) for tools/rtsp-serve.py, the RTSP server of the video tests.
 packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev pkg-config
-  libaravis-dev aravis-tools libglib2.0-dev libusb-1.0-0-dev libxml2-dev iproute2)
+  libaravis-dev aravis-tools libglib2.0-dev libusb-1.0-0-dev libxml2-dev iproute2
+  python3-gi gir1.2-gst-rtsp-server-1.0 gstreamer1.0-plugins-good gstreamer1.0-plugins-ugly)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -106,6 +106,10 @@ pub fn new_recording_id() -> String {
     format!("plumb-{}-{}", crate::clock::run_clock_ns(), std::process::id())
 }
 
+/// The nice value of a node's logging threads (the node's own threads run at 0): on a busy host
+/// the scheduler gives the measurement the CPU first.
+const LOGGING_NICE: i32 = 10;
+
 impl Viz {
     /// A logger that does nothing.
     pub fn disabled(node: &str) -> Self {
@@ -131,18 +135,27 @@ impl Viz {
         let node = spec.name.as_str();
         let disabled = || Self::off(node, spec.camera.clone(), cfg.rerun.clone());
         let Some(sinks) = Sinks::of(cfg, node, out) else { return disabled() };
-        let rec = match sinks.open(&recording_id()) {
-            Ok(rec) => rec,
-            Err(e) => {
-                tracing::warn!(node, "Rerun logging is off: {e}");
-                return disabled();
-            }
-        };
         let (tx, rx) = bounded::<Job>(cfg.rerun.queue);
         let dropped = Arc::new(AtomicU64::new(0));
         let queued = Arc::new(AtomicU64::new(0));
-        let (d, name) = (dropped.clone(), node.to_string());
+        let (d, name, id) = (dropped.clone(), node.to_string(), recording_id());
+        let stats_path = sinks.file.as_ref().map(|f| f.with_extension("stats.json"));
+        let (opened_tx, opened_rx) = bounded::<Result<(), String>>(1);
         let thread = std::thread::Builder::new().name(format!("{node}-rerun")).spawn(move || {
+            // Logging must not take the CPU from the measurement: this thread, and the threads
+            // the Rerun SDK starts as the stream opens (they inherit it), run at a lower
+            // priority than the node's own.
+            let _ = rustix::process::setpriority_process(None, LOGGING_NICE);
+            let rec = match sinks.open(&id) {
+                Ok(rec) => {
+                    let _ = opened_tx.send(Ok(()));
+                    rec
+                }
+                Err(e) => {
+                    let _ = opened_tx.send(Err(e));
+                    return;
+                }
+            };
             let mut failed = 0u64;
             let mut last_dropped = u64::MAX;
             for job in rx {
@@ -161,13 +174,21 @@ impl Viz {
             }
             rec.flush_blocking().ok();
         });
+        match opened_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => {
+                tracing::warn!(node, "Rerun logging is off: {e}");
+                return disabled();
+            }
+            Err(_) => {}
+        }
         match thread {
             Ok(handle) => Self {
                 tx: Some(tx),
                 thread: Some(handle),
                 dropped,
                 queued,
-                stats_path: sinks.file.as_ref().map(|f| f.with_extension("stats.json")),
+                stats_path,
                 node: node.to_string(),
                 camera: spec.camera.clone(),
                 settings: cfg.rerun.clone(),

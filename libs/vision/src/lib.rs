@@ -16,6 +16,7 @@ pub mod fit;
 pub mod image;
 pub mod search;
 pub mod tone;
+pub mod video;
 pub mod workflow;
 
 pub use edges::EdgeParams;

@@ -11,6 +11,10 @@
 //!   uses it), and a rig's `pixel_format = "BayerRG8"` marks grey files as raw mosaics. After
 //!   the last frame an end-of-stream frame follows, and the node idles until it is stopped, so
 //!   frames still queued stay valid.
+//! - `aravis`: a GigE Vision or USB3 Vision camera, opened by address ([`gige`]).
+//! - `video`: a video file (any format FFmpeg reads), its frames exposed at `start_ns` plus their
+//!   presentation times, paced like a dataset; `rtsp`: an RTSP stream, its presentation times
+//!   mapped onto the run clock, reopened when it goes away (`plumb_vision::video`).
 
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::prelude::*;
@@ -24,17 +28,35 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+pub mod fake_gige;
 mod gige;
+
+use plumb_vision::video;
+
+const SOURCES: &str = "\"sim\", \"dataset\", \"aravis\", \"video\", \"rtsp\"";
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Params {
-    /// Where frames come from: "sim" or "dataset".
+    /// Where frames come from: "sim", "dataset", "aravis", "video" or "rtsp".
     source: String,
     /// For `dataset`: the folder.
     #[serde(default)]
     dataset: Option<PathBuf>,
-    /// For `dataset`: playback speed (1 = real time, 0 = unpaced).
+    /// For `video`: the file.
+    #[serde(default)]
+    file: Option<PathBuf>,
+    /// For `video`: the exposure time of the file's presentation time 0, ns on the run clock
+    /// (a recording's own clock when replayed with its attitude; the run's start when absent).
+    #[serde(default)]
+    start_ns: Option<i64>,
+    /// For `rtsp`: the stream's URL, `rtsp://HOST[:PORT]/PATH`.
+    #[serde(default)]
+    url: Option<String>,
+    /// For `rtsp`: `tcp` (RTP interleaved on the RTSP connection) or `udp`.
+    #[serde(default = "default_transport")]
+    transport: String,
+    /// For `dataset` and `video`: playback speed (1 = real time, 0 = unpaced).
     #[serde(default = "default_speed")]
     speed: f64,
     /// Stop after this many frames (0 = until stopped or the end of the source).
@@ -70,6 +92,10 @@ fn default_trigger() -> String {
     "free".into()
 }
 
+fn default_transport() -> String {
+    "tcp".into()
+}
+
 fn default_speed() -> f64 {
     1.0
 }
@@ -97,7 +123,22 @@ impl Params {
                 Err("source = \"aravis\" needs device = \"ADDRESS\" (an IP address or an Aravis device id)".into())
             }
             "aravis" => gige::Trigger::parse(&self.trigger).map(|_| ()),
-            other => Err(format!("source {other:?} is not one of \"sim\", \"dataset\", \"aravis\"")),
+            "video" => match self.file.as_deref() {
+                None => Err("source = \"video\" needs file = \"PATH\"".into()),
+                Some(f) if !f.is_file() => Err(format!("video file {} is not there", f.display())),
+                Some(_) if !(self.speed.is_finite() && self.speed >= 0.0) => {
+                    Err(format!("speed must be ≥ 0, got {}", self.speed))
+                }
+                Some(_) => Ok(()),
+            },
+            "rtsp" if !self.url.as_deref().is_some_and(|u| u.starts_with("rtsp://")) => {
+                Err("source = \"rtsp\" needs url = \"rtsp://HOST[:PORT]/PATH\"".into())
+            }
+            "rtsp" if !matches!(self.transport.as_str(), "tcp" | "udp") => {
+                Err(format!("transport must be \"tcp\" or \"udp\", got {:?}", self.transport))
+            }
+            "rtsp" => Ok(()),
+            other => Err(format!("source {other:?} is not one of {SOURCES}")),
         }
     }
 }
@@ -291,7 +332,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
             Ok(())
         }
         "aravis" => run_aravis(cfg, spec, &params, camera, header, viz),
-        other => bail!("node {}: source {other:?} is not one of \"sim\", \"dataset\", \"aravis\"", spec.name),
+        "video" => run_video(cfg, spec, &params, camera, header, viz),
+        "rtsp" => run_rtsp(cfg, spec, &params, camera, header, viz),
+        other => bail!("node {}: source {other:?} is not one of {SOURCES}", spec.name),
     }
 }
 
@@ -304,6 +347,9 @@ fn run_sim(
     viz: &Viz,
 ) -> Result<()> {
     let scene = &scene(cfg).map_err(|e| anyhow!(e))?;
+    // The simulator stands in for a camera's own hardware: on a busy host it must not take the
+    // CPU from the measurement, so it runs below the other nodes' priority.
+    let _ = rustix::process::setpriority_process(None, SIM_NICE);
     // The simulator renders with the scene's true camera; the rig may hold a calibration of it.
     let true_cam = scene.camera(camera).with_context(|| format!("the scene has no camera {camera}"))?.model;
     if (header.width, header.height) != (true_cam.intrinsics.width, true_cam.intrinsics.height) {
@@ -368,6 +414,9 @@ fn run_sim(
     tracing::info!(node = %spec.name, "stopped after {sent} frames");
     Ok(())
 }
+
+/// The nice value of a simulated camera (the other nodes run at 0).
+const SIM_NICE: i32 = 5;
 
 /// A camera that gives no frame for this long is taken to be gone, and reopened.
 const CAMERA_GONE_NS: i64 = 2_000_000_000;
@@ -515,5 +564,160 @@ fn run_aravis(
     }
     let stats = source.as_ref().map_or(stats, gige::Source::statistics);
     tracing::info!(node = %spec.name, "stopped after {sent} frames ({flagged} flagged); stream: {} completed, {} failed, {} underruns, {} packets resent, {} missing", stats.completed, stats.failures, stats.underruns, stats.resent_packets, stats.missing_packets);
+    Ok(())
+}
+
+/// The pixel format of a video's frames: the rig's word for it, else grey when the first frame
+/// is grey, else RGB8.
+fn video_format(stream: &video::Stream, stated: Option<u32>) -> u32 {
+    stated.unwrap_or(if stream.is_grey() { pixel_format::GRAY8 } else { pixel_format::RGB8 })
+}
+
+/// `source = "video"`: a file's frames, exposed at `start_ns` + their presentation times, paced
+/// at `speed` × real time by those times; then an end-of-stream frame, as a dataset ends.
+fn run_video(
+    cfg: &PipelineConfig,
+    spec: &NodeSpec,
+    params: &Params,
+    camera: &str,
+    header: impl Fn(u32) -> FrameHeader,
+    viz: &Viz,
+) -> Result<()> {
+    let file = params.file.as_deref().context("source = \"video\" needs file = \"PATH\"")?;
+    if !(params.speed.is_finite() && params.speed >= 0.0) {
+        bail!("node {}: speed must be ≥ 0, got {}", spec.name, params.speed);
+    }
+    let size = {
+        let h = header(pixel_format::GRAY8);
+        (h.width, h.height)
+    };
+    let mut stream =
+        video::Stream::open(&file.display().to_string(), size, false).with_context(|| format!("camera {camera}"))?;
+    let header = header(video_format(&stream, cfg.rig.pixel_formats.get(camera).copied()));
+    let (len, bpp) = ((header.stride * header.height) as usize, (header.stride / header.width.max(1)) as usize);
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
+    tracing::info!(node = %spec.name, "{}×{} {} frames of {camera} from {} at {}× real time", header.width, header.height, pixel_format::name(header.pixel_format), file.display(), params.speed);
+    if !outlet.wait_for_readers(&node, 1, Duration::from_secs(30))? {
+        return Ok(());
+    }
+    let (start_ns, start) = (params.start_ns.unwrap_or_else(run_clock_ns), mono_ns());
+    let (mut seq, mut last_ns) = (0u64, start_ns);
+    while let Some(pts_ns) = stream.next()? {
+        let wait = if params.speed > 0.0 { start + (pts_ns as f64 / params.speed) as i64 - mono_ns() } else { 0 };
+        if node.wait(Duration::from_nanos(wait.max(0) as u64)).is_err() {
+            return Ok(());
+        }
+        last_ns = start_ns + pts_ns;
+        let hdr = FrameHeader { seq, exposure_ns: last_ns, ..header };
+        send_frame(
+            &outlet,
+            hdr,
+            len,
+            viz,
+            |buf| if stream.copy_into(bpp, buf) { 0 } else { frame_flags::SOURCE_ERROR },
+        )?;
+        seq += 1;
+        if params.max_frames > 0 && seq >= params.max_frames {
+            break;
+        }
+    }
+    send_frame(&outlet, FrameHeader { seq, exposure_ns: last_ns, ..header }, 0, viz, |_| frame_flags::END_OF_STREAM)?;
+    tracing::info!(node = %spec.name, "end of {}: {seq} frames sent", file.display());
+    idle(&node);
+    Ok(())
+}
+
+/// `source = "rtsp"`: a live stream's frames, its presentation times mapped onto the run clock.
+/// A stream that gives nothing for 2 s is reopened every 0.5 s; meanwhile each slot of the frame
+/// grid gets a flagged frame.
+fn run_rtsp(
+    cfg: &PipelineConfig,
+    spec: &NodeSpec,
+    params: &Params,
+    camera: &str,
+    header: impl Fn(u32) -> FrameHeader,
+    viz: &Viz,
+) -> Result<()> {
+    let url = params.url.as_deref().context("source = \"rtsp\" needs url")?;
+    // OpenCV's FFmpeg backend takes its demuxer options from this variable only; it is read when
+    // a stream is opened, in this process alone (the node is its own process).
+    if std::env::var_os("OPENCV_FFMPEG_CAPTURE_OPTIONS").is_none() {
+        std::env::set_var("OPENCV_FFMPEG_CAPTURE_OPTIONS", format!("rtsp_transport;{}", params.transport));
+    }
+    let size = {
+        let h = header(pixel_format::GRAY8);
+        (h.width, h.height)
+    };
+    let first = video::Stream::open(url, size, true).with_context(|| format!("camera {camera}"))?;
+    let header = header(video_format(&first, cfg.rig.pixel_formats.get(camera).copied()));
+    let (len, bpp) = ((header.stride * header.height) as usize, (header.stride / header.width.max(1)) as usize);
+    let mut stream = Some(first);
+    let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
+    let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
+    let period_ns = cfg.frame_period_ns();
+    tracing::info!(node = %spec.name, "{}×{} {} frames of {camera} from {url} over {}", header.width, header.height, pixel_format::name(header.pixel_format), params.transport);
+    let mut clock = gige::ClockOffset::default();
+    let (mut seq, mut sent, mut flagged) = (0u64, 0u64, 0u64);
+    let (mut last_frame, mut last_try, mut last_slot) = (mono_ns(), mono_ns(), run_clock_ns() / period_ns);
+    let flagged_frame = |seq: u64, exposure_ns: i64| FrameHeader { seq, exposure_ns, ..header };
+    loop {
+        if node.wait(Duration::ZERO).is_err() {
+            break;
+        }
+        match stream.as_mut() {
+            Some(s) => {
+                // A read blocks for at most READ_TIMEOUT_MS; an error is a stream gone as well.
+                match s.next() {
+                    Ok(Some(pts_ns)) => {
+                        let exposure_ns = clock.exposure_ns(pts_ns.max(0) as u64, run_clock_ns());
+                        let hdr = FrameHeader { seq, exposure_ns, ..header };
+                        send_frame(&outlet, hdr, len, viz, |buf| {
+                            if s.copy_into(bpp, buf) {
+                                0
+                            } else {
+                                frame_flags::SOURCE_ERROR
+                            }
+                        })?;
+                        (seq, sent, last_frame) = (seq + 1, sent + 1, mono_ns());
+                    }
+                    Ok(None) => {}
+                    Err(e) => tracing::debug!(node = %spec.name, "camera {camera}: {e:#}"),
+                }
+                if mono_ns() - last_frame > CAMERA_GONE_NS {
+                    tracing::warn!(node = %spec.name, "camera {camera}: {url} sent nothing for 2 s: reopening it");
+                    (stream, last_try, last_slot) = (None, mono_ns(), run_clock_ns() / period_ns);
+                }
+            }
+            None => {
+                let next = (last_slot + 1) * period_ns;
+                if node.wait(Duration::from_nanos((next - run_clock_ns()).clamp(0, REOPEN_EVERY_NS) as u64)).is_err() {
+                    break;
+                }
+                let slot = run_clock_ns() / period_ns;
+                if slot > last_slot {
+                    last_slot = slot;
+                    send_frame(&outlet, flagged_frame(seq, slot * period_ns), 0, viz, |_| frame_flags::SOURCE_ERROR)?;
+                    (seq, flagged) = (seq + 1, flagged + 1);
+                }
+                if mono_ns() - last_try >= REOPEN_EVERY_NS {
+                    last_try = mono_ns();
+                    match video::Stream::open(url, size, true) {
+                        Ok(s) => {
+                            tracing::info!(node = %spec.name, "camera {camera}: {url} is back");
+                            (clock, last_frame, stream) = (gige::ClockOffset::default(), mono_ns(), Some(s));
+                        }
+                        Err(e) => tracing::debug!(node = %spec.name, "camera {camera}: {e:#}"),
+                    }
+                }
+            }
+        }
+        if params.max_frames > 0 && sent >= params.max_frames {
+            send_frame(&outlet, flagged_frame(seq, run_clock_ns()), 0, viz, |_| frame_flags::END_OF_STREAM)?;
+            idle(&node);
+            break;
+        }
+    }
+    tracing::info!(node = %spec.name, "stopped after {sent} frames ({flagged} flagged) from {url}");
     Ok(())
 }

@@ -1,12 +1,14 @@
 //! `plumb sim record DATASET` writes a dataset folder from the simulator (INTERFACES.md §3);
 //! `plumb replay DATASET` runs the same multi-process graph over it, the camera nodes reading
-//! the frames and the attitude node `attitude.csv`, losslessly (backpressure, no frame dropped).
+//! the frames and the attitude node `attitude.csv`, losslessly (backpressure, no frame dropped);
+//! `plumb video DATASET` writes each camera's frames as a video file, which `plumb replay
+//! --video` reads instead.
 
 use anyhow::{bail, Context, Result};
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use image::ImageEncoder;
 use plumb_runtime::csv_file;
-use plumb_runtime::dataset::{read_frames, write_truth, AttitudeRecord, FrameRecord};
+use plumb_runtime::dataset::{read_frames, write_truth, AttitudeRecord, FrameRecord, FrameRow};
 use plumb_runtime::Rig;
 use plumb_sim::{Renderer, Scene};
 use std::fmt::Write as _;
@@ -159,10 +161,77 @@ pub fn record(
     Ok(ExitCode::SUCCESS)
 }
 
-/// The pipeline that replays a dataset: the default graph with dataset sources.
+/// A camera's frame rate in a dataset, from the median gap between its frames (10 Hz when it
+/// has fewer than two).
+pub fn frame_rate_hz(frames: &[FrameRow], camera: &str) -> f64 {
+    let mut gaps: Vec<i64> = frames
+        .iter()
+        .filter(|f| f.camera == camera)
+        .map(|f| f.t_ns)
+        .collect::<Vec<_>>()
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|g| *g > 0)
+        .collect();
+    gaps.sort_unstable();
+    gaps.get(gaps.len() / 2).map_or(10.0, |g| 1e9 / *g as f64).clamp(0.01, 1000.0)
+}
+
+/// The video file of `camera` in a folder written by [`encode_video`].
+fn video_of(dir: &Path, camera: &str) -> Option<PathBuf> {
+    ["mkv", "avi"].iter().map(|ext| dir.join(format!("{camera}.{ext}"))).find(|p| p.is_file())
+}
+
+/// `plumb video`: each camera's frames of a dataset as one video file, `OUT/<camera>.mkv` (or
+/// `.avi` for Motion JPEG), at the dataset's frame rate. Its presentation time 0 is the camera's
+/// first frame, so `plumb replay --video OUT` exposes each frame at its recorded time.
+pub fn encode_video(dataset: &Path, out: &Path, codec: plumb_vision::video::Codec) -> Result<ExitCode> {
+    let rig = Rig::from_file(&dataset.join("rig.toml"))?;
+    let frames = read_frames(dataset)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    for (camera, _) in &rig.cameras {
+        let mine: Vec<&FrameRow> = frames.iter().filter(|f| &f.camera == camera).collect();
+        let Some(first) = mine.first() else { bail!("{}: no frames of camera {camera}", dataset.display()) };
+        let fps = frame_rate_hz(&frames, camera);
+        // A frame off the constant rate would be exposed at the wrong time on replay.
+        let off_ns = mine
+            .iter()
+            .enumerate()
+            .map(|(k, f)| (f.t_ns - first.t_ns - (k as f64 * 1e9 / fps).round() as i64).abs())
+            .max()
+            .unwrap_or(0);
+        if off_ns > 1_000_000 {
+            bail!("camera {camera}: its frames are not at a constant rate ({:.1} ms off {fps:.3} Hz); a video holds only that", off_ns as f64 / 1e6);
+        }
+        let path = out.join(format!("{camera}.{}", codec.extension()));
+        let mut writer = None;
+        for f in &mine {
+            let img = image::open(&f.file).with_context(|| format!("{}", f.file.display()))?;
+            let colour = img.color().has_color();
+            let size = (img.width(), img.height());
+            let w = match writer.as_mut() {
+                Some(w) => w,
+                None => writer.insert(plumb_vision::video::Writer::create(&path, codec, fps, size, colour)?),
+            };
+            if colour {
+                w.write(img.to_rgb8().as_raw())?;
+            } else {
+                w.write(img.to_luma8().as_raw())?;
+            }
+        }
+        if let Some(w) = writer {
+            w.finish()?;
+        }
+        println!("{}: {} frames of {camera} at {fps:.3} Hz ({codec:?})", path.display(), mine.len());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The pipeline that replays a dataset: the default graph with dataset sources (or, with
+/// `video`, each camera's video file from [`encode_video`]).
 ///
 /// `rig` replaces the dataset's own `rig.toml` (e.g. a rig from the calibration tools).
-pub fn replay_pipeline(dataset: &Path, speed: f64, rig: Option<&Path>) -> Result<String> {
+pub fn replay_pipeline(dataset: &Path, speed: f64, rig: Option<&Path>, video: Option<&Path>) -> Result<String> {
     let dataset = std::fs::canonicalize(dataset).with_context(|| format!("{}", dataset.display()))?;
     let rig_path = match rig {
         Some(r) => std::fs::canonicalize(r).with_context(|| format!("--rig {}", r.display()))?,
@@ -174,18 +243,7 @@ pub fn replay_pipeline(dataset: &Path, speed: f64, rig: Option<&Path>) -> Result
         bail!("{}: no frames", dataset.join("frames.csv").display());
     }
     // The frame rate, from the median gap between one camera's frames.
-    let first = &rig.cameras[0].0;
-    let mut gaps: Vec<i64> = frames
-        .iter()
-        .filter(|f| &f.camera == first)
-        .map(|f| f.t_ns)
-        .collect::<Vec<_>>()
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|g| *g > 0)
-        .collect();
-    gaps.sort_unstable();
-    let rate_hz = gaps.get(gaps.len() / 2).map_or(10.0, |g| 1e9 / *g as f64).clamp(0.01, 1000.0);
+    let rate_hz = frame_rate_hz(&frames, &rig.cameras[0].0);
     // Built as a table and written by the toml crate, so paths with any characters stay intact.
     use toml::Value;
     let table = |pairs: Vec<(&str, Value)>| -> Value {
@@ -194,14 +252,27 @@ pub fn replay_pipeline(dataset: &Path, speed: f64, rig: Option<&Path>) -> Result
     let d = Value::from(dataset.display().to_string());
     let mut nodes = Vec::new();
     for (name, _) in &rig.cameras {
-        nodes.push(table(vec![
+        let mut camera = vec![
             ("name", format!("camera-{name}").into()),
             ("kind", "camera".into()),
             ("camera", name.as_str().into()),
-            ("source", "dataset".into()),
-            ("dataset", d.clone()),
             ("speed", speed.into()),
-        ]));
+        ];
+        match video {
+            None => camera.extend([("source", "dataset".into()), ("dataset", d.clone())]),
+            Some(dir) => {
+                let file = video_of(dir, name)
+                    .with_context(|| format!("{}: no video of camera {name} (plumb video)", dir.display()))?;
+                let file = std::fs::canonicalize(&file).with_context(|| format!("{}", file.display()))?;
+                let start_ns = frames.iter().find(|f| &f.camera == name).map_or(0, |f| f.t_ns);
+                camera.extend([
+                    ("source", "video".into()),
+                    ("file", file.display().to_string().into()),
+                    ("start_ns", start_ns.into()),
+                ]);
+            }
+        }
+        nodes.push(table(camera));
     }
     nodes.push(table(vec![
         ("name", "attitude".into()),
@@ -245,11 +316,17 @@ pub fn replay_pipeline(dataset: &Path, speed: f64, rig: Option<&Path>) -> Result
     Ok(format!("# Replay of {title}, written by plumb replay.\n\n{}", toml::to_string(&pipeline)?))
 }
 
-pub fn replay(dataset: &Path, out: Option<PathBuf>, speed: f64, rig: Option<&Path>) -> Result<ExitCode> {
+pub fn replay(
+    dataset: &Path,
+    out: Option<PathBuf>,
+    speed: f64,
+    rig: Option<&Path>,
+    video: Option<&Path>,
+) -> Result<ExitCode> {
     if !(speed.is_finite() && speed >= 0.0) {
         bail!("--speed must be ≥ 0 (0 = as fast as the graph goes), got {speed}");
     }
-    let text = replay_pipeline(dataset, speed, rig)?;
+    let text = replay_pipeline(dataset, speed, rig, video)?;
     let out = out.unwrap_or_else(|| PathBuf::from("out"));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let path = out.join("pipeline.toml");

@@ -131,8 +131,23 @@ enum Command {
         /// `plumb calib rig`).
         #[arg(long)]
         rig: Option<PathBuf>,
+        /// Read each camera's frames from its video in this folder (`plumb video`) instead of
+        /// the dataset's image files.
+        #[arg(long)]
+        video: Option<PathBuf>,
         #[command(flatten)]
         rerun: RerunArgs,
+    },
+    /// Encode a dataset's frames as one video file per camera (for `source = "video"`, an RTSP
+    /// server, or `plumb replay --video`).
+    Video {
+        dataset: PathBuf,
+        /// Where the files go (`<camera>.mkv`, or `.avi` for Motion JPEG).
+        #[arg(long)]
+        out: PathBuf,
+        /// ffv1 (lossless), mjpeg, mjpeg:QUALITY, or h264.
+        #[arg(long, default_value = "ffv1")]
+        codec: String,
     },
     /// The live graph of a running pipeline: nodes with their rate and last error, services.
     Status {
@@ -195,9 +210,12 @@ pub fn main() -> ExitCode {
         Command::Survey { command } => survey::run(command),
         Command::Plan(args) => plan::run(args),
         Command::Calib { command } => calib::run(command),
-        Command::Replay { dataset: d, out, speed, rig, rerun } => {
-            rerun.apply().and_then(|()| dataset::replay(&d, out, speed, rig.as_deref()))
+        Command::Replay { dataset: d, out, speed, rig, video, rerun } => {
+            rerun.apply().and_then(|()| dataset::replay(&d, out, speed, rig.as_deref(), video.as_deref()))
         }
+        Command::Video { dataset: d, out, codec } => plumb_vision::video::Codec::parse(&codec)
+            .map_err(|e| anyhow::anyhow!("--codec: {e}"))
+            .and_then(|codec| dataset::encode_video(&d, &out, codec)),
         Command::Report { dir, json } => report::run(&dir, json),
         Command::Status { pipeline, listen_s, json } => status::run(pipeline, listen_s, json),
         Command::Eval {

@@ -1,5 +1,6 @@
 //! `plumb sim`: record a dataset from the simulator (`record`), look at a scene (`preview`), and
-//! render calibration data with its truth (`chessboard`, `calib`).
+//! render calibration data with its truth (`chessboard`, `calib`), and serve a recording as a
+//! GigE Vision camera (`gige`).
 
 use anyhow::{bail, Context, Result};
 use clap::Subcommand;
@@ -91,6 +92,58 @@ pub enum SimCommand {
         #[arg(long, default_value_t = 0.2)]
         pixel_noise_px: f64,
     },
+    /// Serve one camera's frames of a dataset (e.g. from `plumb sim record`), in turn and
+    /// looped, as a GigE Vision camera on an address of this host (Aravis's fake camera in this
+    /// process: the real GVCP and GVSP), until killed or --seconds.
+    Gige {
+        dataset: PathBuf,
+        #[arg(long, default_value = "left")]
+        camera: String,
+        /// An address of one of this host's interfaces, e.g. 127.0.0.1.
+        #[arg(long, default_value = "127.0.0.1")]
+        address: String,
+        /// Frames per second (default: the dataset's rate).
+        #[arg(long)]
+        fps: Option<f64>,
+        #[arg(long)]
+        seconds: Option<f64>,
+    },
+}
+
+/// `sim gige`: the camera's frames as Mono8, then served until `seconds` (or for ever).
+fn serve_gige(dataset: &Path, camera: &str, address: &str, fps: Option<f64>, seconds: Option<f64>) -> Result<()> {
+    let frames = plumb_runtime::dataset::read_frames(dataset)?;
+    let mine: Vec<_> = frames.iter().filter(|f| f.camera == camera).collect();
+    if mine.is_empty() {
+        bail!("{}: no frames of camera {camera}", dataset.display());
+    }
+    let fps = fps.unwrap_or_else(|| crate::dataset::frame_rate_hz(&frames, camera));
+    let mut size = None;
+    let mut pixels = Vec::with_capacity(mine.len());
+    for f in &mine {
+        let img = image::open(&f.file).with_context(|| format!("{}", f.file.display()))?.to_luma8();
+        if *size.get_or_insert(img.dimensions()) != img.dimensions() {
+            bail!("{}: {:?}, not the size of the first frame", f.file.display(), img.dimensions());
+        }
+        pixels.push(img.into_raw());
+    }
+    let size = size.unwrap_or_default();
+    let _camera = plumb_camera::fake_gige::FakeGige::start(address, &format!("PLUMB-{camera}"), size, fps, pixels)
+        .with_context(|| format!("serving camera {camera} at {address}"))?;
+    println!(
+        "serving {} frames of camera {camera} ({}×{} Mono8) at {fps} fps as a GigE Vision camera at {address}",
+        mine.len(),
+        size.0,
+        size.1
+    );
+    match seconds {
+        Some(s) if s.is_finite() && s >= 0.0 => std::thread::sleep(std::time::Duration::from_secs_f64(s)),
+        Some(s) => bail!("--seconds must be ≥ 0, got {s}"),
+        None => loop {
+            std::thread::sleep(std::time::Duration::from_secs(3600));
+        },
+    }
+    Ok(())
 }
 
 fn save_gray(path: &Path, w: u32, h: u32, pixels: Vec<u8>) -> Result<()> {
@@ -189,6 +242,10 @@ fn write_campaign(
 
 pub fn run(cmd: SimCommand) -> Result<ExitCode> {
     match cmd {
+        SimCommand::Gige { dataset, camera, address, fps, seconds } => {
+            serve_gige(&dataset, &camera, &address, fps, seconds)?;
+            Ok(ExitCode::SUCCESS)
+        }
         SimCommand::Chessboard { dir, scene, camera, intrinsics, views, board, square_mm, noise } => {
             let board = plumb_vision::workflow::parse_board(&board).map_err(|e| anyhow::anyhow!("--board: {e}"))?;
             if !(square_mm.is_finite() && square_mm > 0.0 && noise.is_finite() && noise >= 0.0) || views == 0 {

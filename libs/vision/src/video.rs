@@ -1,0 +1,238 @@
+//! `source = "video"` and `source = "rtsp"`: frames of a video file or an RTSP stream, decoded
+//! by OpenCV's videoio (its FFmpeg backend) and stamped by the stream's own timestamps.
+//! ([`Stream`]), and written ([`Writer`]): the camera node's `video` and `rtsp` sources and
+//! `plumb video`. Here because plumb-vision is the one crate that links OpenCV.
+
+use opencv::core::{Mat, Vector};
+use opencv::prelude::*;
+use opencv::videoio;
+
+/// What went wrong with a video: the file or stream, and what.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct VideoError(String);
+
+impl From<opencv::Error> for VideoError {
+    fn from(e: opencv::Error) -> Self {
+        Self(format!("OpenCV videoio: {e}"))
+    }
+}
+
+type Result<T> = std::result::Result<T, VideoError>;
+
+macro_rules! bail {
+    ($($arg:tt)*) => { return Err(VideoError(format!($($arg)*))) };
+}
+
+/// How long opening a stream (FFmpeg analyses an RTSP stream for ~3 s), and then waiting for one
+/// frame, may take before it counts as gone.
+const OPEN_TIMEOUT_MS: i32 = 10_000;
+const READ_TIMEOUT_MS: i32 = 1000;
+
+/// An open video file or stream, with the frame last read.
+pub struct Stream {
+    cap: videoio::VideoCapture,
+    frame: Mat,
+    /// The frame read at open (to check its size), handed out by the first [`Stream::next`].
+    pending: Option<i64>,
+    size: (u32, u32),
+    /// The last frame's presentation time, and the stream's nominal frame period.
+    last_pts_ns: Option<i64>,
+    period_ns: i64,
+}
+
+impl Stream {
+    /// Opens `target` (a file path or an `rtsp://` URL) and reads its first frame, which must be
+    /// `size` (the rig's width × height). A `live` stream's first frame is not handed out:
+    /// FFmpeg gives it no presentation time (it reads as the second's).
+    pub fn open(target: &str, size: (u32, u32), live: bool) -> Result<Self> {
+        let params = Vector::<i32>::from_slice(&[
+            videoio::CAP_PROP_OPEN_TIMEOUT_MSEC,
+            OPEN_TIMEOUT_MS,
+            videoio::CAP_PROP_READ_TIMEOUT_MSEC,
+            READ_TIMEOUT_MS,
+        ]);
+        let cap = videoio::VideoCapture::from_file_with_params(target, videoio::CAP_FFMPEG, &params)
+            .map_err(|e| VideoError(format!("{target}: OpenCV videoio: {e}")))?;
+        if !cap.is_opened()? {
+            bail!("{target}: cannot be opened (no such file, no stream at that address, or a format FFmpeg does not read)");
+        }
+        let fps = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
+        let period_ns = if fps.is_finite() && fps > 0.0 { (1e9 / fps).round() as i64 } else { 1 };
+        let mut s = Self { cap, frame: Mat::default(), pending: None, size, last_pts_ns: None, period_ns };
+        match s.read()? {
+            Some(pts_ns) => s.pending = (!live).then_some(pts_ns),
+            None => bail!("{target}: no frame in it"),
+        }
+        let (w, h) = (s.frame.cols(), s.frame.rows());
+        if (w as u32, h as u32) != size {
+            bail!("{target}: frames are {w}×{h}, the rig says {}×{}", size.0, size.1);
+        }
+        Ok(s)
+    }
+
+    /// Reads one frame; its presentation time, ns from the stream's start, or `None` at the end
+    /// (a file) or when nothing came within the read timeout (a stream).
+    fn read(&mut self) -> Result<Option<i64>> {
+        if !self.cap.read(&mut self.frame)? || self.frame.empty() {
+            return Ok(None);
+        }
+        let pts_ms = self.cap.get(videoio::CAP_PROP_POS_MSEC)?;
+        let pts_ns = if pts_ms.is_finite() && pts_ms >= 0.0 { (pts_ms * 1e6).round() as i64 } else { 0 };
+        // A presentation time that does not advance is one FFmpeg did not give: the frames
+        // drained from the decoder at the end of a file read as 0. Such a frame follows the last
+        // by one period of the stream's nominal rate.
+        let pts_ns = match self.last_pts_ns {
+            Some(last) if pts_ns <= last => last + self.period_ns,
+            _ => pts_ns,
+        };
+        self.last_pts_ns = Some(pts_ns);
+        Ok(Some(pts_ns))
+    }
+
+    /// The next frame's presentation time (its pixels are then [`Stream::copy_into`]'s).
+    pub fn next(&mut self) -> Result<Option<i64>> {
+        match self.pending.take() {
+            Some(pts_ns) => Ok(Some(pts_ns)),
+            None => self.read(),
+        }
+    }
+
+    /// Whether the last frame's colours are all grey (a grey video decodes as equal B, G, R).
+    pub fn is_grey(&self) -> bool {
+        match (self.frame.channels(), self.frame.data_bytes()) {
+            (1, _) => true,
+            (3, Ok(px)) => px.chunks_exact(3).all(|c| c[0] == c[1] && c[1] == c[2]),
+            _ => false,
+        }
+    }
+
+    /// Writes the last frame into `out` as `bytes_per_pixel` 1 (luma; exactly the level of a
+    /// grey frame, or of a raw mosaic stored as grey) or 3 (RGB). `false` when the frame is not
+    /// what was opened (its size or layout changed mid-stream).
+    pub fn copy_into(&self, bytes_per_pixel: usize, out: &mut [u8]) -> bool {
+        let (w, h) = (self.size.0 as usize, self.size.1 as usize);
+        if (self.frame.cols() as usize, self.frame.rows() as usize) != (w, h) || out.len() != w * h * bytes_per_pixel {
+            return false;
+        }
+        let Ok(px) = self.frame.data_bytes() else { return false };
+        match (self.frame.channels(), bytes_per_pixel) {
+            (1, 1) if px.len() == out.len() => out.copy_from_slice(px),
+            (3, 1) if px.len() == 3 * out.len() => {
+                for (o, c) in out.iter_mut().zip(px.chunks_exact(3)) {
+                    // Rec. 601 weights in 1/65536 that sum to one: a grey pixel keeps its level.
+                    let (b, g, r) = (u32::from(c[0]), u32::from(c[1]), u32::from(c[2]));
+                    *o = ((r * 19595 + g * 38470 + b * 7471 + 32768) >> 16) as u8;
+                }
+            }
+            (3, 3) if px.len() == out.len() => {
+                for (o, c) in out.chunks_exact_mut(3).zip(px.chunks_exact(3)) {
+                    o.copy_from_slice(&[c[2], c[1], c[0]]);
+                }
+            }
+            _ => return false,
+        }
+        true
+    }
+}
+
+/// A codec that [`Writer`] encodes with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Codec {
+    /// FFV1, lossless, in Matroska: a recording that measures as its frames did.
+    Ffv1,
+    /// Motion JPEG at a quality (0–100), as many IP cameras send.
+    Mjpeg(u8),
+    /// H.264 (libx264 through FFmpeg, its default rate control).
+    H264,
+}
+
+impl Codec {
+    /// `ffv1`, `mjpeg` (quality 90), `mjpeg:Q`, or `h264`.
+    pub fn parse(s: &str) -> std::result::Result<Self, String> {
+        match s.split_once(':') {
+            None if s == "ffv1" => Ok(Self::Ffv1),
+            None if s == "h264" => Ok(Self::H264),
+            None if s == "mjpeg" => Ok(Self::Mjpeg(90)),
+            Some(("mjpeg", q)) => match q.parse::<u8>() {
+                Ok(q) if q <= 100 => Ok(Self::Mjpeg(q)),
+                _ => Err(format!("codec {s:?}: the quality must be 0–100")),
+            },
+            _ => Err(format!("codec {s:?} is not one of ffv1, mjpeg, mjpeg:QUALITY, h264")),
+        }
+    }
+
+    /// The file name extension of its container.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::Ffv1 | Self::H264 => "mkv",
+            Self::Mjpeg(_) => "avi",
+        }
+    }
+
+    fn fourcc(self) -> opencv::Result<i32> {
+        match self {
+            Self::Ffv1 => videoio::VideoWriter::fourcc('F', 'F', 'V', '1'),
+            Self::Mjpeg(_) => videoio::VideoWriter::fourcc('M', 'J', 'P', 'G'),
+            Self::H264 => videoio::VideoWriter::fourcc('H', '2', '6', '4'),
+        }
+    }
+}
+
+/// A video file being written, one frame at a time, at a constant rate.
+pub struct Writer {
+    writer: videoio::VideoWriter,
+    mat: Mat,
+    size: (u32, u32),
+}
+
+impl Writer {
+    /// Creates `path` for `size` frames at `fps`; `colour` frames are RGB, else grey.
+    pub fn create(path: &std::path::Path, codec: Codec, fps: f64, size: (u32, u32), colour: bool) -> Result<Self> {
+        let name = path.display().to_string();
+        let (Ok(w), Ok(h)) = (i32::try_from(size.0), i32::try_from(size.1)) else {
+            bail!("{name}: {}×{} is too large", size.0, size.1)
+        };
+        let mut writer = videoio::VideoWriter::new_with_backend(
+            &name,
+            videoio::CAP_FFMPEG,
+            codec.fourcc()?,
+            fps,
+            opencv::core::Size::new(w, h),
+            colour,
+        )
+        .map_err(|e| VideoError(format!("{name}: OpenCV videoio: {e}")))?;
+        if !writer.is_opened()? {
+            bail!("{name}: FFmpeg cannot write {codec:?} at {w}×{h}");
+        }
+        if let Codec::Mjpeg(q) = codec {
+            writer.set(videoio::VIDEOWRITER_PROP_QUALITY, f64::from(q))?;
+        }
+        let typ = if colour { opencv::core::CV_8UC3 } else { opencv::core::CV_8UC1 };
+        let mat = Mat::new_rows_cols_with_default(h, w, typ, opencv::core::Scalar::all(0.0))?;
+        Ok(Self { writer, mat, size })
+    }
+
+    /// Appends a frame: `w × h` grey levels, or RGB triples for a colour file.
+    pub fn write(&mut self, pixels: &[u8]) -> Result<()> {
+        let dst = self.mat.data_bytes_mut()?;
+        match dst.len() {
+            n if n == pixels.len() && n == (self.size.0 * self.size.1) as usize => dst.copy_from_slice(pixels),
+            n if n == pixels.len() => {
+                // OpenCV's frames are BGR.
+                for (d, s) in dst.chunks_exact_mut(3).zip(pixels.chunks_exact(3)) {
+                    d.copy_from_slice(&[s[2], s[1], s[0]]);
+                }
+            }
+            n => bail!("a frame of {} bytes for a video of {n}-byte frames", pixels.len()),
+        }
+        self.writer.write(&self.mat)?;
+        Ok(())
+    }
+
+    /// Finishes the file (its index and trailer).
+    pub fn finish(mut self) -> Result<()> {
+        self.writer.release()?;
+        Ok(())
+    }
+}
