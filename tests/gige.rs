@@ -283,3 +283,44 @@ fn a_pile_is_measured_through_gige_vision() {
     assert!(max_v <= 0.01, "max verticality error {max_v}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
+
+#[test]
+fn a_line_triggered_camera_waits_for_its_line_and_ptp_is_asked_for() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _address = SecondAddress::ensure();
+    let (_a, _b) = (FakeCamera::start("127.0.0.1", "PLUMB-L"), FakeCamera::start("127.0.0.2", "PLUMB-R"));
+    let sb = Sandbox::new("gigeline");
+    let path = pipeline(&sb, ["127.0.0.1", "127.0.0.2"]);
+    let with = |key: &str| {
+        let s = std::fs::read_to_string(&path)
+            .unwrap()
+            .replace("device = \"127.0.0.1\"", &format!("device = \"127.0.0.1\"\n{key}"));
+        let p = sb.dir.path().join("line.toml");
+        std::fs::write(&p, s).unwrap();
+        p
+    };
+    // Nothing drives the fake camera's Line0: it sends no frame, and each slot is flagged.
+    let (status, _, err) = run_to_end(
+        sb.command()
+            .arg("run")
+            .arg(with("trigger = \"line0\""))
+            .args(["--seconds", "3", "--no-rerun", "--out"])
+            .arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    assert!(status.success(), "{err}");
+    assert!(err.contains("(Line(0) trigger"), "{err}");
+    let (sent, flagged, _) = camera_counts(&err, "camera-left");
+    assert!(sent == 0 && flagged > 0, "camera-left: {sent} sent, {flagged} flagged");
+    // PTP asked of a camera that has none: one line.
+    let (status, _, err) = run_to_end(
+        sb.command()
+            .arg("run")
+            .arg(with("ptp = true"))
+            .args(["--seconds", "3", "--no-rerun", "--out"])
+            .arg(sb.dir.path().join("o2")),
+        Duration::from_secs(120),
+    );
+    assert!(!status.success(), "{err}");
+    assert!(err.contains("ptp = true, but it has no PtpEnable or GevIEEE1588"), "{err}");
+}

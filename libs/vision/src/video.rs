@@ -33,7 +33,7 @@ const READ_TIMEOUT_MS: i32 = 1000;
 pub struct Stream {
     cap: videoio::VideoCapture,
     frame: Mat,
-    /// The frame read at open (to check its size), handed out by the first [`Stream::next`].
+    /// The frame read at open (to check its size), handed out by the first [`Stream::next_frame`].
     pending: Option<i64>,
     size: (u32, u32),
     /// The last frame's presentation time, and the stream's nominal frame period.
@@ -91,7 +91,7 @@ impl Stream {
     }
 
     /// The next frame's presentation time (its pixels are then [`Stream::copy_into`]'s).
-    pub fn next(&mut self) -> Result<Option<i64>> {
+    pub fn next_frame(&mut self) -> Result<Option<i64>> {
         match self.pending.take() {
             Some(pts_ns) => Ok(Some(pts_ns)),
             None => self.read(),

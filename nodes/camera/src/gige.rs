@@ -25,6 +25,9 @@ pub struct Settings {
     /// GigE Vision packet size, bytes; negotiated with the camera when `None`.
     pub packet_size: Option<u32>,
     pub trigger: Trigger,
+    /// Enable the camera's PTP (IEEE 1588) clock, so its timestamps are the network's time
+    /// (`PtpEnable`, or GigE Vision's `GevIEEE1588`); opening fails when it has neither.
+    pub ptp: bool,
 }
 
 /// When the camera exposes.
@@ -34,14 +37,21 @@ pub enum Trigger {
     Free,
     /// When the node fires it, on the run clock's frame grid (cameras of a rig expose together).
     Software,
+    /// On an edge at the camera's input line N (GenICam `LineN`): a trigger box wired to every
+    /// camera of the rig.
+    Line(u8),
 }
 
 impl Trigger {
+    /// `free`, `software`, or `line0` … `line15`.
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "free" => Ok(Self::Free),
             "software" => Ok(Self::Software),
-            other => Err(format!("trigger {other:?} is not one of \"free\", \"software\"")),
+            _ => match s.strip_prefix("line").map(str::parse::<u8>) {
+                Some(Ok(n)) if n < 16 => Ok(Self::Line(n)),
+                _ => Err(format!("trigger {s:?} is not one of \"free\", \"software\", \"line0\" … \"line15\"")),
+            },
         }
     }
 }
@@ -230,6 +240,17 @@ impl Source {
             Trigger::Software => {
                 camera.set_trigger("Software").map_err(|e| anyhow!("camera {dev}: software trigger: {e}"))?
             }
+            Trigger::Line(n) => {
+                camera.set_trigger(&format!("Line{n}")).map_err(|e| anyhow!("camera {dev}: trigger on Line{n}: {e}"))?
+            }
+        }
+        if s.ptp {
+            // The SFNC name, then GigE Vision's older one.
+            let feature = ["PtpEnable", "GevIEEE1588"]
+                .into_iter()
+                .find(|f| camera.is_feature_available(f).unwrap_or(false))
+                .with_context(|| format!("camera {dev}: ptp = true, but it has no PtpEnable or GevIEEE1588"))?;
+            camera.set_boolean(feature, true).map_err(|e| anyhow!("camera {dev}: {feature}: {e}"))?;
         }
         let payload = camera.payload().map_err(|e| anyhow!("camera {dev}: payload: {e}"))? as usize;
         let stream = camera.create_stream().map_err(|e| anyhow!("camera {dev}: stream: {e}"))?;
@@ -339,6 +360,9 @@ mod tests {
     #[test]
     fn triggers_are_named() {
         assert_eq!(Trigger::parse("software"), Ok(Trigger::Software));
-        assert!(Trigger::parse("line1").unwrap_err().contains("not one of"));
+        assert_eq!(Trigger::parse("line1"), Ok(Trigger::Line(1)));
+        for bad in ["line16", "line", "hardware", "Line1"] {
+            assert!(Trigger::parse(bad).unwrap_err().contains("not one of"), "{bad}");
+        }
     }
 }

@@ -83,9 +83,13 @@ struct Params {
     /// For `aravis`: GigE Vision packet size, bytes (negotiated when absent).
     #[serde(default)]
     packet_size: Option<u32>,
-    /// For `aravis`: `free` (the camera's rate) or `software` (fired on the run clock's grid).
+    /// For `aravis`: `free` (the camera's rate), `software` (fired on the run clock's grid), or
+    /// `line0` … `line15` (an edge at that input line: a trigger box).
     #[serde(default = "default_trigger")]
     trigger: String,
+    /// For `aravis`: enable the camera's PTP clock (`PtpEnable` / `GevIEEE1588`).
+    #[serde(default)]
+    ptp: bool,
 }
 
 fn default_trigger() -> String {
@@ -440,6 +444,7 @@ fn run_aravis(
         roi: params.roi,
         packet_size: params.packet_size,
         trigger: gige::Trigger::parse(&params.trigger).map_err(|e| anyhow!(e))?,
+        ptp: params.ptp,
     };
     let size = {
         let h = header(pixel_format::GRAY8);
@@ -453,7 +458,7 @@ fn run_aravis(
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
     let period_ns = cfg.frame_period_ns();
-    tracing::info!(node = %spec.name, service = %outlet.name(), "{}×{} {} frames from the camera at {} ({:?} trigger)", header.width, header.height, pixel_format::name(header.pixel_format), settings.device, settings.trigger);
+    tracing::info!(node = %spec.name, service = %outlet.name(), "{}×{} {} frames from the camera at {} ({:?} trigger, PTP {})", header.width, header.height, pixel_format::name(header.pixel_format), settings.device, settings.trigger, if settings.ptp { "on" } else { "off: its own clock" });
     let mut clock = gige::ClockOffset::default();
     let (mut seq, mut sent, mut flagged) = (0u64, 0u64, 0u64);
     let (mut last_frame, mut last_try, mut last_stats) = (mono_ns(), mono_ns(), mono_ns());
@@ -603,7 +608,7 @@ fn run_video(
     }
     let (start_ns, start) = (params.start_ns.unwrap_or_else(run_clock_ns), mono_ns());
     let (mut seq, mut last_ns) = (0u64, start_ns);
-    while let Some(pts_ns) = stream.next()? {
+    while let Some(pts_ns) = stream.next_frame()? {
         let wait = if params.speed > 0.0 { start + (pts_ns as f64 / params.speed) as i64 - mono_ns() } else { 0 };
         if node.wait(Duration::from_nanos(wait.max(0) as u64)).is_err() {
             return Ok(());
@@ -668,7 +673,7 @@ fn run_rtsp(
         match stream.as_mut() {
             Some(s) => {
                 // A read blocks for at most READ_TIMEOUT_MS; an error is a stream gone as well.
-                match s.next() {
+                match s.next_frame() {
                     Ok(Some(pts_ns)) => {
                         let exposure_ns = clock.exposure_ns(pts_ns.max(0) as u64, run_clock_ns());
                         let hdr = FrameHeader { seq, exposure_ns, ..header };
