@@ -5,7 +5,7 @@
 
 use opencv::core::{Mat, Vector};
 use opencv::prelude::*;
-use opencv::videoio;
+use opencv::{imgproc, videoio};
 
 /// What went wrong with a video: the file or stream, and what.
 #[derive(Debug, thiserror::Error)]
@@ -115,19 +115,26 @@ impl Stream {
         if (self.frame.cols() as usize, self.frame.rows() as usize) != (w, h) || out.len() != w * h * bytes_per_pixel {
             return false;
         }
-        let Ok(px) = self.frame.data_bytes() else { return false };
+        let (rows, cols) = (self.frame.rows(), self.frame.cols());
         match (self.frame.channels(), bytes_per_pixel) {
-            (1, 1) if px.len() == out.len() => out.copy_from_slice(px),
-            (3, 1) if px.len() == 3 * out.len() => {
-                for (o, c) in out.iter_mut().zip(px.chunks_exact(3)) {
-                    // Rec. 601 weights in 1/65536 that sum to one: a grey pixel keeps its level.
-                    let (b, g, r) = (u32::from(c[0]), u32::from(c[1]), u32::from(c[2]));
-                    *o = ((r * 19595 + g * 38470 + b * 7471 + 32768) >> 16) as u8;
+            (1, 1) => match self.frame.data_bytes() {
+                Ok(px) if px.len() == out.len() => out.copy_from_slice(px),
+                _ => return false,
+            },
+            // OpenCV's conversions, straight into `out` (SIMD; BGR → grey in fixed point whose
+            // weights sum to one, so a grey frame keeps its levels exactly).
+            (3, 1) => {
+                let Ok(mut dst) = Mat::new_rows_cols_with_data_mut::<u8>(rows, cols, out) else { return false };
+                if imgproc::cvt_color(&self.frame, &mut dst, imgproc::COLOR_BGR2GRAY, 0).is_err() {
+                    return false;
                 }
             }
-            (3, 3) if px.len() == out.len() => {
-                for (o, c) in out.chunks_exact_mut(3).zip(px.chunks_exact(3)) {
-                    o.copy_from_slice(&[c[2], c[1], c[0]]);
+            (3, 3) => {
+                let Ok(mut dst) = Mat::new_rows_cols_with_bytes_mut::<opencv::core::Vec3b>(rows, cols, out) else {
+                    return false;
+                };
+                if imgproc::cvt_color(&self.frame, &mut dst, imgproc::COLOR_BGR2RGB, 0).is_err() {
+                    return false;
                 }
             }
             _ => return false,
