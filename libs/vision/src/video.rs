@@ -200,9 +200,14 @@ impl Writer {
         let (Ok(w), Ok(h)) = (i32::try_from(size.0), i32::try_from(size.1)) else {
             bail!("{name}: {}×{} is too large", size.0, size.1)
         };
+        // Motion JPEG through OpenCV's own writer: FFmpeg's, through OpenCV, ignores the quality.
+        // That writer fails on grey frames (OpenCV 4.6), so it is given grey as equal B, G, R.
+        let mjpeg = matches!(codec, Codec::Mjpeg(_));
+        let backend = if mjpeg { videoio::CAP_OPENCV_MJPEG } else { videoio::CAP_FFMPEG };
+        let colour = colour || mjpeg;
         let mut writer = videoio::VideoWriter::new_with_backend(
             &name,
-            videoio::CAP_FFMPEG,
+            backend,
             codec.fourcc()?,
             fps,
             opencv::core::Size::new(w, h),
@@ -213,7 +218,9 @@ impl Writer {
             bail!("{name}: FFmpeg cannot write {codec:?} at {w}×{h}");
         }
         if let Codec::Mjpeg(q) = codec {
-            writer.set(videoio::VIDEOWRITER_PROP_QUALITY, f64::from(q))?;
+            if !writer.set(videoio::VIDEOWRITER_PROP_QUALITY, f64::from(q))? {
+                bail!("{name}: the Motion JPEG writer did not take quality {q}");
+            }
         }
         let typ = if colour { opencv::core::CV_8UC3 } else { opencv::core::CV_8UC1 };
         let mat = Mat::new_rows_cols_with_default(h, w, typ, opencv::core::Scalar::all(0.0))?;
@@ -222,16 +229,22 @@ impl Writer {
 
     /// Appends a frame: `w × h` grey levels, or RGB triples for a colour file.
     pub fn write(&mut self, pixels: &[u8]) -> Result<()> {
+        let n = (self.size.0 * self.size.1) as usize;
         let dst = self.mat.data_bytes_mut()?;
-        match dst.len() {
-            n if n == pixels.len() && n == (self.size.0 * self.size.1) as usize => dst.copy_from_slice(pixels),
-            n if n == pixels.len() => {
-                // OpenCV's frames are BGR.
+        match (pixels.len(), dst.len()) {
+            (p, d) if p == n && d == n => dst.copy_from_slice(pixels),
+            (p, d) if p == n && d == 3 * n => {
+                for (d, &g) in dst.chunks_exact_mut(3).zip(pixels) {
+                    d.fill(g);
+                }
+            }
+            // OpenCV's frames are BGR.
+            (p, d) if p == 3 * n && d == 3 * n => {
                 for (d, s) in dst.chunks_exact_mut(3).zip(pixels.chunks_exact(3)) {
                     d.copy_from_slice(&[s[2], s[1], s[0]]);
                 }
             }
-            n => bail!("a frame of {} bytes for a video of {n}-byte frames", pixels.len()),
+            (p, d) => bail!("a frame of {p} bytes for a video of {d}-byte frames"),
         }
         self.writer.write(&self.mat)?;
         Ok(())
