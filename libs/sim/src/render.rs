@@ -18,6 +18,8 @@
 use crate::scene::{luma, Occluder, Output, Paint, Scene};
 use plumb_model::camera::CameraModel;
 use plumb_model::{Mat3, Vec3};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 /// A line `ℓ·(u, v, 1) = 0` in undistorted pixels.
 type Line = Vec3;
@@ -935,31 +937,47 @@ impl Renderer {
     }
 }
 
-/// A still scene's frames kept as they are rendered: the first `len` frames are rendered (and
-/// kept), and frame `seq` after them is a copy of frame `seq mod len`, so a live source runs at
-/// camera rate (a frame is a copy, not a render).
+/// A still scene's frames, rendered once and then sent in turn, so that a live source keeps up
+/// with the camera rate (a frame is a copy, not a render).
 ///
-/// Why: rendering a frame's noise, tone curve and JPEG takes ~20 ms for 8 Mpx on this machine,
-/// which leaves no room for two cameras at 30 fps on two cores. A still scene's frames differ
-/// only by their noise, so a pool of them, repeating every `len` frames, is what a performance
-/// run needs. The pool fills as the frames are sent, so the first frames are on time. A moving
-/// scene is rendered frame by frame.
+/// Why: rendering a frame's noise, tone curve and JPEG takes ~20 ms for 8 Mpx on a fast host and
+/// ~100 ms on a slow one, which leaves no room for two cameras at 30 fps on two cores. A still
+/// scene's frames differ only by their noise, so a pool of them, repeating every `len` frames,
+/// is what a performance run needs. The first frame is rendered when it is first asked for; the
+/// others by a thread of their own at a low priority, and until a slot is filled its frames
+/// are copies of the first. So every frame is on time from the first slot on, on any host. A
+/// moving scene is rendered frame by frame.
 #[derive(Debug)]
 pub struct FramePool {
     renderer: Renderer,
-    /// Per slot: the frame's bytes and whether the pile was in view.
-    frames: Vec<Option<(Vec<u8>, bool)>>,
+    len: usize,
+    /// Per slot: the frame's bytes and whether the pile was in view (slot 0 first, the rest as
+    /// the filler renders them).
+    frames: Arc<Mutex<Vec<Option<Kept>>>>,
+    stop: Arc<AtomicBool>,
+    filler: Option<std::thread::JoinHandle<()>>,
 }
+
+type Kept = (Arc<Vec<u8>>, bool);
+
+/// The nice value of the thread that fills a pool (the node's own threads run at 0).
+const FILLER_NICE: i32 = 10;
 
 impl FramePool {
     /// A pool of `len` frames (0: every frame rendered).
     pub fn new(len: usize) -> Self {
-        Self { renderer: Renderer::new(), frames: vec![None; len] }
+        Self {
+            renderer: Renderer::new(),
+            len,
+            frames: Arc::new(Mutex::new(vec![None; len])),
+            stop: Arc::new(AtomicBool::new(false)),
+            filler: None,
+        }
     }
 
-    /// Frame `seq` at time `t_s` into `out` (rows `stride` bytes apart): copied from the pool
-    /// when it holds frame `seq mod len` of a still scene, else rendered (and kept when the
-    /// scene is still). Whether the pile is in view, as [`Renderer::render`] says.
+    /// Frame `seq` at time `t_s` into `out` (rows `stride` bytes apart): for a still scene, a
+    /// copy of pool slot `seq mod len` (or of the first slot while that one is not yet
+    /// rendered), else rendered. Whether the pile is in view, as [`Renderer::render`] says.
     #[allow(clippy::too_many_arguments)] // as `Renderer::render`'s: each is a distinct input of one frame
     pub fn frame(
         &mut self,
@@ -971,22 +989,79 @@ impl FramePool {
         out: &mut [u8],
         stride: usize,
     ) -> bool {
-        let n = self.frames.len() as u64;
-        if n == 0 || scene.moves() {
+        if self.len == 0 || scene.moves() {
             return self.renderer.render(scene, cam, camera, t_s, seq, out, stride);
         }
-        let slot = &mut self.frames[(seq % n) as usize];
-        match slot {
-            Some((kept, visible)) if kept.len() == out.len() => {
-                out.copy_from_slice(kept);
-                *visible
+        let kept = {
+            let frames = self.frames.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            frames[(seq % self.len as u64) as usize].clone().or_else(|| frames[0].clone())
+        };
+        match kept {
+            Some((bytes, visible)) if bytes.len() == out.len() => {
+                out.copy_from_slice(&bytes);
+                visible
             }
             _ => {
-                let visible = self.renderer.render(scene, cam, camera, t_s, seq, out, stride);
-                *slot = Some((out.to_vec(), visible));
+                // The first frame (or a frame of another size): rendered here, kept as slot 0,
+                // and the filler started on the rest.
+                let visible = self.renderer.render(scene, cam, camera, t_s, 0, out, stride);
+                let mut frames = self.frames.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                frames.iter_mut().for_each(|f| *f = None);
+                frames[0] = Some((Arc::new(out.to_vec()), visible));
+                drop(frames);
+                self.start_filler(scene, cam, camera, t_s, (out.len(), stride));
                 visible
             }
         }
+    }
+
+    /// Renders slots 1.. of the pool on a thread of its own (each with its own noise: the slot
+    /// is the frame number), stopping early when the pool is dropped.
+    fn start_filler(
+        &mut self,
+        scene: &Scene,
+        cam: &CameraModel,
+        camera: usize,
+        t_s: f64,
+        (len, stride): (usize, usize),
+    ) {
+        self.stop_filler();
+        self.stop.store(false, Ordering::Relaxed);
+        let (scene, cam, frames, stop, n) = (scene.clone(), *cam, self.frames.clone(), self.stop.clone(), self.len);
+        let filler = std::thread::Builder::new().name("frame-pool".into()).spawn(move || {
+            let _ = rustix::process::setpriority_process(None, FILLER_NICE);
+            let mut renderer = Renderer::new();
+            for slot in 1..n {
+                if stop.load(Ordering::Relaxed) {
+                    return;
+                }
+                let mut out = vec![0u8; len];
+                let visible = renderer.render(&scene, &cam, camera, t_s, slot as u64, &mut out, stride);
+                frames.lock().unwrap_or_else(std::sync::PoisonError::into_inner)[slot] = Some((Arc::new(out), visible));
+            }
+        });
+        // Without a thread the pool stays at its first frame, which is still a valid frame.
+        self.filler = filler.ok();
+    }
+
+    /// Waits until every slot is rendered (for tests and benchmarks that want the whole pool).
+    pub fn wait_filled(&mut self) {
+        if let Some(f) = self.filler.take() {
+            let _ = f.join();
+        }
+    }
+
+    fn stop_filler(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(f) = self.filler.take() {
+            let _ = f.join();
+        }
+    }
+}
+
+impl Drop for FramePool {
+    fn drop(&mut self) {
+        self.stop_filler();
     }
 }
 
@@ -1068,10 +1143,20 @@ mod tests {
             let mut out = vec![0u8; w * h];
             assert!(pool.frame(&scene, &cam, 0, 0.0, seq, &mut out, w));
             frames.push(out);
+            // The first frame is rendered at once; the rest of the pool by its filler.
+            pool.wait_filled();
         }
-        // The first three are rendered, with fresh noise each; then the pool repeats.
-        assert!(frames[1] == direct(&scene, 1) && frames[0] != frames[1]);
-        assert!(frames[3] == frames[0] && frames[4] == frames[1]);
+        // Three frames with fresh noise each, the pool's slots; then the pool repeats.
+        assert!(frames[0] == direct(&scene, 0) && frames[1] == direct(&scene, 1) && frames[0] != frames[1]);
+        assert!(frames[2] == direct(&scene, 2) && frames[3] == frames[0] && frames[4] == frames[1]);
+        // Until the filler has rendered a slot, its frames are the first frame.
+        let mut fresh = FramePool::new(3);
+        let mut first = vec![0u8; w * h];
+        fresh.frame(&scene, &cam, 0, 0.0, 0, &mut first, w);
+        fresh.stop_filler();
+        let mut out = vec![0u8; w * h];
+        fresh.frame(&scene, &cam, 0, 0.0, 2, &mut out, w);
+        assert!(out == first || out == direct(&scene, 2));
         // A moving scene is rendered frame by frame.
         scene.motion.roll_amplitude_deg = 1.0;
         let mut out = vec![0u8; w * h];

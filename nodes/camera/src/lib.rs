@@ -351,9 +351,6 @@ fn run_sim(
     viz: &Viz,
 ) -> Result<()> {
     let scene = &scene(cfg).map_err(|e| anyhow!(e))?;
-    // The simulator stands in for a camera's own hardware: on a busy host it must not take the
-    // CPU from the measurement, so it runs below the other nodes' priority.
-    let _ = rustix::process::setpriority_process(None, SIM_NICE);
     // The simulator renders with the scene's true camera; the rig may hold a calibration of it.
     let true_cam = scene.camera(camera).with_context(|| format!("the scene has no camera {camera}"))?.model;
     if (header.width, header.height) != (true_cam.intrinsics.width, true_cam.intrinsics.height) {
@@ -418,9 +415,6 @@ fn run_sim(
     tracing::info!(node = %spec.name, "stopped after {sent} frames");
     Ok(())
 }
-
-/// The nice value of a simulated camera (the other nodes run at 0).
-const SIM_NICE: i32 = 5;
 
 /// A camera that gives no frame for this long is taken to be gone, and reopened.
 const CAMERA_GONE_NS: i64 = 2_000_000_000;
