@@ -47,6 +47,7 @@ fn an_exec_source_and_sink_join_the_pipeline() {
     let seqs: Vec<u64> = csv.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
     let written: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
     assert_eq!(seqs, written, "{csv}");
-    assert!(csv.lines().nth(1).unwrap().contains(",ok,"), "{csv}");
+    // (The first pair may be `camera_lost`: a camera not ready for the run's first slot.)
+    assert!(csv.lines().skip(1).take(3).any(|l| l.contains(",ok,")), "{csv}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }

@@ -164,6 +164,12 @@ fn a_sensor_dropout_shows_in_the_status_at_once() {
         let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let good = plumb_sensors::with_checksum("PSXN,23,0.000,0.000,0.000,0.000");
         // 2.5 s of samples at 20 Hz, 1.5 s of silence, then samples again; returns when they resumed.
+        // The clock starts once the attitude node listens (its port can no longer be bound), so
+        // a slow start of the graph does not eat the samples before the dropout.
+        let listening = std::time::Instant::now();
+        while std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok() && listening.elapsed() < Duration::from_secs(60) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let mut resumed = None;
         let start = std::time::Instant::now();
         while start.elapsed() < Duration::from_secs(6) {

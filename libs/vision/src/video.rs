@@ -61,7 +61,9 @@ impl Stream {
         let period_ns = if fps.is_finite() && fps > 0.0 { (1e9 / fps).round() as i64 } else { 1 };
         let mut s = Self { cap, frame: Mat::default(), pending: None, size, last_pts_ns: None, period_ns };
         match s.read()? {
-            Some(pts_ns) => s.pending = (!live).then_some(pts_ns),
+            // The second frame's time is the first's: the stream's times start from there.
+            Some(_) if live => s.last_pts_ns = None,
+            Some(pts_ns) => s.pending = Some(pts_ns),
             None => bail!("{target}: no frame in it"),
         }
         let (w, h) = (s.frame.cols(), s.frame.rows());

@@ -141,6 +141,9 @@ impl ClockOffset {
     }
 }
 
+/// How the error of a camera that does not answer at all begins.
+pub const NOT_THERE: &str = "no GigE Vision camera answers";
+
 /// GigE Vision's control port.
 const GVCP_PORT: u16 = 3956;
 
@@ -195,7 +198,7 @@ impl Source {
             let there = answers(ip, std::time::Duration::from_millis(500))
                 .map_err(|e| anyhow!("asking for a GigE Vision camera at {ip}: {e}"))?;
             if !there {
-                bail!("no GigE Vision camera answers at {ip} (GVCP, UDP port {GVCP_PORT})");
+                bail!("{NOT_THERE} at {ip} (GVCP, UDP port {GVCP_PORT})");
             }
         }
         let camera = aravis::Camera::new(Some(dev)).map_err(|e| anyhow!("no camera answers at {dev:?}: {e}"))?;

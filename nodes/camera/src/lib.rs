@@ -444,8 +444,20 @@ fn run_aravis(
         let h = header(pixel_format::GRAY8);
         (h.width, h.height)
     };
-    // Opened before anything else: a camera that is not there fails the run in one line.
-    let first = gige::Source::open(&settings, size).with_context(|| format!("camera {camera}"))?;
+    // Opened before anything else: a camera that is not there fails the run in one line. One
+    // that answers but times out on a command (a busy camera or link) is asked twice more.
+    let mut first = gige::Source::open(&settings, size);
+    for _ in 0..2 {
+        match &first {
+            Err(e) if !e.to_string().starts_with(gige::NOT_THERE) => {
+                tracing::warn!(node = %spec.name, "camera {camera}: {e:#}; trying again");
+                std::thread::sleep(Duration::from_millis(500));
+                first = gige::Source::open(&settings, size);
+            }
+            _ => break,
+        }
+    }
+    let first = first.with_context(|| format!("camera {camera}"))?;
     let header = header(first.format);
     let len = (header.stride * header.height) as usize;
     let mut source = Some(first);
