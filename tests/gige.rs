@@ -191,8 +191,22 @@ fn a_camera_that_goes_away_is_reopened_and_its_gap_flagged() {
         .spawn()
         .unwrap();
     let stderr = child.stderr.take().unwrap();
-    let reader = std::thread::spawn(move || std::io::read_to_string(stderr).unwrap());
-    // The cable is pulled after 2 s and plugged back 3 s later.
+    // The run's log, and word once the right camera streams (its start-up varies with the host).
+    let (streaming_tx, streaming) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        let mut all = String::new();
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            if line.contains("frames from the camera at 127.0.0.2") {
+                let _ = streaming_tx.send(());
+            }
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    // The cable is pulled 2 s after the camera streams, and plugged back 3 s later.
+    streaming.recv_timeout(Duration::from_secs(60)).expect("camera right never streamed");
     std::thread::sleep(Duration::from_secs(2));
     drop(right); // the fake camera is killed as it is dropped
     std::thread::sleep(Duration::from_secs(3));
@@ -247,41 +261,16 @@ fn a_pile_is_measured_through_gige_vision() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let _address = SecondAddress::ensure();
     let sb = Sandbox::new("gigepile");
-    let scene = sb.dir.path().join("small.toml");
-    std::fs::write(
-        &scene,
-        format!(
-            "pile_diameter_mm = 5000.0\npile_top_mm = 25000.0\ninclination_deg = 0.5\nazimuth_deg = 40.0\n\
-             [layout]\ndistance_s_mm = 30000.0\naxis_angle_deg = 90.0\n{SMALL_CAMERA_AND_LOOK}"
-        ),
-    )
-    .unwrap();
+    let scene = small_scene(&sb);
     let ds = sim_record(&sb, "ds", &scene, &["--seconds", "1.0", "--rate", "10"]);
     let (_l, _r) = (ServedCamera::start(&ds, "left", "127.0.0.1"), ServedCamera::start(&ds, "right", "127.0.0.2"));
     let sources = ["\"aravis\"\ndevice = \"127.0.0.1\"", "\"aravis\"\ndevice = \"127.0.0.2\""];
     let path = pipeline_with_sources(&sb, "gige.toml", sources, 10.0, &ds);
-    let (status, _, err) = run_to_end(
-        sb.command()
-            .arg("run")
-            .arg(&path)
-            .arg("--scene")
-            .arg(&scene)
-            .args(["--seconds", "5", "--no-rerun", "--out"])
-            .arg(sb.out()),
-        Duration::from_secs(120),
-    );
-    assert!(status.success(), "{err}");
+    let (err, _) = run_live_and_check(&sb, &path, &scene, "5", 30);
     for node in ["camera-left", "camera-right"] {
         let (sent, flagged, _) = camera_counts(&err, node);
         assert!(sent >= 30 && flagged == 0, "{node}: {sent} sent, {flagged} flagged");
     }
-    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
-    let ok = lines.iter().filter(|l| l["status"] == "ok").count();
-    assert!(ok >= 30, "{ok} ok of {}: {lines:?}", lines.len());
-    let summary = read_summary(&sb.out());
-    let max_v = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
-    assert!(max_v <= 0.01, "max verticality error {max_v}");
-    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
 
 #[test]

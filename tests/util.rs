@@ -209,3 +209,43 @@ pub fn pipeline_with_sources(sb: &Sandbox, name: &str, sources: [&str; 2], rate_
     std::fs::write(&path, s).unwrap();
     path
 }
+
+/// A small still scene (1024×1536), quick to record, serve and stream, written into the sandbox.
+pub fn small_scene(sb: &Sandbox) -> PathBuf {
+    let path = sb.dir.path().join("small.toml");
+    let scene = "pile_diameter_mm = 5000.0\npile_top_mm = 25000.0\ninclination_deg = 0.5\nazimuth_deg = 40.0\n\
+                 [layout]\ndistance_s_mm = 30000.0\naxis_angle_deg = 90.0\n";
+    std::fs::write(&path, format!("{scene}{SMALL_CAMERA_AND_LOOK}")).unwrap();
+    path
+}
+
+/// Runs `pipeline` live for `seconds` on `scene` (its attitude and rig); checks that it ends
+/// well, that at least `min_ok` pairs are ok, within 0.01° of the truth, and that no shared
+/// memory is left; gives back the run's stderr and its lines.
+pub fn run_live_and_check(
+    sb: &Sandbox,
+    pipeline: &Path,
+    scene: &Path,
+    seconds: &str,
+    min_ok: usize,
+) -> (String, Vec<serde_json::Value>) {
+    let (status, _, err) = run_to_end(
+        sb.command()
+            .arg("run")
+            .arg(pipeline)
+            .arg("--scene")
+            .arg(scene)
+            .args(["--seconds", seconds, "--no-rerun", "--out"])
+            .arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    assert!(status.success(), "{err}");
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    let ok = lines.iter().filter(|l| l["status"] == "ok").count();
+    assert!(ok >= min_ok, "{ok} ok of {}: {lines:?}", lines.len());
+    let summary = read_summary(&sb.out());
+    let max_v = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
+    assert!(max_v <= 0.01, "max verticality error {max_v}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+    (err, lines)
+}

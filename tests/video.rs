@@ -13,23 +13,6 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 use util::*;
 
-/// A small still scene (1024×1536), quick to record and to stream.
-const SMALL_SCENE: &str = r#"
-pile_diameter_mm = 5000.0
-pile_top_mm = 25000.0
-inclination_deg = 0.5
-azimuth_deg = 40.0
-[layout]
-distance_s_mm = 30000.0
-axis_angle_deg = 90.0
-"#;
-
-fn small_scene(sb: &Sandbox) -> std::path::PathBuf {
-    let path = sb.dir.path().join("small.toml");
-    std::fs::write(&path, format!("{SMALL_SCENE}{SMALL_CAMERA_AND_LOOK}")).unwrap();
-    path
-}
-
 /// The `t_ns` of a camera's frames in a dataset's frames.csv.
 fn frame_times(ds: &Path, camera: &str) -> Vec<i64> {
     std::fs::read_to_string(ds.join("frames.csv"))
@@ -141,30 +124,13 @@ fn an_rtsp_stream_is_measured_live() {
     let server = RtspServer::start(&[pattern("left"), pattern("right")]);
     let source = |cam: &str| format!("\"rtsp\"\nurl = \"{}/{cam}\"", server.url);
     let path = pipeline_with_sources(&sb, "rtsp.toml", [&source("left"), &source("right")], 10.0, &ds);
-    let (status, _, err) = run_to_end(
-        sb.command()
-            .arg("run")
-            .arg(&path)
-            .arg("--scene")
-            .arg(&scene)
-            .args(["--seconds", "8", "--no-rerun", "--out"])
-            .arg(sb.out()),
-        Duration::from_secs(120),
-    );
-    assert!(status.success(), "{err}");
+    // The stream takes ~3 s to open (FFmpeg analyses it); then 10 pairs a second.
+    let (err, lines) = run_live_and_check(&sb, &path, &scene, "8", 20);
     for node in ["camera-left", "camera-right"] {
         let line = err.lines().find(|l| l.contains(&format!("node={node}")) && l.contains("stopped after")).unwrap();
         assert!(line.contains("(0 flagged)"), "{line}");
     }
-    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
-    let ok = lines.iter().filter(|l| l["status"] == "ok").count();
-    // The stream takes ~3 s to open (FFmpeg analyses it); then 10 pairs a second.
-    assert!(ok >= 20, "{ok} ok of {}: {lines:?}", lines.len());
-    let summary = read_summary(&sb.out());
-    let max_v = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
-    assert!(max_v <= 0.01, "max verticality error {max_v}");
     // Exposures from the stream's presentation times: increasing, 100 ms apart.
     let t: Vec<i64> = lines.iter().filter(|l| l["status"] == "ok").map(|l| l["t_ns"].as_i64().unwrap()).collect();
     assert!(t.windows(2).all(|w| w[1] > w[0]), "{t:?}");
-    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }

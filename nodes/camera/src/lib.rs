@@ -421,6 +421,50 @@ const CAMERA_GONE_NS: i64 = 2_000_000_000;
 /// How often a gone camera is tried again.
 const REOPEN_EVERY_NS: i64 = 500_000_000;
 
+/// A live source that has gone: until it is back, each slot of the frame grid gets a flagged
+/// frame (downstream sees the gap for what it is), and the source is tried again every
+/// `REOPEN_EVERY_NS`.
+struct Gap {
+    last_slot: i64,
+    last_try: i64,
+    period_ns: i64,
+}
+
+impl Gap {
+    fn begin(period_ns: i64) -> Self {
+        Self { last_slot: run_clock_ns() / period_ns, last_try: mono_ns(), period_ns }
+    }
+
+    /// Waits for the next slot (at most until the next try) and flags it: `None` when the node
+    /// is asked to stop, else whether to try to open the source again now.
+    fn step(
+        &mut self,
+        node: &Node<ipc::Service>,
+        outlet: &FrameOutlet,
+        viz: &Viz,
+        header: FrameHeader,
+        seq: &mut u64,
+        flagged: &mut u64,
+    ) -> Result<Option<bool>> {
+        let next = (self.last_slot + 1) * self.period_ns;
+        if node.wait(Duration::from_nanos((next - run_clock_ns()).clamp(0, REOPEN_EVERY_NS) as u64)).is_err() {
+            return Ok(None);
+        }
+        let slot = run_clock_ns() / self.period_ns;
+        if slot > self.last_slot {
+            self.last_slot = slot;
+            let hdr = FrameHeader { seq: *seq, exposure_ns: slot * self.period_ns, ..header };
+            send_frame(outlet, hdr, 0, viz, |_| frame_flags::SOURCE_ERROR)?;
+            (*seq, *flagged) = (*seq + 1, *flagged + 1);
+        }
+        let due = mono_ns() - self.last_try >= REOPEN_EVERY_NS;
+        if due {
+            self.last_try = mono_ns();
+        }
+        Ok(Some(due))
+    }
+}
+
 /// `source = "aravis"`: frames from a GigE Vision or USB3 Vision camera (see [`gige`]).
 fn run_aravis(
     cfg: &PipelineConfig,
@@ -467,8 +511,9 @@ fn run_aravis(
     tracing::info!(node = %spec.name, service = %outlet.name(), "{}×{} {} frames from the camera at {} ({:?} trigger, PTP {})", header.width, header.height, pixel_format::name(header.pixel_format), settings.device, settings.trigger, if settings.ptp { "on" } else { "off: its own clock" });
     let mut clock = gige::ClockOffset::default();
     let (mut seq, mut sent, mut flagged) = (0u64, 0u64, 0u64);
-    let (mut last_frame, mut last_try, mut last_stats) = (mono_ns(), mono_ns(), mono_ns());
+    let (mut last_frame, mut last_stats) = (mono_ns(), mono_ns());
     let mut last_slot = run_clock_ns() / period_ns;
+    let mut gap = Gap::begin(period_ns);
     let mut stats = gige::StreamStats::default();
     let flagged_frame = |seq: u64, exposure_ns: i64| FrameHeader { seq, exposure_ns, ..header };
     loop {
@@ -509,25 +554,14 @@ fn run_aravis(
                 if mono_ns() - last_frame > CAMERA_GONE_NS {
                     tracing::warn!(node = %spec.name, "camera {camera} at {} sent nothing for 2 s: reopening it", settings.device);
                     source = None;
-                    last_try = mono_ns();
-                    last_slot = run_clock_ns() / period_ns;
+                    gap = Gap::begin(period_ns);
+                    last_slot = gap.last_slot;
                 }
             }
             None => {
-                // While it is gone, each slot of the frame grid gets a flagged frame: downstream
-                // sees the gap for what it is.
-                let next = (last_slot + 1) * period_ns;
-                if node.wait(Duration::from_nanos((next - run_clock_ns()).clamp(0, REOPEN_EVERY_NS) as u64)).is_err() {
-                    break;
-                }
-                let slot = run_clock_ns() / period_ns;
-                if slot > last_slot {
-                    last_slot = slot;
-                    send_frame(&outlet, flagged_frame(seq, slot * period_ns), 0, viz, |_| frame_flags::SOURCE_ERROR)?;
-                    (seq, flagged) = (seq + 1, flagged + 1);
-                }
-                if mono_ns() - last_try >= REOPEN_EVERY_NS {
-                    last_try = mono_ns();
+                let Some(try_now) = gap.step(&node, &outlet, viz, header, &mut seq, &mut flagged)? else { break };
+                last_slot = gap.last_slot;
+                if try_now {
                     match gige::Source::open(&settings, size) {
                         Ok(src) => {
                             tracing::info!(node = %spec.name, "camera {camera} is back");
@@ -670,7 +704,7 @@ fn run_rtsp(
     tracing::info!(node = %spec.name, "{}×{} {} frames of {camera} from {url} over {}", header.width, header.height, pixel_format::name(header.pixel_format), params.transport);
     let mut clock = gige::ClockOffset::default();
     let (mut seq, mut sent, mut flagged) = (0u64, 0u64, 0u64);
-    let (mut last_frame, mut last_try, mut last_slot) = (mono_ns(), mono_ns(), run_clock_ns() / period_ns);
+    let (mut last_frame, mut gap) = (mono_ns(), Gap::begin(period_ns));
     let flagged_frame = |seq: u64, exposure_ns: i64| FrameHeader { seq, exposure_ns, ..header };
     loop {
         if node.wait(Duration::ZERO).is_err() {
@@ -697,22 +731,12 @@ fn run_rtsp(
                 }
                 if mono_ns() - last_frame > CAMERA_GONE_NS {
                     tracing::warn!(node = %spec.name, "camera {camera}: {url} sent nothing for 2 s: reopening it");
-                    (stream, last_try, last_slot) = (None, mono_ns(), run_clock_ns() / period_ns);
+                    (stream, gap) = (None, Gap::begin(period_ns));
                 }
             }
             None => {
-                let next = (last_slot + 1) * period_ns;
-                if node.wait(Duration::from_nanos((next - run_clock_ns()).clamp(0, REOPEN_EVERY_NS) as u64)).is_err() {
-                    break;
-                }
-                let slot = run_clock_ns() / period_ns;
-                if slot > last_slot {
-                    last_slot = slot;
-                    send_frame(&outlet, flagged_frame(seq, slot * period_ns), 0, viz, |_| frame_flags::SOURCE_ERROR)?;
-                    (seq, flagged) = (seq + 1, flagged + 1);
-                }
-                if mono_ns() - last_try >= REOPEN_EVERY_NS {
-                    last_try = mono_ns();
+                let Some(try_now) = gap.step(&node, &outlet, viz, header, &mut seq, &mut flagged)? else { break };
+                if try_now {
                     match video::Stream::open(url, size, true) {
                         Ok(s) => {
                             tracing::info!(node = %spec.name, "camera {camera}: {url} is back");
