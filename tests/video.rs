@@ -92,7 +92,7 @@ impl RtspServer {
     fn start(mounts: &[String]) -> Self {
         let mut child = Command::new("/usr/bin/python3")
             .arg(repo().join("tools/rtsp-serve.py"))
-            .args(["--port", "0", "--fps", "10"])
+            .args(["--port", "0", "--fps", "5"])
             .args(mounts)
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
@@ -123,14 +123,15 @@ fn an_rtsp_stream_is_measured_live() {
     let pattern = |cam: &str| format!("/{cam}={}", ds.join(format!("frames/{cam}_%06d.png")).display());
     let server = RtspServer::start(&[pattern("left"), pattern("right")]);
     let source = |cam: &str| format!("\"rtsp\"\nurl = \"{}/{cam}\"", server.url);
-    let path = pipeline_with_sources(&sb, "rtsp.toml", [&source("left"), &source("right")], 10.0, &ds);
-    // The stream takes ~3 s to open (FFmpeg analyses it); then 10 pairs a second.
-    let (err, lines) = run_live_and_check(&sb, &path, &scene, "8", 20);
+    let path = pipeline_with_sources(&sb, "rtsp.toml", [&source("left"), &source("right")], 5.0, &ds);
+    // The stream takes ~3 s to open (FFmpeg analyses it); then 5 pairs a second (at 10 the test
+    // server's two lossless encoders and the graph outrun a slow 2-core host: BENCHMARKS.md).
+    let (err, lines) = run_live_and_check(&sb, &path, &scene, "8", 10);
     for node in ["camera-left", "camera-right"] {
         let line = err.lines().find(|l| l.contains(&format!("node={node}")) && l.contains("stopped after")).unwrap();
         assert!(line.contains("(0 flagged)"), "{line}");
     }
-    // Exposures from the stream's presentation times: increasing, 100 ms apart.
+    // Exposures from the stream's presentation times: increasing.
     let t: Vec<i64> = lines.iter().filter(|l| l["status"] == "ok").map(|l| l["t_ns"].as_i64().unwrap()).collect();
     assert!(t.windows(2).all(|w| w[1] > w[0]), "{t:?}");
 }
