@@ -20,6 +20,9 @@ fn an_exec_source_and_sink_join_the_pipeline() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("sdk");
     let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(repo().join("pipeline.toml")).unwrap()).unwrap();
+    // At 5 Hz rather than the default 10, so that a slow or shared host keeps the camera rate:
+    // this test is about the integrator's nodes, not the camera rate.
+    t["pipeline"]["frame_rate_hz"] = toml::Value::from(5.0);
     let nodes = t.get_mut("node").and_then(|n| n.as_array_mut()).unwrap();
     let before = nodes.len();
     nodes.retain(|n| n["kind"].as_str() != Some("attitude"));
@@ -30,15 +33,17 @@ fn an_exec_source_and_sink_join_the_pipeline() {
     std::fs::write(&path, toml::to_string(&t).unwrap()).unwrap();
 
     let (status, _, err) = run_to_end(
-        sb.command().arg("run").arg(&path).args(["--seconds", "4", "--no-rerun", "--out"]).arg(sb.out()),
+        sb.command().arg("run").arg(&path).args(["--seconds", "6", "--no-rerun", "--out"]).arg(sb.out()),
         Duration::from_secs(120),
     );
     assert!(status.success(), "{err}");
     assert!(err.contains("my-attitude: stopped after"), "the source stopped cleanly: {err}");
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
-    assert!(lines.len() >= 20, "{} measurements", lines.len());
+    assert!(lines.len() >= 15, "{} measurements", lines.len());
     let ok = lines.iter().filter(|l| l["status"] == "ok").count();
-    assert!(ok * 10 >= lines.len() * 9, "{ok} of {} ok", lines.len());
+    let statuses: Vec<(u64, String)> =
+        lines.iter().map(|l| (l["seq"].as_u64().unwrap(), l["status"].as_str().unwrap().to_string())).collect();
+    assert!(ok * 10 >= lines.len() * 9, "{ok} of {} ok: {statuses:?}", lines.len());
     let summary: serde_json::Value = read_summary(&sb.out());
     let vert = summary["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
     assert!(vert < 0.01, "with the source's level vessel: {vert}°");
@@ -47,7 +52,6 @@ fn an_exec_source_and_sink_join_the_pipeline() {
     let seqs: Vec<u64> = csv.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
     let written: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
     assert_eq!(seqs, written, "{csv}");
-    // (The first pair may be `camera_lost`: a camera not ready for the run's first slot.)
     assert!(csv.lines().skip(1).take(3).any(|l| l.contains(",ok,")), "{csv}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }

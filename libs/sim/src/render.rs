@@ -18,7 +18,7 @@
 use crate::scene::{luma, Occluder, Output, Paint, Scene};
 use plumb_model::camera::CameraModel;
 use plumb_model::{Mat3, Vec3};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// A line `ℓ·(u, v, 1) = 0` in undistorted pixels.
@@ -954,7 +954,9 @@ pub struct FramePool {
     /// Per slot: the frame's bytes and whether the pile was in view (slot 0 first, the rest as
     /// the filler renders them).
     frames: Arc<Mutex<Vec<Option<Kept>>>>,
-    stop: Arc<AtomicBool>,
+    /// Which filler may write into `frames`: bumped when the pool restarts or is dropped, so
+    /// an older filler stops (and never stores a frame of the old size).
+    generation: Arc<AtomicU64>,
     filler: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -970,7 +972,7 @@ impl FramePool {
             renderer: Renderer::new(),
             len,
             frames: Arc::new(Mutex::new(vec![None; len])),
-            stop: Arc::new(AtomicBool::new(false)),
+            generation: Arc::new(AtomicU64::new(0)),
             filler: None,
         }
     }
@@ -1006,38 +1008,46 @@ impl FramePool {
                 // and the filler started on the rest.
                 let visible = self.renderer.render(scene, cam, camera, t_s, 0, out, stride);
                 let mut frames = self.frames.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                // Under the lock, so no older filler stores a frame once the slots are cleared.
+                let generation = self.generation.fetch_add(1, Ordering::Relaxed) + 1;
                 frames.iter_mut().for_each(|f| *f = None);
                 frames[0] = Some((Arc::new(out.to_vec()), visible));
                 drop(frames);
-                self.start_filler(scene, cam, camera, t_s, (out.len(), stride));
+                self.start_filler(generation, scene, cam, camera, t_s, (out.len(), stride));
                 visible
             }
         }
     }
 
     /// Renders slots 1.. of the pool on a thread of its own (each with its own noise: the slot
-    /// is the frame number), stopping early when the pool is dropped.
+    /// is the frame number), until the pool is dropped or restarted.
+    #[allow(clippy::too_many_arguments)] // the generation, then `frame`'s own inputs
     fn start_filler(
         &mut self,
+        generation: u64,
         scene: &Scene,
         cam: &CameraModel,
         camera: usize,
         t_s: f64,
         (len, stride): (usize, usize),
     ) {
-        self.stop_filler();
-        self.stop.store(false, Ordering::Relaxed);
-        let (scene, cam, frames, stop, n) = (scene.clone(), *cam, self.frames.clone(), self.stop.clone(), self.len);
+        let (scene, cam, frames, current, n) =
+            (scene.clone(), *cam, self.frames.clone(), self.generation.clone(), self.len);
         let filler = std::thread::Builder::new().name("frame-pool".into()).spawn(move || {
             let _ = rustix::process::setpriority_process(None, FILLER_NICE);
             let mut renderer = Renderer::new();
             for slot in 1..n {
-                if stop.load(Ordering::Relaxed) {
+                if current.load(Ordering::Relaxed) != generation {
                     return;
                 }
                 let mut out = vec![0u8; len];
                 let visible = renderer.render(&scene, &cam, camera, t_s, slot as u64, &mut out, stride);
-                frames.lock().unwrap_or_else(std::sync::PoisonError::into_inner)[slot] = Some((Arc::new(out), visible));
+                let mut frames = frames.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                // A frame rendered for a pool since restarted is not kept.
+                if current.load(Ordering::Relaxed) != generation {
+                    return;
+                }
+                frames[slot] = Some((Arc::new(out), visible));
             }
         });
         // Without a thread the pool stays at its first frame, which is still a valid frame.
@@ -1050,18 +1060,14 @@ impl FramePool {
             let _ = f.join();
         }
     }
-
-    fn stop_filler(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(f) = self.filler.take() {
-            let _ = f.join();
-        }
-    }
 }
 
 impl Drop for FramePool {
+    /// Tells the filler to stop but does not wait for it: a render on a loaded host at nice 10
+    /// can take seconds, and a camera node must stop at once when asked. The thread ends after
+    /// its current frame, or with the process.
     fn drop(&mut self) {
-        self.stop_filler();
+        self.generation.fetch_add(1, Ordering::Relaxed);
     }
 }
 
@@ -1153,7 +1159,7 @@ mod tests {
         let mut fresh = FramePool::new(3);
         let mut first = vec![0u8; w * h];
         fresh.frame(&scene, &cam, 0, 0.0, 0, &mut first, w);
-        fresh.stop_filler();
+        fresh.generation.fetch_add(1, Ordering::Relaxed); // what a drop does: the filler stops
         let mut out = vec![0u8; w * h];
         fresh.frame(&scene, &cam, 0, 0.0, 2, &mut out, w);
         assert!(out == first || out == direct(&scene, 2));

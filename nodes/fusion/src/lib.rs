@@ -8,7 +8,9 @@
 //! not see one pile of one radius (`inconsistent_cameras`), a radius that jumped against the
 //! recent frames (`inconsistent_frames`), the attitude (`no_attitude`, `attitude_stale`,
 //! `attitude_extrapolated`), or a σ over `max_sigma_deg` (`imprecise`). A measurement that is
-//! not ok carries no angles.
+//! not ok carries no angles. The one exception is a live run's start-up: pairs that lack a
+//! camera which has not yet sent anything are held back (for at most `STARTUP_GRACE_NS`), so
+//! a run's first measurements are not `camera_lost` for a camera that is still coming up.
 
 pub mod solve;
 pub mod viz;
@@ -22,7 +24,7 @@ use plumb_shm_types::{
     axis_status, measurement_status, names, AttitudeSample, AxisObservation, PileMeasurement, Stage, NO_CAMERA,
 };
 use serde::Deserialize;
-use solve::{AttitudeBuffer, Pairing, PileHistory, SolveParams};
+use solve::{AttitudeBuffer, Pairing, PileHistory, SolveParams, StartUp};
 use std::time::Duration;
 
 #[derive(Debug, Deserialize)]
@@ -130,6 +132,9 @@ impl NodeContract for Fusion {
 
 /// How far past the newest exposure the attitude buffer reads ahead.
 const ATTITUDE_LOOKAHEAD_NS: i64 = 2_000_000_000;
+/// Live, how long after the first observation a camera that has sent nothing is taken to be
+/// still starting (its pairs held back) rather than lost: see [`StartUp`].
+const STARTUP_GRACE_NS: i64 = 5_000_000_000;
 
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz) -> Result<()> {
     let p: Params = spec.params().map_err(|e| anyhow!(e))?;
@@ -160,6 +165,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
     // slow.
     let give_up_ns = if cfg.qos.lossless { i64::MAX } else { 3 * cfg.frame_period_ns() };
     let mut pairing = Pairing::new(cameras.len(), ms(p.pair_tolerance_ms), give_up_ns);
+    let mut start_up = StartUp::new(cameras.len(), if cfg.qos.lossless { 0 } else { STARTUP_GRACE_NS });
     if !(p.attitude_smoothing_ms.is_finite() && p.attitude_smoothing_ms >= 0.0) {
         anyhow::bail!("node {}: attitude_smoothing_ms must be ≥ 0", spec.name);
     }
@@ -203,6 +209,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
                         }
                         last_exposure = last_exposure.max(obs.exposure_ns);
                     } else {
+                        start_up.saw(obs.camera as usize, mono_ns());
                         pairing.add(obs, mono_ns());
                     }
                 })?;
@@ -237,7 +244,12 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
         let at_end = all_ended && (attitude_done || ended_at.is_some_and(|t0| now - t0 >= ms(p.attitude_wait_ms)));
         let pairs = if at_end { pairing.drain_all() } else { pairing.ready(now) };
         let mut waiting = false;
+        let starting = !start_up.over(now);
         for pair in pairs {
+            if !at_end && start_up.holds_back(&pair, now) {
+                pairing.done(pair.exposure_ns);
+                continue;
+            }
             // Measurements leave in exposure order: once one pair waits, the later ones wait too.
             let waited = if at_end { i64::MAX } else { now - pair.arrived_mono_ns };
             let interp = if waiting { None } else { attitude.at(pair.exposure_ns, waited) };
@@ -282,6 +294,15 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
                 );
             }
             outlet.send(m)?;
+        }
+        if starting && start_up.over(now) {
+            let missing: Vec<&str> =
+                camera_names.iter().zip(start_up.seen()).filter(|(_, s)| !**s).map(|(n, _)| n.as_str()).collect();
+            if missing.is_empty() {
+                tracing::info!(node = %spec.name, "every camera streams; {} pairs of the start-up held back", start_up.held_back);
+            } else {
+                tracing::warn!(node = %spec.name, "no frame from camera {} in the first {} s: its pairs are camera_lost from now", missing.join(", "), STARTUP_GRACE_NS / 1_000_000_000);
+            }
         }
         if at_end {
             flushed = true;

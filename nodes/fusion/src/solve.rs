@@ -28,6 +28,55 @@ impl Pair {
     }
 }
 
+/// Live start-up: the cameras come up one after the other (a first render, a device to open,
+/// a stream to connect), so the first pairs may lack a camera that has sent nothing yet. Such
+/// pairs are held back rather than reported `camera_lost`, until every camera has been heard
+/// from or `grace_ns` has passed since the first observation. From then on a missing camera
+/// is `camera_lost`, as always, and a camera that never came up is reported once the grace
+/// is over.
+#[derive(Debug)]
+pub struct StartUp {
+    seen: Vec<bool>,
+    first_mono_ns: Option<i64>,
+    grace_ns: i64,
+    /// Pairs held back so far.
+    pub held_back: u64,
+}
+
+impl StartUp {
+    /// For `cameras` cameras; a grace of 0 holds nothing back (replays).
+    pub fn new(cameras: usize, grace_ns: i64) -> Self {
+        Self { seen: vec![false; cameras], first_mono_ns: None, grace_ns, held_back: 0 }
+    }
+
+    /// Camera `camera` sent an observation at `now_mono_ns`.
+    pub fn saw(&mut self, camera: usize, now_mono_ns: i64) {
+        if let Some(s) = self.seen.get_mut(camera) {
+            *s = true;
+        }
+        self.first_mono_ns.get_or_insert(now_mono_ns);
+    }
+
+    /// Per camera, whether it has been heard from.
+    pub fn seen(&self) -> &[bool] {
+        &self.seen
+    }
+
+    /// Whether the start-up is over: every camera heard from, or the grace passed.
+    pub fn over(&self, now_mono_ns: i64) -> bool {
+        self.seen.iter().all(|s| *s) || self.first_mono_ns.is_some_and(|t| now_mono_ns - t >= self.grace_ns)
+    }
+
+    /// Whether `pair` is held back (and counted): it lacks a camera not yet heard from, during
+    /// the start-up.
+    pub fn holds_back(&mut self, pair: &Pair, now_mono_ns: i64) -> bool {
+        let unheard = pair.obs.iter().zip(&self.seen).any(|(o, seen)| o.is_none() && !seen);
+        let held = unheard && !self.over(now_mono_ns);
+        self.held_back += u64::from(held);
+        held
+    }
+}
+
 /// Pairs observations of the cameras whose exposures lie within a tolerance.
 #[derive(Debug)]
 pub struct Pairing {
@@ -870,6 +919,31 @@ mod tests {
 
     fn pair_of(obs: &[AxisObservation]) -> Pair {
         Pair { exposure_ns: 0, obs: obs.iter().map(|o| Some(*o)).collect(), arrived_mono_ns: 0 }
+    }
+
+    #[test]
+    fn a_camera_still_starting_holds_its_pairs_back_within_the_grace() {
+        let one = |cams: [bool; 2]| Pair {
+            exposure_ns: 0,
+            obs: cams.iter().map(|c| c.then(AxisObservation::default)).collect(),
+            arrived_mono_ns: 0,
+        };
+        let mut s = StartUp::new(2, 1_000);
+        s.saw(0, 100);
+        assert!(s.holds_back(&one([true, false]), 500), "the right camera has not been heard from");
+        assert!(!s.holds_back(&one([true, false]), 1_100), "after the grace it is lost");
+        s.saw(1, 1_200);
+        assert!(!s.holds_back(&one([true, false]), 1_300), "heard from, then missing: lost");
+        assert_eq!(s.held_back, 1);
+        // Both heard from before the grace: the start-up is over at once.
+        let mut s = StartUp::new(2, 1_000);
+        s.saw(1, 0);
+        s.saw(0, 10);
+        assert!(s.over(20) && !s.holds_back(&one([false, true]), 20));
+        // A grace of 0 (replays) never holds back.
+        let mut s = StartUp::new(2, 0);
+        s.saw(0, 0);
+        assert!(!s.holds_back(&one([true, false]), 0));
     }
 
     #[test]
