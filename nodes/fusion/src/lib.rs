@@ -9,8 +9,9 @@
 //! recent frames (`inconsistent_frames`), the attitude (`no_attitude`, `attitude_stale`,
 //! `attitude_extrapolated`), or a σ over `max_sigma_deg` (`imprecise`). A measurement that is
 //! not ok carries no angles. The one exception is a live run's start-up: pairs that lack a
-//! camera which has not yet sent anything are held back (for at most `STARTUP_GRACE_NS`), so
-//! a run's first measurements are not `camera_lost` for a camera that is still coming up.
+//! camera which had not begun streaming at their exposure are held back (for at most
+//! `STARTUP_GRACE_NS`), so a run's first measurements are not `camera_lost` for a camera that
+//! is still coming up.
 
 pub mod solve;
 pub mod viz;
@@ -209,7 +210,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
                         }
                         last_exposure = last_exposure.max(obs.exposure_ns);
                     } else {
-                        start_up.saw(obs.camera as usize, mono_ns());
+                        start_up.saw(obs.camera as usize, obs.exposure_ns, mono_ns());
                         pairing.add(obs, mono_ns());
                     }
                 })?;
@@ -244,7 +245,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
         let at_end = all_ended && (attitude_done || ended_at.is_some_and(|t0| now - t0 >= ms(p.attitude_wait_ms)));
         let pairs = if at_end { pairing.drain_all() } else { pairing.ready(now) };
         let mut waiting = false;
-        let starting = !start_up.over(now);
+        let in_grace = start_up.in_grace(now);
         for pair in pairs {
             if !at_end && start_up.holds_back(&pair, now) {
                 pairing.done(pair.exposure_ns);
@@ -295,13 +296,13 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
             }
             outlet.send(m)?;
         }
-        if starting && start_up.over(now) {
-            let missing: Vec<&str> =
-                camera_names.iter().zip(start_up.seen()).filter(|(_, s)| !**s).map(|(n, _)| n.as_str()).collect();
-            if missing.is_empty() {
-                tracing::info!(node = %spec.name, "every camera streams; {} pairs of the start-up held back", start_up.held_back);
+        if in_grace && !start_up.in_grace(now) {
+            let unheard: Vec<&str> =
+                start_up.unheard().filter_map(|c| camera_names.get(c).map(String::as_str)).collect();
+            if unheard.is_empty() {
+                tracing::info!(node = %spec.name, "start-up over: {} pairs that lacked a camera still starting were held back", start_up.held_back);
             } else {
-                tracing::warn!(node = %spec.name, "no frame from camera {} in the first {} s: its pairs are camera_lost from now", missing.join(", "), STARTUP_GRACE_NS / 1_000_000_000);
+                tracing::warn!(node = %spec.name, "no frame from camera {} in the first {} s: its pairs are camera_lost from now", unheard.join(", "), STARTUP_GRACE_NS / 1_000_000_000);
             }
         }
         if at_end {

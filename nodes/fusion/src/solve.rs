@@ -29,14 +29,15 @@ impl Pair {
 }
 
 /// Live start-up: the cameras come up one after the other (a first render, a device to open,
-/// a stream to connect), so the first pairs may lack a camera that has sent nothing yet. Such
-/// pairs are held back rather than reported `camera_lost`, until every camera has been heard
-/// from or `grace_ns` has passed since the first observation. From then on a missing camera
-/// is `camera_lost`, as always, and a camera that never came up is reported once the grace
-/// is over.
+/// a stream to connect), so the first pairs may lack a camera that had not begun streaming at
+/// their exposure. Such pairs are held back rather than reported `camera_lost`, for at most
+/// `grace_ns` after the first observation. A pair that lacks a camera which was streaming by
+/// then is `camera_lost`, as always, and so is every pair after the grace: a camera that never
+/// came up is reported once the grace is over.
 #[derive(Debug)]
 pub struct StartUp {
-    seen: Vec<bool>,
+    /// Per camera, the exposure of its first observation.
+    first_exposure_ns: Vec<Option<i64>>,
     first_mono_ns: Option<i64>,
     grace_ns: i64,
     /// Pairs held back so far.
@@ -46,32 +47,36 @@ pub struct StartUp {
 impl StartUp {
     /// For `cameras` cameras; a grace of 0 holds nothing back (replays).
     pub fn new(cameras: usize, grace_ns: i64) -> Self {
-        Self { seen: vec![false; cameras], first_mono_ns: None, grace_ns, held_back: 0 }
+        Self { first_exposure_ns: vec![None; cameras], first_mono_ns: None, grace_ns, held_back: 0 }
     }
 
-    /// Camera `camera` sent an observation at `now_mono_ns`.
-    pub fn saw(&mut self, camera: usize, now_mono_ns: i64) {
-        if let Some(s) = self.seen.get_mut(camera) {
-            *s = true;
+    /// Camera `camera` sent an observation of the exposure `exposure_ns`, at `now_mono_ns`.
+    pub fn saw(&mut self, camera: usize, exposure_ns: i64, now_mono_ns: i64) {
+        if let Some(first) = self.first_exposure_ns.get_mut(camera) {
+            first.get_or_insert(exposure_ns);
         }
         self.first_mono_ns.get_or_insert(now_mono_ns);
     }
 
-    /// Per camera, whether it has been heard from.
-    pub fn seen(&self) -> &[bool] {
-        &self.seen
+    /// The cameras not heard from yet.
+    pub fn unheard(&self) -> impl Iterator<Item = usize> + '_ {
+        self.first_exposure_ns.iter().enumerate().filter(|(_, f)| f.is_none()).map(|(i, _)| i)
     }
 
-    /// Whether the start-up is over: every camera heard from, or the grace passed.
-    pub fn over(&self, now_mono_ns: i64) -> bool {
-        self.seen.iter().all(|s| *s) || self.first_mono_ns.is_some_and(|t| now_mono_ns - t >= self.grace_ns)
+    /// Whether the grace is still running.
+    pub fn in_grace(&self, now_mono_ns: i64) -> bool {
+        self.first_mono_ns.is_none_or(|t| now_mono_ns - t < self.grace_ns)
     }
 
-    /// Whether `pair` is held back (and counted): it lacks a camera not yet heard from, during
-    /// the start-up.
+    /// Whether `pair` is held back (and counted): during the grace, it lacks a camera that had
+    /// not begun streaming at its exposure.
     pub fn holds_back(&mut self, pair: &Pair, now_mono_ns: i64) -> bool {
-        let unheard = pair.obs.iter().zip(&self.seen).any(|(o, seen)| o.is_none() && !seen);
-        let held = unheard && !self.over(now_mono_ns);
+        let before_start = |(o, first): (&Option<AxisObservation>, &Option<i64>)| {
+            o.is_none() && first.is_none_or(|t| pair.exposure_ns < t)
+        };
+        let held = self.grace_ns > 0
+            && self.in_grace(now_mono_ns)
+            && pair.obs.iter().zip(&self.first_exposure_ns).any(before_start);
         self.held_back += u64::from(held);
         held
     }
@@ -923,27 +928,31 @@ mod tests {
 
     #[test]
     fn a_camera_still_starting_holds_its_pairs_back_within_the_grace() {
-        let one = |cams: [bool; 2]| Pair {
-            exposure_ns: 0,
+        let one = |exposure_ns: i64, cams: [bool; 2]| Pair {
+            exposure_ns,
             obs: cams.iter().map(|c| c.then(AxisObservation::default)).collect(),
             arrived_mono_ns: 0,
         };
         let mut s = StartUp::new(2, 1_000);
-        s.saw(0, 100);
-        assert!(s.holds_back(&one([true, false]), 500), "the right camera has not been heard from");
-        assert!(!s.holds_back(&one([true, false]), 1_100), "after the grace it is lost");
-        s.saw(1, 1_200);
-        assert!(!s.holds_back(&one([true, false]), 1_300), "heard from, then missing: lost");
-        assert_eq!(s.held_back, 1);
-        // Both heard from before the grace: the start-up is over at once.
+        s.saw(0, 0, 100);
+        assert!(s.holds_back(&one(0, [true, false]), 500), "the right camera has not been heard from");
+        // The right camera's first exposure is 300: earlier pairs without it are its start-up,
+        // later ones lost it.
+        s.saw(1, 300, 600);
+        assert!(s.holds_back(&one(200, [true, false]), 700));
+        assert!(!s.holds_back(&one(400, [true, false]), 700), "streaming, then missing: lost");
+        assert!(!s.holds_back(&one(200, [true, false]), 1_100), "after the grace it is lost");
+        assert_eq!(s.held_back, 2);
+        assert_eq!(s.unheard().count(), 0);
+        // A camera never heard from is lost once the grace is over.
         let mut s = StartUp::new(2, 1_000);
-        s.saw(1, 0);
-        s.saw(0, 10);
-        assert!(s.over(20) && !s.holds_back(&one([false, true]), 20));
+        s.saw(1, 0, 0);
+        assert!(!s.holds_back(&one(0, [false, true]), 1_000));
+        assert_eq!(s.unheard().collect::<Vec<_>>(), [0]);
         // A grace of 0 (replays) never holds back.
         let mut s = StartUp::new(2, 0);
-        s.saw(0, 0);
-        assert!(!s.holds_back(&one([true, false]), 0));
+        s.saw(0, 0, 0);
+        assert!(!s.holds_back(&one(0, [true, false]), 0));
     }
 
     #[test]
