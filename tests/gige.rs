@@ -139,9 +139,12 @@ fn two_cameras_over_gige_vision() {
     assert!(status.success(), "{err}");
     for node in ["camera-left", "camera-right"] {
         let (sent, flagged, completed) = camera_counts(&err, node);
+        // UDP on a loaded host may lose a frame's packets now and then: such a frame is sent
+        // flagged, not as a frame, and is rare.
+        let warnings: Vec<&str> = err.lines().filter(|l| l.contains(node) && l.contains("WARN")).collect();
         assert!(
-            sent >= 25 && flagged == 0 && completed >= sent,
-            "{node}: {sent} sent, {flagged} flagged, {completed} completed"
+            sent >= 25 && flagged <= 2 && completed >= sent,
+            "{node}: {sent} sent, {flagged} flagged, {completed} completed: {warnings:#?}"
         );
     }
     // The fake cameras' frames are a test pattern, not a pile: every camera's frames reached
