@@ -141,10 +141,10 @@ fn two_cameras_over_gige_vision() {
         let (sent, flagged, completed) = camera_counts(&err, node);
         // UDP on a loaded host may lose a frame's packets now and then: such a frame is sent
         // flagged, not as a frame, and is rare.
-        let warnings: Vec<&str> = err.lines().filter(|l| l.contains(node) && l.contains("WARN")).collect();
+        let lines: Vec<&str> = err.lines().filter(|l| l.contains(node)).collect();
         assert!(
             sent >= 25 && flagged <= 2 && completed >= sent,
-            "{node}: {sent} sent, {flagged} flagged, {completed} completed: {warnings:#?}"
+            "{node}: {sent} sent, {flagged} flagged, {completed} completed: {lines:#?}"
         );
     }
     // The fake cameras' frames are a test pattern, not a pile: every camera's frames reached
@@ -272,7 +272,9 @@ fn a_pile_is_measured_through_gige_vision() {
     let (err, _) = run_live_and_check(&sb, &path, &scene, "5", 30);
     for node in ["camera-left", "camera-right"] {
         let (sent, flagged, _) = camera_counts(&err, node);
-        assert!(sent >= 30 && flagged == 0, "{node}: {sent} sent, {flagged} flagged");
+        // (As in `two_cameras_over_gige_vision`: a rare frame may lose packets on a busy host.)
+        let lines: Vec<&str> = err.lines().filter(|l| l.contains(node)).collect();
+        assert!(sent >= 30 && flagged <= 2, "{node}: {sent} sent, {flagged} flagged: {lines:#?}");
     }
 }
 

@@ -257,6 +257,13 @@ impl Source {
         }
         let payload = camera.payload().map_err(|e| anyhow!("camera {dev}: payload: {e}"))? as usize;
         let stream = camera.create_stream().map_err(|e| anyhow!("camera {dev}: stream: {e}"))?;
+        if let Some(gv) = stream.downcast_ref::<aravis::GvStream>() {
+            // A socket buffer of a whole frame (the system's default, 208 KiB on Debian, holds a
+            // few hundred packets): a receive thread held up for a few ms on a busy host then
+            // loses no packets, and a camera that cannot resend them loses no frame. The kernel
+            // caps it at net.core.rmem_max (README, "GigE Vision cameras").
+            gv.set_socket_buffer(aravis::GvStreamSocketBuffer::Auto);
+        }
         for _ in 0..BUFFERS {
             stream.push_buffer(aravis::Buffer::new_allocate(payload));
         }
@@ -277,13 +284,17 @@ impl Source {
     pub fn next(&self, timeout_us: u64) -> Option<Result<Frame, BufferStatus>> {
         let buffer = self.stream.timeout_pop_buffer(timeout_us)?;
         let status = buffer.status();
-        let result = if status == BufferStatus::Success {
-            Ok(Frame { camera_ns: buffer.timestamp(), raw: buffer.image_data(), unpack: self.unpack })
-        } else {
-            Err(status)
+        let result = match status {
+            BufferStatus::Success => {
+                Some(Ok(Frame { camera_ns: buffer.timestamp(), raw: buffer.image_data(), unpack: self.unpack }))
+            }
+            // Handed back unfilled (Aravis does so with the buffers queued when a stream starts,
+            // now and then): no frame was in it, so none is lost.
+            BufferStatus::Cleared => None,
+            other => Some(Err(other)),
         };
         self.stream.push_buffer(buffer);
-        Some(result)
+        result
     }
 
     /// The stream's counts: frames completed, failed, underruns (no buffer free), and for
