@@ -496,11 +496,12 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
     // Straightness: the mean residual of each quarter of the inliers.
     let mut bend = (0.0f64, 0.0f64);
     let q = inl.len() / 4;
+    // Points whose row averages overlap are correlated: count one in `overlap` as independent.
+    let overlap = p.edges.row_average.div_ceil(p.edges.row_step.max(1)).max(1) as f64;
     if q >= 4 {
         for part in res.chunks(q).take(4) {
             let m = part.iter().sum::<f64>() / part.len() as f64;
-            // Neighbours are correlated: count a third of the points as independent.
-            let allowed = 4.0 * rms / ((part.len() as f64 / 3.0).max(1.0)).sqrt();
+            let allowed = 4.0 * rms / ((part.len() as f64 / overlap).max(1.0)).sqrt();
             if m.abs() - allowed > bend.0 - bend.1 {
                 bend = (m.abs(), allowed);
             }
