@@ -28,7 +28,9 @@ fn run_with_udp_sensor(tag: &str, garbage: bool) {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new(tag);
     let port = std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let path = sensor_pipeline(&sb, &format!("source = \"udp\"\nlisten = \"127.0.0.1:{port}\""), "psxn23");
+    // A bare port listens on 127.0.0.1 (the default); the other run names the address.
+    let listen = if garbage { format!("{port}") } else { format!("127.0.0.1:{port}") };
+    let path = sensor_pipeline(&sb, &format!("source = \"udp\"\nlisten = \"{listen}\""), "psxn23");
 
     let stop = Arc::new(AtomicBool::new(false));
     let sender = {
@@ -68,6 +70,7 @@ fn run_with_udp_sensor(tag: &str, garbage: bool) {
     sender.join().unwrap();
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(status.success(), "{err}");
+    assert!(err.contains(&format!("psxn23 sentences on udp 127.0.0.1:{port}")), "{err}");
     if garbage {
         assert!(err.contains("skipping a bad sentence"), "{err}");
     }
@@ -92,6 +95,30 @@ fn live_udp_sensor_sending_garbage_half_of_the_time() {
 
 /// A TCP sensor ($PASHR, stamped on its own UTC time) that drops the connection: the attitude
 /// node reconnects by itself and the graph keeps measuring.
+#[test]
+fn a_udp_port_in_use_is_one_clear_line() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("udpinuse");
+    let holder = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = holder.local_addr().unwrap().port();
+    let path = sensor_pipeline(&sb, &format!("source = \"udp\"\nlisten = \"{port}\""), "psxn23");
+    let (status, _, err) = run_to_end(
+        sb.command().arg("run").arg(&path).args(["--seconds", "3", "--no-rerun", "--out"]).arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    assert!(!status.success(), "{err}");
+    let line = format!("node attitude: attitude: udp port {port} on 127.0.0.1 is in use by another program");
+    assert!(err.contains(&line), "{err}");
+    // A listen value that is no address is refused before anything starts.
+    let path = sensor_pipeline(&sb, "source = \"udp\"\nlisten = \"sensor-host\"", "psxn23");
+    let (status, _, err) = run_to_end(
+        sb.command().arg("run").arg(&path).args(["--seconds", "3", "--no-rerun", "--out"]).arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    assert!(!status.success() && err.contains("is neither \"PORT\" nor \"ADDRESS:PORT\""), "{err}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}
+
 #[test]
 fn tcp_sensor_that_drops_the_connection_is_reconnected() {
     use std::io::Write;

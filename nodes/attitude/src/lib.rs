@@ -36,7 +36,8 @@ struct Params {
     /// For `dataset`: playback speed (1 = real time, 0 = unpaced).
     #[serde(default = "default_speed")]
     speed: f64,
-    /// For `udp`: the address to listen on, e.g. "0.0.0.0:5602".
+    /// For `udp`: where to listen: "PORT" (on 127.0.0.1) or "ADDRESS:PORT" (the address of the
+    /// interface the sensor sends to; "0.0.0.0:PORT", every interface, only when written so).
     #[serde(default)]
     listen: Option<String>,
     /// For `tcp`: the sensor's address to connect to, e.g. "192.0.2.10:4001".
@@ -69,6 +70,33 @@ fn host_port(addr: &str) -> bool {
     addr.rsplit_once(':').is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok())
 }
 
+/// A `listen` value as the address to bind: "PORT" is 127.0.0.1:PORT (nothing off this host
+/// reaches a port that was not opened to it on purpose), "ADDRESS:PORT" as written.
+fn listen_addr(listen: &str) -> Result<std::net::SocketAddr, String> {
+    let listen = listen.trim();
+    if let Ok(port) = listen.parse::<u16>() {
+        return Ok((std::net::Ipv4Addr::LOCALHOST, port).into());
+    }
+    listen
+        .parse()
+        .map_err(|_| format!("listen = {listen:?} is neither \"PORT\" nor \"ADDRESS:PORT\" (e.g. \"127.0.0.1:5602\")"))
+}
+
+/// A UDP socket bound to `listen` (see [`listen_addr`]), with one clear line when it cannot be:
+/// a port that another program holds, an address that is not this host's.
+fn bind_udp(node: &str, what: &str, listen: &str) -> Result<std::net::UdpSocket> {
+    let addr = listen_addr(listen).map_err(|e| anyhow!("node {node}: {what}: {e}"))?;
+    std::net::UdpSocket::bind(addr).map_err(|e| match e.kind() {
+        std::io::ErrorKind::AddrInUse => {
+            anyhow!("node {node}: {what}: udp port {} on {} is in use by another program", addr.port(), addr.ip())
+        }
+        std::io::ErrorKind::AddrNotAvailable => {
+            anyhow!("node {node}: {what}: {} is not an address of this host", addr.ip())
+        }
+        _ => anyhow!("node {node}: {what}: cannot listen on udp {addr}: {e}"),
+    })
+}
+
 impl Params {
     fn check(&self, cfg: &PipelineConfig) -> Result<(), String> {
         let need = |key: bool, what: &str| if key { Ok(()) } else { Err(what.to_string()) };
@@ -92,7 +120,9 @@ impl Params {
                 need(self.speed.is_finite() && self.speed >= 0.0, &format!("speed must be ≥ 0, got {}", self.speed))?;
             }
             "udp" => {
-                need(self.listen.as_deref().is_some_and(host_port), "source = \"udp\" needs listen = \"HOST:PORT\"")?
+                let listen =
+                    self.listen.as_deref().ok_or("source = \"udp\" needs listen = \"PORT\" or \"ADDRESS:PORT\"")?;
+                listen_addr(listen)?;
             }
             "tcp" => {
                 need(self.connect.as_deref().is_some_and(host_port), "source = \"tcp\" needs connect = \"HOST:PORT\"")?
@@ -110,10 +140,13 @@ impl Params {
                 "a heading input merges into a live stream (udp, tcp, serial)",
             )?;
             match h.source.as_str() {
-                "udp" => need(
-                    h.listen.as_deref().is_some_and(host_port),
-                    "heading source \"udp\" needs listen = \"HOST:PORT\"",
-                )?,
+                "udp" => {
+                    let listen = h
+                        .listen
+                        .as_deref()
+                        .ok_or("heading source \"udp\" needs listen = \"PORT\" or \"ADDRESS:PORT\"")?;
+                    listen_addr(listen).map_err(|e| format!("heading: {e}"))?;
+                }
                 "tcp" => need(
                     h.connect.as_deref().is_some_and(host_port),
                     "heading source \"tcp\" needs connect = \"HOST:PORT\"",
@@ -270,11 +303,7 @@ fn spawn_heading_input(node: &str, input: &HeadingInput, latency_ns: i64, headin
         other => bail!("node {node}: heading source {other:?} is not one of \"udp\", \"tcp\", \"serial\""),
     };
     let udp = match input.source.as_str() {
-        "udp" => {
-            let addr = input.listen.clone().unwrap_or_default();
-            let s = std::net::UdpSocket::bind(&addr).with_context(|| format!("node {node}: heading on udp {addr}"))?;
-            Some(s)
-        }
+        "udp" => Some(bind_udp(node, "heading", input.listen.as_deref().unwrap_or_default())?),
         _ => None,
     };
     let (node, input) = (node.to_string(), input.clone());
@@ -472,14 +501,14 @@ impl Plausible {
 /// where the protocol carries it. Bad lines are counted, logged at a falling rate, and skipped.
 fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, listen: &str, headings: Headings) -> Result<()> {
     let setup = &cfg.rig.attitude;
-    let socket =
-        std::net::UdpSocket::bind(listen).with_context(|| format!("node {}: listening on udp {listen}", spec.name))?;
+    let socket = bind_udp(&spec.name, "attitude", listen)?;
     // A bounded wait, so stop requests are seen; not a sleep: the receive returns on data.
     socket.set_read_timeout(Some(Duration::from_millis(100)))?;
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::message_outlet::<ipc::Service, AttitudeSample>(&node, names::ATTITUDE, &cfg.qos)?;
     let mut sink = SentenceSink::new(cfg, &spec.name, &outlet, viz, headings)?;
-    tracing::info!(node = %spec.name, "{} sentences on udp {listen}", setup.protocol);
+    let bound = socket.local_addr().map_or_else(|_| listen.to_string(), |a| a.to_string());
+    tracing::info!(node = %spec.name, "{} sentences on udp {bound}", setup.protocol);
     let mut buf = vec![0u8; 4096];
     while node.wait(Duration::ZERO).is_ok() {
         let n = match socket.recv(&mut buf) {
