@@ -51,7 +51,7 @@ fn heading() -> toml::Table {
 #[test]
 fn a_bad_value_is_refused_by_its_kind() {
     let sb = Sandbox::new("badvalue");
-    let edits: [(&str, &str, toml::Value, &str); 8] = [
+    let edits: [(&str, &str, toml::Value, &str); 9] = [
         ("camera-left", "source", "usb".into(), "\"usb\" is not one of"),
         ("attitude", "rate_hz", 0.0.into(), "rate_hz"),
         ("axis-right", "row_step", 0.into(), "row_step"),
@@ -60,6 +60,7 @@ fn a_bad_value_is_refused_by_its_kind() {
         ("publish", "print_every_s", f64::NAN.into(), "print_every_s"),
         ("publish", "truth_from", "no/such/dataset".into(), "truth_from \"no/such/dataset\" is not a folder"),
         ("attitude", "heading", toml::Value::Table(heading()), "a heading input merges into a live stream"),
+        ("fusion", "restart", "sometimes".into(), "restart = \"sometimes\" is not one of"),
     ];
     for (node, key, value, says) in edits {
         let mut t = pipeline();

@@ -59,42 +59,88 @@ fn a_node_that_fails_at_start_is_named() {
 }
 
 #[test]
-fn a_node_killed_mid_run_fails_the_run_and_is_cleaned_up() {
+fn killed_nodes_are_started_again_and_the_run_carries_on() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("kill");
     let mut child = sb
         .command()
         .arg("run")
         .arg(repo().join("pipeline.toml"))
-        .args(["--seconds", "60", "--out"])
+        .args(["--seconds", "16", "--no-rerun", "--out"])
         .arg(sb.out())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut killed = false;
+    let err = child.stderr.take().map(|e| std::thread::spawn(move || std::io::read_to_string(e).unwrap_or_default()));
+    // Once measurements flow, an extractor, a camera and the sink are killed in turn, each once
+    // 20 more measurements are written; the run clock's time of each kill is kept.
+    let victims = ["axis-left", "camera-right", "publish"];
+    let mut kills: Vec<(&str, i64)> = Vec::new();
+    let mut next_at = 5;
     let status = wait_with(&mut child, Duration::from_secs(120), |c| {
-        if killed {
-            return;
-        }
-        // Once measurements flow, kill the left extractor.
-        let flowing = std::fs::read_to_string(sb.out().join("measurements.jsonl"))
-            .map(|t| t.lines().count() > 5)
-            .unwrap_or(false);
-        if flowing {
-            if let Some((pid, _)) = children_of(c.id()).into_iter().find(|(_, cmd)| cmd.contains("--name axis-left")) {
+        let Some(victim) = victims.get(kills.len()) else { return };
+        let n = std::fs::read_to_string(sb.out().join("measurements.jsonl")).map(|t| t.lines().count()).unwrap_or(0);
+        if n > next_at {
+            let name = format!("--name {victim} ");
+            if let Some((pid, _)) = children_of(c.id()).into_iter().find(|(_, cmd)| cmd.contains(&name)) {
                 send_signal(pid, 9);
-                killed = true;
+                kills.push((victim, plumb_runtime::clock::run_clock_ns()));
+                next_at = n + 20;
             }
         }
     });
-    let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
-    assert!(killed, "never saw measurements flowing");
-    assert!(!status.success(), "a killed node must fail the run");
-    assert!(err.contains("node axis-left") && err.contains("signal 9"), "{err}");
-    // Measurements written before the fault are kept, and the summary is still written.
-    assert!(read_jsonl(&sb.out().join("measurements.jsonl")).len() > 5);
-    assert!(sb.out().join("summary.json").is_file());
+    let err = err.map(|h| h.join().unwrap()).unwrap_or_default();
+    assert_eq!(kills.len(), victims.len(), "measurements stopped flowing after {kills:?}: {err}");
+    assert!(status.success(), "the run carries on through killed nodes: {err}");
+    for (victim, _) in &kills {
+        assert!(
+            err.contains(&format!("node {victim} (pid ")) && err.contains("(killed by signal 9): starting it again"),
+            "{err}"
+        );
+    }
+    // Measurements resume after each kill; nothing written is lost or written twice (the
+    // restarted publish appends).
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    let seqs: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
+    assert!(seqs.windows(2).all(|w| w[1] > w[0]), "{seqs:?}");
+    for (victim, t_kill) in &kills {
+        let back = lines.iter().find(|l| l["status"] == "ok" && l["t_ns"].as_i64().unwrap() > *t_kill);
+        let back = back.unwrap_or_else(|| panic!("never ok again after {victim} was killed"));
+        eprintln!("{victim} killed: ok again {:.2} s later", (back["t_ns"].as_i64().unwrap() - t_kill) as f64 * 1e-9);
+    }
+    let summary: serde_json::Value = read_summary(&sb.out());
+    for (victim, _) in &kills {
+        assert_eq!(summary["restarts"][victim], 1, "{summary}");
+    }
+    assert_eq!(summary["restarts"]["fusion"], 0, "{summary}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}
+
+#[test]
+fn a_node_that_keeps_failing_ends_the_run_after_its_restarts() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("flaky");
+    let script = sb.dir.path().join("flaky.sh");
+    std::fs::write(&script, "#!/bin/sh\nsleep 3\nexit 3\n").unwrap();
+    std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(repo().join("pipeline.toml")).unwrap()).unwrap();
+    let mut flaky = exec_node("flaky", &script.display().to_string(), &["plumb/measurement"], &[]);
+    flaky.as_table_mut().unwrap().insert("restart".into(), "always".into());
+    t.get_mut("node").and_then(|n| n.as_array_mut()).unwrap().push(flaky);
+    let path = sb.dir.path().join("pipeline.toml");
+    std::fs::write(&path, toml::to_string(&t).unwrap()).unwrap();
+    let (status, _, err) = run_to_end(
+        sb.command().arg("run").arg(&path).args(["--seconds", "40", "--no-rerun", "--out"]).arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    assert!(!status.success(), "{err}");
+    assert!(err.matches("node flaky (pid ").count() >= 5, "{err}");
+    assert!(
+        err.contains("node flaky") && err.contains("exit code 3") && err.contains("restarted 5 times within 60s"),
+        "{err}"
+    );
+    // The rest of the graph was stopped in order and cleaned up.
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
 

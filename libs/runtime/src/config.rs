@@ -82,8 +82,23 @@ struct NodeToml {
     camera: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     exec: Option<PathBuf>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    restart: Option<String>,
     #[serde(flatten)]
     params: toml::Table,
+}
+
+/// What the launcher does when a node's process ends before the run does (`restart = …`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Restart {
+    /// Start it again whatever its exit.
+    Always,
+    /// Start it again when it crashed, was killed or exited non-zero (a clean exit, such as a
+    /// source at the end of its stream, ends it). The default of plumb's own nodes.
+    OnFailure,
+    /// Its end ends the run, as a failure unless it exited 0. The default of `exec` nodes, whose
+    /// contract plumb does not know.
+    Never,
 }
 
 /// One node of the graph.
@@ -96,6 +111,8 @@ pub struct NodeSpec {
     pub camera: Option<String>,
     /// For `kind = "exec"`: the executable.
     pub exec: Option<PathBuf>,
+    /// Whether the launcher restarts it (`restart = "always" | "on-failure" | "never"`).
+    pub restart: Restart,
     /// The node's own keys, parsed by its kind's contract ([`NodeSpec::params`]).
     pub params: toml::Table,
 }
@@ -257,7 +274,27 @@ impl PipelineConfig {
             if n.name.is_empty() || !n.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
                 return Err(invalid(format!("node name {:?}: use letters, digits, '-' and '_'", n.name)));
             }
-            nodes.push(NodeSpec { name: n.name, kind: n.kind, camera: n.camera, exec: n.exec, params: n.params });
+            let restart = match n.restart.as_deref() {
+                Some("always") => Restart::Always,
+                Some("on-failure") => Restart::OnFailure,
+                Some("never") => Restart::Never,
+                None if n.kind == crate::contract::EXEC => Restart::Never,
+                None => Restart::OnFailure,
+                Some(other) => {
+                    return Err(invalid(format!(
+                        "node {}: restart = {other:?} is not one of \"always\", \"on-failure\", \"never\"",
+                        n.name
+                    )))
+                }
+            };
+            nodes.push(NodeSpec {
+                name: n.name,
+                kind: n.kind,
+                camera: n.camera,
+                exec: n.exec,
+                restart,
+                params: n.params,
+            });
         }
         if nodes.is_empty() {
             return Err(invalid("no [[node]] tables".into()));

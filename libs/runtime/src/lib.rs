@@ -17,7 +17,7 @@ pub mod viz;
 
 pub use config::{NodeSpec, PipelineConfig, Qos};
 pub use contract::{NodeContext, NodeContract, Port, Ports};
-pub use plumb_sdk::{serve, Flow};
+pub use plumb_sdk::{env, serve, Flow};
 pub use ports::{Inlet, Outlet};
 pub use rig::{AttitudeSetup, Rig};
 

@@ -87,6 +87,9 @@ pub struct SummaryFile {
     pub error: Option<BTreeMap<String, ErrorLine>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sigma: Option<SigmaLine>,
+    /// Of a `plumb run`: how many times the launcher started each node again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restarts: Option<BTreeMap<String, u64>>,
     #[serde(flatten)]
     pub more: serde_json::Map<String, serde_json::Value>,
 }
@@ -205,6 +208,7 @@ mod tests {
             frames: BTreeMap::from([("left".to_string(), FramesLine { in_measurements: 2, dropped: 1, in_ok: 2 })]),
             latency_us: BTreeMap::from([("total".to_string(), LatencyLine::of(&[3.0, 1.0, 2.0]))]),
             duration_s: Some(0.2),
+            restarts: Some(BTreeMap::from([("axis-left".to_string(), 1)])),
             truth: None,
             error: Some(BTreeMap::from([(
                 "verticality_deg".to_string(),

@@ -38,6 +38,9 @@ pub mod env {
     pub const IOX_PREFIX: &str = "PLUMB_IOX_PREFIX";
     /// The run clock's start (UNIX ns), for sources that begin on the run's first slot.
     pub const RUN_START: &str = "PLUMB_RUN_START_NS";
+    /// How many times the launcher has started this node again in this run (absent: never).
+    /// A sink that writes files appends to them when it is set.
+    pub const RESTARTS: &str = "PLUMB_RESTARTS";
 }
 
 /// QoS of the graph's services. Every process creates or opens its services from these numbers

@@ -124,7 +124,14 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     let params: Params = spec.params().map_err(|e| anyhow!(e))?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let jsonl_path = out_dir.join("measurements.jsonl");
-    let file = std::fs::File::create(&jsonl_path).with_context(|| format!("creating {}", jsonl_path.display()))?;
+    // Started again by the launcher within a run: what is written stays, and the new lines follow.
+    let restarted = std::env::var_os(plumb_runtime::env::RESTARTS).is_some();
+    let file = if restarted {
+        std::fs::OpenOptions::new().append(true).create(true).open(&jsonl_path)
+    } else {
+        std::fs::File::create(&jsonl_path)
+    }
+    .with_context(|| format!("opening {}", jsonl_path.display()))?;
     let mut jsonl = std::io::BufWriter::new(file);
     let camera_names: Vec<String> = cfg.rig.cameras.iter().map(|(n, _)| n.clone()).collect();
     // The truth of a replay is its dataset's; of a run on the simulator, the `truth.json` the

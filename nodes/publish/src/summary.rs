@@ -266,6 +266,8 @@ impl Summary {
                 (Some(a), Some(b)) => Some((b - a) as f64 / 1e9),
                 _ => None,
             },
+            // Added by the launcher at the end of the run.
+            restarts: None,
             truth: self.truth,
             error: truth.then(|| self.errors.iter().map(|(k, v)| ((*k).to_string(), error_line(v))).collect()),
             // How honest σ was: the share of ok measurements whose verticality error is within

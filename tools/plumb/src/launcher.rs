@@ -10,10 +10,11 @@
 use anyhow::{anyhow, bail, Context, Result};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
+use plumb_runtime::config::Restart;
 use plumb_runtime::config::PREFIX_ENV;
 use plumb_runtime::contract::EXEC;
 use plumb_runtime::{NodeSpec, PipelineConfig};
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -30,6 +31,8 @@ const DRAIN: Duration = Duration::from_millis(600);
 /// A running node process.
 struct Running {
     name: String,
+    /// Its place in the pipeline's `[[node]]` list.
+    index: usize,
     /// Its stage in the graph: 0 for a source.
     stage: usize,
     /// It writes no service: the end of the graph.
@@ -146,7 +149,7 @@ fn spawn(
     cfg_path: &Path,
     out: &Path,
     (prefix, recording): (&str, Option<&str>),
-    run_start_ns: Option<i64>,
+    (run_start_ns, restarts): (Option<i64>, u32),
 ) -> Result<Running> {
     let exec = spec.kind == EXEC;
     let mut cmd = match (exec, &spec.exec) {
@@ -178,6 +181,9 @@ fn spawn(
     if let Some(t) = run_start_ns {
         cmd.env(plumb_runtime::clock::RUN_START_ENV, t.to_string());
     }
+    if restarts > 0 {
+        cmd.env(plumb_sdk::env::RESTARTS, restarts.to_string());
+    }
     cmd.env(PREFIX_ENV, prefix).stdin(Stdio::null()).stdout(Stdio::inherit()).stderr(Stdio::piped()).process_group(0);
     let mut child = cmd.spawn().with_context(|| format!("starting node {}", spec.name))?;
     let tail = Arc::new(Mutex::new(VecDeque::new()));
@@ -197,6 +203,7 @@ fn spawn(
     });
     Ok(Running {
         name: spec.name.clone(),
+        index: 0,
         stage: checked.stage,
         sink: checked.ports.outputs.is_empty(),
         exec,
@@ -209,16 +216,53 @@ fn spawn(
 
 /// Polls the children; returns the first that ended.
 fn reap(children: &mut [Running]) -> Option<usize> {
-    let mut ended = None;
+    reap_all(children).first().copied()
+}
+
+/// Polls the children; returns every one that ended since the last poll.
+fn reap_all(children: &mut [Running]) -> Vec<usize> {
+    let mut ended = Vec::new();
     for (i, c) in children.iter_mut().enumerate() {
         if c.status.is_none() {
             if let Ok(Some(s)) = c.child.try_wait() {
                 c.status = Some(s);
-                ended.get_or_insert(i);
+                ended.push(i);
             }
         }
     }
     ended
+}
+
+/// Restarts of one node: how many, and when the recent ones were, for the back-off and the limit.
+#[derive(Debug, Default)]
+struct Restarts {
+    count: u32,
+    recent: VecDeque<Instant>,
+}
+
+/// At most this many restarts of one node within `RESTART_WINDOW`; one more ends the run.
+const RESTART_LIMIT: usize = 5;
+const RESTART_WINDOW: Duration = Duration::from_secs(60);
+
+impl Restarts {
+    /// The wait before the next restart, or `None` when the node has used up its restarts:
+    /// the first in the window at once (the crew's reading is back within a second), then
+    /// 0.25 s, 0.5 s, 1 s, 2 s.
+    fn next_delay(&mut self, now: Instant) -> Option<Duration> {
+        while self.recent.front().is_some_and(|t| now.duration_since(*t) > RESTART_WINDOW) {
+            self.recent.pop_front();
+        }
+        if self.recent.len() >= RESTART_LIMIT {
+            return None;
+        }
+        let delay = match self.recent.len() {
+            0 => Duration::ZERO,
+            k => Duration::from_millis(250 << (k - 1)),
+        };
+        self.recent.push_back(now + delay);
+        self.count += 1;
+        Some(delay)
+    }
 }
 
 fn terminate(c: &Running) {
@@ -323,7 +367,16 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
     // One Rerun recording across the processes: the nodes inherit its id.
     let recording = crate::blueprint::prepare(&cfg, &out);
     let mut children: Vec<Running> = Vec::new();
-    let failure = start_and_watch((&cfg, &graph), &cfg_path, &out, seconds, recording.as_deref(), &node, &mut children);
+    let mut restarts: HashMap<String, Restarts> = HashMap::new();
+    let failure = start_and_watch(
+        (&cfg, &graph),
+        &cfg_path,
+        &out,
+        seconds,
+        recording.as_deref(),
+        &node,
+        (&mut children, &mut restarts),
+    );
 
     // Stop: sources first, let the graph drain, then the rest stage by stage.
     stop(&mut children, |c| c.stage == 0);
@@ -347,6 +400,8 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
     } else {
         eprintln!("plumb: iceoryx2 nodes still listed after the run: {stale:?}");
     }
+
+    record_restarts(&cfg, &out, &restarts);
 
     let mut failed: Vec<String> = Vec::new();
     if let Some(f) = failure {
@@ -376,6 +431,26 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
     }
 }
 
+/// The restarts of the run: a line on stdout when there were any, and `restarts` (every node's
+/// count) in the `summary.json` that publish wrote.
+fn record_restarts(cfg: &PipelineConfig, out: &Path, restarts: &HashMap<String, Restarts>) {
+    let counts: serde_json::Map<String, serde_json::Value> =
+        cfg.nodes.iter().map(|n| (n.name.clone(), restarts.get(&n.name).map_or(0, |r| r.count).into())).collect();
+    let restarted: Vec<String> =
+        counts.iter().filter(|(_, c)| c.as_u64() != Some(0)).map(|(n, c)| format!("{n} ×{c}")).collect();
+    if !restarted.is_empty() {
+        println!("plumb: started again during the run: {}", restarted.join(", "));
+    }
+    let path = out.join("summary.json");
+    let Ok(text) = std::fs::read_to_string(&path) else { return };
+    let Ok(serde_json::Value::Object(mut summary)) = serde_json::from_str(&text) else { return };
+    summary.insert("restarts".into(), serde_json::Value::Object(counts));
+    let written = serde_json::to_string_pretty(&summary).map(|t| std::fs::write(&path, t + "\n"));
+    if !matches!(written, Ok(Ok(()))) {
+        eprintln!("plumb: could not add the restarts to {}", path.display());
+    }
+}
+
 /// Starts the nodes and watches them until the end of the run. Returns why the run ended
 /// early, if a node failed.
 fn start_and_watch(
@@ -385,7 +460,7 @@ fn start_and_watch(
     seconds: Option<f64>,
     recording: Option<&str>,
     node: &Node<ipc::Service>,
-    children: &mut Vec<Running>,
+    (children, restarts): (&mut Vec<Running>, &mut HashMap<String, Restarts>),
 ) -> Option<String> {
     let iox = node.config().clone();
     let fail_of = |c: &Running| {
@@ -408,8 +483,9 @@ fn start_and_watch(
             cfg.nodes.iter().zip(graph).filter(|(_, g)| (g.stage == 0) == sources).collect();
         order.sort_by_key(|(_, g)| std::cmp::Reverse(g.stage));
         for (spec, checked) in order {
-            match spawn((spec, checked), cfg_path, out, (&cfg.iceoryx_prefix, recording), run_start_ns) {
-                Ok(r) => children.push(r),
+            match spawn((spec, checked), cfg_path, out, (&cfg.iceoryx_prefix, recording), (run_start_ns, 0)) {
+                Ok(r) => children
+                    .push(Running { index: cfg.nodes.iter().position(|n| n.name == spec.name).unwrap_or(0), ..r }),
                 Err(e) => return Some(crate::error_chain(&e)),
             }
         }
@@ -438,21 +514,60 @@ fn start_and_watch(
     // `--seconds` counts from the sources' first slot.
     let lead_ns = (sources_begin_ns - plumb_runtime::clock::run_clock_ns()).max(0);
     let started = Instant::now() + Duration::from_nanos(lead_ns as u64);
+    // Nodes waiting to be started again: (index in `children`, when).
+    let mut due: Vec<(usize, Instant)> = Vec::new();
     loop {
         // iceoryx2's wait returns an error on SIGINT/SIGTERM: the user asked us to stop.
-        if node.wait(Duration::from_millis(100)).is_err() {
+        if node.wait(Duration::from_millis(50)).is_err() {
             println!("plumb: stopping (signal)");
             return None;
         }
-        if let Some(i) = reap(children) {
+        for i in reap_all(children) {
             let c = &children[i];
-            if !c.status.is_some_and(|s| s.success()) {
+            let failed = !c.status.is_some_and(|s| s.success());
+            let again = match cfg.nodes.get(c.index).map_or(Restart::Never, |n| n.restart) {
+                Restart::Always => true,
+                Restart::OnFailure => failed,
+                Restart::Never => false,
+            };
+            if again {
+                let now = Instant::now();
+                let Some(delay) = restarts.entry(c.name.clone()).or_default().next_delay(now) else {
+                    return Some(format!(
+                        "{}; it was restarted {RESTART_LIMIT} times within {RESTART_WINDOW:?}, so the run stops",
+                        fail_of(c)
+                    ));
+                };
+                let how = c.status.as_ref().map_or("ended".into(), describe);
+                eprintln!("plumb: node {} (pid {}) ended ({how}): starting it again in {delay:?}", c.name, c.pid());
+                due.push((i, now + delay));
+                continue;
+            }
+            if failed {
                 return Some(fail_of(c));
             }
             // The sinks finish a finite run by themselves, after the end of the stream.
             if c.sink && children.iter().filter(|c| c.sink).all(|c| c.status.is_some_and(|s| s.success())) {
                 println!("plumb: the stream ended; {} finished", c.name);
                 return None;
+            }
+        }
+        let now = Instant::now();
+        let (ready, later): (Vec<_>, Vec<_>) = due.into_iter().partition(|(_, t)| *t <= now);
+        due = later;
+        for (i, _) in ready {
+            // The dead process's iceoryx2 node and its ports go first (listing cleans them), so
+            // the new one creates them afresh.
+            let _ = live_nodes(&iox);
+            let old = &mut children[i];
+            if let Some(f) = old.forwarder.take() {
+                let _ = f.join();
+            }
+            let (spec, checked) = (&cfg.nodes[old.index], &graph[old.index]);
+            let n = restarts.get(&old.name).map_or(1, |r| r.count);
+            match spawn((spec, checked), cfg_path, out, (&cfg.iceoryx_prefix, recording), (None, n)) {
+                Ok(r) => children[i] = Running { index: old.index, ..r },
+                Err(e) => return Some(crate::error_chain(&e)),
             }
         }
         if seconds.is_some_and(|s| Instant::now().saturating_duration_since(started).as_secs_f64() >= s) {
