@@ -145,6 +145,33 @@ fn a_node_that_keeps_failing_ends_the_run_after_its_restarts() {
 }
 
 #[test]
+fn a_full_disk_keeps_the_measurement_going() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("full");
+    // measurements.jsonl on a device that is always full (every write fails with ENOSPC).
+    std::fs::create_dir_all(sb.out()).unwrap();
+    std::os::unix::fs::symlink("/dev/full", sb.out().join("measurements.jsonl")).unwrap();
+    let (status, out, err) = run_to_end(
+        sb.command()
+            .arg("run")
+            .arg(repo().join("pipeline.toml"))
+            .args(["--seconds", "4", "--no-rerun", "--out"])
+            .arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    assert!(status.success(), "a full disk does not stop the measurement: {err}");
+    // Reported once, with the path; the console still shows the measurements.
+    assert_eq!(err.matches("No space left on device").count(), 1, "{err}");
+    assert!(err.contains("measurements.jsonl: No space left on device"), "{err}");
+    assert!(out.lines().filter(|l| l.starts_with("verticality")).count() >= 2, "{out}");
+    let summary = read_summary(&sb.out());
+    let n = summary["measurements"].as_u64().unwrap();
+    assert!(n >= 20 && summary["unwritten_lines"].as_u64() == Some(n), "{summary}");
+    assert!(summary["by_status"]["ok"].as_u64().unwrap() >= 18, "{summary}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}
+
+#[test]
 fn sigterm_stops_the_run_cleanly() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("term");

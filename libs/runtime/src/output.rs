@@ -90,6 +90,9 @@ pub struct SummaryFile {
     /// Of a `plumb run`: how many times the launcher started each node again.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub restarts: Option<BTreeMap<String, u64>>,
+    /// Measurement lines that could not be written to `measurements.jsonl` (a full disk).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unwritten_lines: Option<u64>,
     #[serde(flatten)]
     pub more: serde_json::Map<String, serde_json::Value>,
 }
@@ -209,6 +212,7 @@ mod tests {
             latency_us: BTreeMap::from([("total".to_string(), LatencyLine::of(&[3.0, 1.0, 2.0]))]),
             duration_s: Some(0.2),
             restarts: Some(BTreeMap::from([("axis-left".to_string(), 1)])),
+            unwritten_lines: Some(2),
             truth: None,
             error: Some(BTreeMap::from([(
                 "verticality_deg".to_string(),

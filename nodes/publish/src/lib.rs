@@ -13,8 +13,8 @@ use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, Flow, NodeSpec, PipelineConfig};
 use plumb_shm_types::{measurement_status, names, PileMeasurement, Stage, NO_CAMERA};
 use serde::Deserialize;
-use std::io::Write;
-use std::path::Path;
+use std::io::{Seek, Write};
+use std::path::{Path, PathBuf};
 use summary::Summary;
 
 /// What the operator was last told: the status, and whether the tilt was over tolerance.
@@ -126,13 +126,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     let jsonl_path = out_dir.join("measurements.jsonl");
     // Started again by the launcher within a run: what is written stays, and the new lines follow.
     let restarted = std::env::var_os(plumb_runtime::env::RESTARTS).is_some();
-    let file = if restarted {
-        std::fs::OpenOptions::new().append(true).create(true).open(&jsonl_path)
-    } else {
-        std::fs::File::create(&jsonl_path)
-    }
-    .with_context(|| format!("opening {}", jsonl_path.display()))?;
-    let mut jsonl = std::io::BufWriter::new(file);
+    let mut jsonl = LineFile::open(&jsonl_path, restarted)?;
     let camera_names: Vec<String> = cfg.rig.cameras.iter().map(|(n, _)| n.clone()).collect();
     // The truth of a replay is its dataset's; of a run on the simulator, the `truth.json` the
     // launcher wrote into the output folder.
@@ -159,10 +153,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             let start = mono_ns();
             // The publish stage is stamped before the line is formatted, so the line carries it.
             m.trace.push(Stage::Publish, NO_CAMERA, start, start);
-            let line =
-                serde_json::to_string(&summary::measurement_line(&m, &camera_names)).map_err(std::io::Error::other);
-            if let Err(e) = line.and_then(|line| writeln!(jsonl, "{line}")).and_then(|_| jsonl.flush()) {
-                error = Some(anyhow!("writing {}: {e}", jsonl_path.display()));
+            match serde_json::to_string(&summary::measurement_line(&m, &camera_names)) {
+                Ok(line) => jsonl.write_line(&line, &spec.name),
+                Err(e) => error = Some(anyhow!("formatting a measurement line: {e}")),
             }
             if let Some(last) = m.trace.stamps.get_mut((m.trace.len as usize).saturating_sub(1)) {
                 last.end_mono_ns = mono_ns();
@@ -200,10 +193,59 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     let result = plumb_runtime::serve(&[&inlet.listener], None, step);
     // Whatever ended the run, the summary is written.
     let path = out_dir.join("summary.json");
-    let report = summary.to_file();
+    let mut report = summary.to_file();
+    report.unwritten_lines = (jsonl.unwritten > 0).then_some(jsonl.unwritten);
+    if jsonl.unwritten > 0 {
+        tracing::error!(node = %spec.name, "{} of {} measurement lines could not be written to {}", jsonl.unwritten, report.measurements, jsonl_path.display());
+    }
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", summary.human());
     tracing::info!(node = %spec.name, "wrote {} and {}", jsonl_path.display(), path.display());
     result
+}
+
+/// `measurements.jsonl`: each line written whole, or not at all and counted. A disk that is full
+/// or gone read-only does not stop the measurement (the console and Rerun still get every one):
+/// the error is reported once, with the path, each line that could not be written is counted
+/// (into `summary.json`), and writing resumes by itself when the disk has room again.
+struct LineFile {
+    path: PathBuf,
+    file: std::fs::File,
+    /// The file's length after the last whole line: a line cut short is taken back to it.
+    len: u64,
+    unwritten: u64,
+}
+
+impl LineFile {
+    fn open(path: &Path, append: bool) -> Result<Self> {
+        let file = if append {
+            std::fs::OpenOptions::new().append(true).create(true).open(path)
+        } else {
+            std::fs::File::create(path)
+        }
+        .with_context(|| format!("opening {}", path.display()))?;
+        let len = file.metadata().map_or(0, |m| m.len());
+        Ok(Self { path: path.to_path_buf(), file, len, unwritten: 0 })
+    }
+
+    fn write_line(&mut self, line: &str, node: &str) {
+        let mut bytes = Vec::with_capacity(line.len() + 1);
+        bytes.extend_from_slice(line.as_bytes());
+        bytes.push(b'\n');
+        match self.file.write_all(&bytes) {
+            Ok(()) => self.len += bytes.len() as u64,
+            Err(e) => {
+                if self.unwritten == 0 {
+                    tracing::error!(node = %node, "writing {}: {e}; measuring goes on (console, Rerun), and the lines not written are counted", self.path.display());
+                }
+                self.unwritten += 1;
+                // Take back what part of the line went out, so the file holds whole lines only
+                // (a device such as /dev/full has no length to go back to).
+                if self.file.set_len(self.len).is_ok() {
+                    let _ = self.file.seek(std::io::SeekFrom::Start(self.len));
+                }
+            }
+        }
+    }
 }

@@ -268,6 +268,8 @@ impl Summary {
             },
             // Added by the launcher at the end of the run.
             restarts: None,
+            // Set by the writer of `measurements.jsonl`.
+            unwritten_lines: None,
             truth: self.truth,
             error: truth.then(|| self.errors.iter().map(|(k, v)| ((*k).to_string(), error_line(v))).collect()),
             // How honest σ was: the share of ok measurements whose verticality error is within
