@@ -66,16 +66,16 @@ fn killed_nodes_are_started_again_and_the_run_carries_on() {
         .command()
         .arg("run")
         .arg(repo().join("pipeline.toml"))
-        .args(["--seconds", "16", "--no-rerun", "--out"])
+        .args(["--seconds", "24", "--no-rerun", "--out"])
         .arg(sb.out())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let err = child.stderr.take().map(|e| std::thread::spawn(move || std::io::read_to_string(e).unwrap_or_default()));
-    // Once measurements flow, an extractor, a camera and the sink are killed in turn, each once
-    // 20 more measurements are written; the run clock's time of each kill is kept.
-    let victims = ["axis-left", "camera-right", "publish"];
+    // Once measurements flow, a node of each kind is killed in turn, each once 20 more
+    // measurements are written; the run clock's time of each kill is kept.
+    let victims = ["axis-left", "camera-right", "publish", "fusion", "attitude"];
     let mut kills: Vec<(&str, i64)> = Vec::new();
     let mut next_at = 5;
     let status = wait_with(&mut child, Duration::from_secs(120), |c| {
@@ -100,7 +100,7 @@ fn killed_nodes_are_started_again_and_the_run_carries_on() {
         );
     }
     // Measurements resume after each kill; nothing written is lost or written twice (the
-    // restarted publish appends).
+    // restarted publish appends, the restarted fusion numbers on past what may be in flight).
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
     let seqs: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
     assert!(seqs.windows(2).all(|w| w[1] > w[0]), "{seqs:?}");
@@ -113,7 +113,7 @@ fn killed_nodes_are_started_again_and_the_run_carries_on() {
     for (victim, _) in &kills {
         assert_eq!(summary["restarts"][victim], 1, "{summary}");
     }
-    assert_eq!(summary["restarts"]["fusion"], 0, "{summary}");
+    assert_eq!(summary["restarts"]["axis-right"], 0, "{summary}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
 

@@ -127,7 +127,37 @@ impl NodeContract for Fusion {
     }
 
     fn run(&self, ctx: NodeContext<'_>) -> Result<()> {
-        run(ctx.cfg, ctx.spec, ctx.viz)
+        run(ctx.cfg, ctx.spec, ctx.out, ctx.viz)
+    }
+}
+
+/// The first sequence number of this fusion process: 0, or, when the launcher has started it
+/// again within a run, past every number the one before may have sent. Those are the ones in
+/// `measurements.jsonl` and at most a subscriber's buffer (`messages_buffer`) more still on
+/// their way to publish, so the new numbers start beyond that: the gap in `seq` shows the
+/// restart, and no number is used twice.
+fn first_seq(cfg: &PipelineConfig, out: &std::path::Path, node: &str) -> u64 {
+    if std::env::var_os(plumb_runtime::env::RESTARTS).is_none() {
+        return 0;
+    }
+    let path = out.join("measurements.jsonl");
+    let last = std::fs::read(&path).ok().and_then(|bytes| {
+        let text = String::from_utf8_lossy(&bytes[bytes.len().saturating_sub(1 << 16)..]).into_owned();
+        text.lines().rev().find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?.get("seq")?.as_u64())
+    });
+    let in_flight = cfg.qos.messages_buffer as u64 + 2;
+    match last {
+        Some(seq) => {
+            tracing::info!(node = %node, "started again: sequence numbers go on from {} (the last written was {seq})", seq + in_flight);
+            seq + in_flight
+        }
+        None => {
+            // No file to go by (another sink, or nothing written yet): the run clock's slot,
+            // which no earlier measurement of a live run can have passed.
+            let slot = (plumb_runtime::clock::run_clock_ns() / cfg.frame_period_ns()).max(0) as u64;
+            tracing::warn!(node = %node, "started again, and {} gives no last seq: numbering from the frame slot {slot}", path.display());
+            slot
+        }
     }
 }
 
@@ -137,7 +167,7 @@ const ATTITUDE_LOOKAHEAD_NS: i64 = 2_000_000_000;
 /// still starting (its pairs held back) rather than lost: see [`StartUp`].
 const STARTUP_GRACE_NS: i64 = 5_000_000_000;
 
-pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz) -> Result<()> {
+pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out: &std::path::Path, viz: &plumb_runtime::viz::Viz) -> Result<()> {
     let p: Params = spec.params().map_err(|e| anyhow!(e))?;
     p.check().map_err(|e| anyhow!(e))?;
     let ms = |v: f64| (v * 1e6).round() as i64;
@@ -191,7 +221,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &plumb_runtime::viz::Viz)
         max_sigma_deg: p.max_sigma_deg,
     };
     let mut radii = PileHistory::new(15);
-    let mut seq = 0u64;
+    let mut seq = first_seq(cfg, out, &spec.name);
     let mut counts = [0u64; measurement_status::ALL.len()];
     let mut rejected_attitude = 0u64;
     let mut ended = vec![false; cameras.len()];
