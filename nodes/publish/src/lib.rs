@@ -154,7 +154,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             // The publish stage is stamped before the line is formatted, so the line carries it.
             m.trace.push(Stage::Publish, NO_CAMERA, start, start);
             match serde_json::to_string(&summary::measurement_line(&m, &camera_names)) {
-                Ok(line) => jsonl.write_line(&line, &spec.name),
+                Ok(line) => jsonl.write_line(line, &spec.name),
                 Err(e) => error = Some(anyhow!("formatting a measurement line: {e}")),
             }
             if let Some(last) = m.trace.stamps.get_mut((m.trace.len as usize).saturating_sub(1)) {
@@ -229,12 +229,10 @@ impl LineFile {
         Ok(Self { path: path.to_path_buf(), file, len, unwritten: 0 })
     }
 
-    fn write_line(&mut self, line: &str, node: &str) {
-        let mut bytes = Vec::with_capacity(line.len() + 1);
-        bytes.extend_from_slice(line.as_bytes());
-        bytes.push(b'\n');
-        match self.file.write_all(&bytes) {
-            Ok(()) => self.len += bytes.len() as u64,
+    fn write_line(&mut self, mut line: String, node: &str) {
+        line.push('\n');
+        match self.file.write_all(line.as_bytes()) {
+            Ok(()) => self.len += line.len() as u64,
             Err(e) => {
                 if self.unwritten == 0 {
                     tracing::error!(node = %node, "writing {}: {e}; measuring goes on (console, Rerun), and the lines not written are counted", self.path.display());

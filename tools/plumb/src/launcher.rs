@@ -145,7 +145,7 @@ fn sweep_prefix(iox: &iceoryx2::config::Config) {
 const SOURCE_LEAD: Duration = Duration::from_millis(700);
 
 fn spawn(
-    (spec, checked): (&NodeSpec, &crate::registry::Checked),
+    (index, spec, checked): (usize, &NodeSpec, &crate::registry::Checked),
     cfg_path: &Path,
     out: &Path,
     (prefix, recording): (&str, Option<&str>),
@@ -203,7 +203,7 @@ fn spawn(
     });
     Ok(Running {
         name: spec.name.clone(),
-        index: 0,
+        index,
         stage: checked.stage,
         sink: checked.ports.outputs.is_empty(),
         exec,
@@ -479,13 +479,18 @@ fn start_and_watch(
             sources_begin_ns = plumb_runtime::clock::run_clock_ns() + SOURCE_LEAD.as_nanos() as i64;
         }
         let run_start_ns = sources.then_some(sources_begin_ns);
-        let mut order: Vec<(&NodeSpec, &crate::registry::Checked)> =
-            cfg.nodes.iter().zip(graph).filter(|(_, g)| (g.stage == 0) == sources).collect();
-        order.sort_by_key(|(_, g)| std::cmp::Reverse(g.stage));
-        for (spec, checked) in order {
-            match spawn((spec, checked), cfg_path, out, (&cfg.iceoryx_prefix, recording), (run_start_ns, 0)) {
-                Ok(r) => children
-                    .push(Running { index: cfg.nodes.iter().position(|n| n.name == spec.name).unwrap_or(0), ..r }),
+        let mut order: Vec<(usize, &NodeSpec, &crate::registry::Checked)> = cfg
+            .nodes
+            .iter()
+            .zip(graph)
+            .enumerate()
+            .filter(|(_, (_, g))| (g.stage == 0) == sources)
+            .map(|(i, (spec, g))| (i, spec, g))
+            .collect();
+        order.sort_by_key(|(_, _, g)| std::cmp::Reverse(g.stage));
+        for node in order {
+            match spawn(node, cfg_path, out, (&cfg.iceoryx_prefix, recording), (run_start_ns, 0)) {
+                Ok(r) => children.push(r),
                 Err(e) => return Some(crate::error_chain(&e)),
             }
         }
@@ -563,10 +568,10 @@ fn start_and_watch(
             if let Some(f) = old.forwarder.take() {
                 let _ = f.join();
             }
-            let (spec, checked) = (&cfg.nodes[old.index], &graph[old.index]);
+            let k = old.index;
             let n = restarts.get(&old.name).map_or(1, |r| r.count);
-            match spawn((spec, checked), cfg_path, out, (&cfg.iceoryx_prefix, recording), (None, n)) {
-                Ok(r) => children[i] = Running { index: old.index, ..r },
+            match spawn((k, &cfg.nodes[k], &graph[k]), cfg_path, out, (&cfg.iceoryx_prefix, recording), (None, n)) {
+                Ok(r) => children[i] = r,
                 Err(e) => return Some(crate::error_chain(&e)),
             }
         }
