@@ -93,32 +93,31 @@ fn live_udp_sensor_sending_garbage_half_of_the_time() {
     run_with_udp_sensor("udpgarbage", true);
 }
 
-/// A TCP sensor ($PASHR, stamped on its own UTC time) that drops the connection: the attitude
-/// node reconnects by itself and the graph keeps measuring.
+/// A UDP port that another program holds, and a `listen` that is no address: one line each.
 #[test]
 fn a_udp_port_in_use_is_one_clear_line() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("udpinuse");
     let holder = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = holder.local_addr().unwrap().port();
-    let path = sensor_pipeline(&sb, &format!("source = \"udp\"\nlisten = \"{port}\""), "psxn23");
-    let (status, _, err) = run_to_end(
-        sb.command().arg("run").arg(&path).args(["--seconds", "3", "--no-rerun", "--out"]).arg(sb.out()),
-        Duration::from_secs(120),
-    );
+    let run = |path: &std::path::Path| {
+        run_to_end(
+            sb.command().arg("run").arg(path).args(["--seconds", "3", "--no-rerun", "--out"]).arg(sb.out()),
+            Duration::from_secs(120),
+        )
+    };
+    let (status, _, err) = run(&sensor_pipeline(&sb, &format!("source = \"udp\"\nlisten = \"{port}\""), "psxn23"));
     assert!(!status.success(), "{err}");
     let line = format!("node attitude: attitude: udp port {port} on 127.0.0.1 is in use by another program");
     assert!(err.contains(&line), "{err}");
     // A listen value that is no address is refused before anything starts.
-    let path = sensor_pipeline(&sb, "source = \"udp\"\nlisten = \"sensor-host\"", "psxn23");
-    let (status, _, err) = run_to_end(
-        sb.command().arg("run").arg(&path).args(["--seconds", "3", "--no-rerun", "--out"]).arg(sb.out()),
-        Duration::from_secs(120),
-    );
+    let (status, _, err) = run(&sensor_pipeline(&sb, "source = \"udp\"\nlisten = \"sensor-host\"", "psxn23"));
     assert!(!status.success() && err.contains("is neither \"PORT\" nor \"ADDRESS:PORT\""), "{err}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
 
+/// A TCP sensor ($PASHR, stamped on its own UTC time) that drops the connection: the attitude
+/// node reconnects by itself and the graph keeps measuring.
 #[test]
 fn tcp_sensor_that_drops_the_connection_is_reconnected() {
     use std::io::Write;
