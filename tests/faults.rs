@@ -104,16 +104,78 @@ fn killed_nodes_are_started_again_and_the_run_carries_on() {
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
     let seqs: Vec<u64> = lines.iter().map(|l| l["seq"].as_u64().unwrap()).collect();
     assert!(seqs.windows(2).all(|w| w[1] > w[0]), "{seqs:?}");
+    // Until fusion was killed its numbers run on by one, so a gap is a lost measurement: the
+    // restarted publish got what was sent while it was down from the service's history.
+    let fusion_killed = kills.iter().find(|(v, _)| *v == "fusion").map(|(_, t)| *t).unwrap();
+    let before: Vec<u64> = lines
+        .iter()
+        .filter(|l| l["t_ns"].as_i64().unwrap() < fusion_killed - 1_000_000_000)
+        .map(|l| l["seq"].as_u64().unwrap())
+        .collect();
+    let gaps: Vec<&[u64]> = before.windows(2).filter(|w| w[1] != w[0] + 1).collect();
+    assert!(gaps.is_empty(), "measurements lost while publish was down: {gaps:?}");
     for (victim, t_kill) in &kills {
         let back = lines.iter().find(|l| l["status"] == "ok" && l["t_ns"].as_i64().unwrap() > *t_kill);
         let back = back.unwrap_or_else(|| panic!("never ok again after {victim} was killed"));
         eprintln!("{victim} killed: ok again {:.2} s later", (back["t_ns"].as_i64().unwrap() - t_kill) as f64 * 1e-9);
     }
     let summary: serde_json::Value = read_summary(&sb.out());
+    // The restarted publish went on counting from where the killed one had got to.
+    assert_eq!(summary["measurements"].as_u64(), Some(lines.len() as u64), "{summary}");
+    let ok = lines.iter().filter(|l| l["status"] == "ok").count() as u64;
+    assert_eq!(summary["by_status"]["ok"].as_u64(), Some(ok), "{summary}");
+    assert!(!sb.out().join("publish-state.json").exists(), "publish's state is removed at its end");
     for (victim, _) in &kills {
         assert_eq!(summary["restarts"][victim], 1, "{summary}");
     }
     assert_eq!(summary["restarts"]["axis-right"], 0, "{summary}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}
+
+/// A node that hangs (SIGSTOP: alive, but its status heartbeat stops) is killed once it has
+/// been silent for `hung_after_s`, and started again; the run carries on.
+#[test]
+fn a_hung_node_is_killed_and_started_again() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("hung");
+    let path = sb.dir.path().join("p.toml");
+    let text = default_pipeline().replacen("out = \"out\"\n", "out = \"out\"\nhung_after_s = 3.0\n", 1);
+    assert!(text.contains("hung_after_s = 3.0"));
+    std::fs::write(&path, text).unwrap();
+    let mut child = sb
+        .command()
+        .arg("run")
+        .arg(&path)
+        .args(["--seconds", "14", "--no-rerun", "--out"])
+        .arg(sb.out())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let err = child.stderr.take().map(|e| std::thread::spawn(move || std::io::read_to_string(e).unwrap_or_default()));
+    let mut stopped: Option<i64> = None;
+    let status = wait_with(&mut child, Duration::from_secs(120), |c| {
+        let n = std::fs::read_to_string(sb.out().join("measurements.jsonl")).map(|t| t.lines().count()).unwrap_or(0);
+        if stopped.is_none() && n > 10 {
+            if let Some((pid, _)) = children_of(c.id()).into_iter().find(|(_, cmd)| cmd.contains("--name axis-left ")) {
+                send_signal(pid, 19); // SIGSTOP
+                stopped = Some(plumb_runtime::clock::run_clock_ns());
+            }
+        }
+    });
+    let err = err.map(|h| h.join().unwrap()).unwrap_or_default();
+    let t_stop = stopped.expect("axis-left was never stopped");
+    assert!(status.success(), "{err}");
+    assert!(err.contains("node axis-left (pid ") && err.contains("is hung: no status for"), "{err}");
+    assert!(err.contains("(killed by signal 9): starting it again"), "{err}");
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    // While it hung, its camera's pairs were flagged; after, the pairs are ok again.
+    let during = lines.iter().filter(|l| l["t_ns"].as_i64().unwrap() > t_stop + 500_000_000).take(10);
+    assert!(during.clone().all(|l| l["status"] != "ok"), "{:?}", during.map(|l| &l["status"]).collect::<Vec<_>>());
+    let back = lines.iter().find(|l| l["status"] == "ok" && l["t_ns"].as_i64().unwrap() > t_stop);
+    let back = back.unwrap_or_else(|| panic!("never ok again after axis-left hung: {err}"));
+    eprintln!("axis-left hung: ok again {:.2} s later", (back["t_ns"].as_i64().unwrap() - t_stop) as f64 * 1e-9);
+    assert_eq!(read_summary(&sb.out())["restarts"]["axis-left"], 1);
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
 

@@ -79,6 +79,11 @@ pub struct NodeStatus {
     /// Warnings and errors logged so far, and the last of them.
     pub errors: u64,
     pub last_error: [u8; STATUS_TEXT_LEN],
+    /// The last turn of the node's main loop (run clock, ns; 0 before the first): a live node
+    /// whose loop stopped turning is hung, and the launcher restarts it.
+    pub beat_ns: i64,
+    /// How many times the launcher has started this node again within the run.
+    pub restarts: u32,
 }
 
 impl Default for NodeStatus {
@@ -91,6 +96,8 @@ impl Default for NodeStatus {
             services: [ServiceRate::default(); STATUS_SERVICES],
             errors: 0,
             last_error: [0; STATUS_TEXT_LEN],
+            beat_ns: 0,
+            restarts: 0,
         }
     }
 }

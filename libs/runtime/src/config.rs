@@ -132,6 +132,13 @@ struct RunToml {
     frame_rate_hz: f64,
     #[serde(default = "default_out")]
     out: PathBuf,
+    #[serde(default = "default_hung_after")]
+    hung_after_s: f64,
+}
+
+/// Longer than any wait a node makes on purpose: a video stream's open times out after 10 s.
+fn default_hung_after() -> f64 {
+    12.0
 }
 
 fn default_prefix() -> String {
@@ -177,6 +184,9 @@ pub struct PipelineConfig {
     pub iceoryx_prefix: String,
     pub frame_rate_hz: f64,
     pub out: PathBuf,
+    /// A live node whose status or main loop has been silent this long is hung: the launcher
+    /// kills it, and its `restart` policy starts it again (`[pipeline] hung_after_s`).
+    pub hung_after_s: f64,
     pub qos: Qos,
     pub rig: Rig,
     /// `[scene]`, unparsed: the simulated scene, for the sources that simulate (they parse it,
@@ -214,6 +224,12 @@ impl PipelineConfig {
         let p = &raw.pipeline;
         if !(p.frame_rate_hz.is_finite() && p.frame_rate_hz > 0.0 && p.frame_rate_hz <= 1000.0) {
             return Err(invalid(format!("pipeline.frame_rate_hz must be in (0, 1000], got {}", p.frame_rate_hz)));
+        }
+        if !(p.hung_after_s.is_finite() && p.hung_after_s >= 2.0) {
+            return Err(invalid(format!(
+                "pipeline.hung_after_s must be at least 2 (status comes once a second), got {}",
+                p.hung_after_s
+            )));
         }
         let prefix = std::env::var(PREFIX_ENV).unwrap_or_else(|_| p.iceoryx_prefix.clone());
         if prefix.is_empty() || !prefix.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.') {
@@ -304,6 +320,7 @@ impl PipelineConfig {
             iceoryx_prefix: prefix,
             frame_rate_hz: p.frame_rate_hz,
             out: p.out.clone(),
+            hung_after_s: p.hung_after_s,
             qos: raw.services,
             rig,
             scene,

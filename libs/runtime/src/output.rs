@@ -3,7 +3,7 @@
 //! readers (`plumb report`, the tests, an integrator's program) read them back with the same.
 //! A number that is not finite is written as `null` (NaN is not JSON).
 
-use plumb_model::stats::quantile;
+use plumb_model::stats::{quantile, Histogram};
 use plumb_model::PileAngles;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -11,6 +11,25 @@ use std::collections::BTreeMap;
 /// A finite number, or none (`null`).
 pub fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
+}
+
+/// The `seq` of the last whole line of a `measurements.jsonl`, reading only the file's end (after
+/// hours of measuring it is large); `None` when there is no file or no line with a `seq`.
+pub fn last_seq_written(path: &std::path::Path) -> Option<u64> {
+    use std::io::{Read, Seek};
+    let tail = || -> std::io::Result<Vec<u8>> {
+        let mut file = std::fs::File::open(path)?;
+        let len = file.metadata()?.len();
+        file.seek(std::io::SeekFrom::Start(len.saturating_sub(1 << 16)))?;
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes)?;
+        Ok(bytes)
+    };
+    let bytes = tail().ok()?;
+    String::from_utf8_lossy(&bytes)
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?.get("seq")?.as_u64())
 }
 
 /// One line of `measurements.jsonl`. Not-ok measurements carry no angles (`null`).
@@ -130,6 +149,12 @@ impl LatencyLine {
             p99_us: q(0.99),
             max_us: s.last().copied().and_then(finite),
         }
+    }
+
+    /// The same figures from a run's histogram (to within its 0.1%).
+    pub fn of_histogram(h: &Histogram) -> Self {
+        let q = |p: f64| finite(h.quantile(p));
+        Self { count: h.len() as usize, p50_us: q(0.50), p90_us: q(0.90), p99_us: q(0.99), max_us: finite(h.max()) }
     }
 }
 

@@ -113,6 +113,7 @@ fn publish_loop(cfg: &PipelineConfig, name: &str, stop: &AtomicBool) -> Result<(
         NodeBuilder::new().name(&node_name).config(&iox).create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
     let publisher = status_service(&node, cfg)?.publisher_builder().create().map_err(|e| format!("{e:?}"))?;
     let mut last: Vec<(String, u64, i64)> = Vec::new();
+    let restarts = std::env::var(plumb_sdk::env::RESTARTS).ok().and_then(|v| v.parse().ok()).unwrap_or(0);
     while !stop.load(Ordering::Relaxed) {
         let now = crate::clock::run_clock_ns();
         let mut status = NodeStatus {
@@ -120,6 +121,8 @@ fn publish_loop(cfg: &PipelineConfig, name: &str, stop: &AtomicBool) -> Result<(
             pid: std::process::id(),
             node: fixed_text(name),
             errors: ERRORS.load(Ordering::Relaxed),
+            beat_ns: plumb_sdk::serve::last_beat_ns(),
+            restarts,
             ..NodeStatus::default()
         };
         if let Ok(last_error) = LAST_ERROR.lock() {

@@ -138,6 +138,10 @@ fn message_service<S: Service, T: Debug + ZeroCopySend + 'static>(
     name: &str,
     qos: &Qos,
 ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>> {
+    // The measurements keep a history of one reader's buffer: a sink started again (publish after
+    // a crash) is handed what was sent while it was down, and skips by `seq` what it had
+    // written. The other services keep none: a fusion started again must not pair stale axes.
+    let history = if name == plumb_shm_types::names::MEASUREMENT { qos.messages_buffer } else { 0 };
     node.service_builder(&service_name(name)?)
         .publish_subscribe::<T>()
         .subscriber_max_buffer_size(qos.messages_buffer)
@@ -145,7 +149,7 @@ fn message_service<S: Service, T: Debug + ZeroCopySend + 'static>(
         .max_subscribers(qos.messages_max_subscribers)
         .max_publishers(qos.max_publishers)
         .max_nodes(qos.max_nodes)
-        .history_size(0)
+        .history_size(history)
         .enable_safe_overflow(!qos.lossless)
         .open_or_create()
         .map_err(|e| anyhow!("service {name}: {e:?}"))

@@ -233,7 +233,7 @@ fn dataset_format(frames: &[FrameRow], stated: Option<u32>) -> u32 {
 /// Decodes a frame file (PNG, JPEG, ...) into `out` (`w × h` pixels of `format`): straight into
 /// it when the file already holds that layout, else through a conversion. The error names the
 /// file.
-fn decode_frame(path: &Path, (w, h): (u32, u32), format: u32, out: &mut [u8]) -> Result<()> {
+pub fn decode_frame(path: &Path, (w, h): (u32, u32), format: u32, out: &mut [u8]) -> Result<()> {
     use image::ImageDecoder;
     let reader = image::ImageReader::open(path)
         .and_then(|r| r.with_guessed_format())
@@ -259,7 +259,7 @@ fn decode_frame(path: &Path, (w, h): (u32, u32), format: u32, out: &mut [u8]) ->
 
 /// Idles until SIGINT/SIGTERM: the frames already sent stay valid while this node lives.
 fn idle(node: &Node<ipc::Service>) {
-    while node.wait(Duration::from_millis(200)).is_ok() {}
+    while plumb_runtime::serve::wait(node, Duration::from_millis(200)).is_ok() {}
 }
 
 pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
@@ -308,10 +308,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                 if params.speed > 0.0 {
                     let due = start + ((f.t_ns - t0) as f64 / params.speed) as i64;
                     let now = mono_ns();
-                    if node.wait(Duration::from_nanos((due - now).max(0) as u64)).is_err() {
+                    if plumb_runtime::serve::wait(&node, Duration::from_nanos((due - now).max(0) as u64)).is_err() {
                         return Ok(());
                     }
-                } else if node.wait(Duration::ZERO).is_err() {
+                } else if plumb_runtime::serve::wait(&node, Duration::ZERO).is_err() {
                     return Ok(());
                 }
                 let hdr = FrameHeader { seq: seq as u64, exposure_ns: f.t_ns, ..header };
@@ -385,7 +385,7 @@ fn run_sim(
         // Sleep to the next slot of the frame grid; iceoryx2's wait returns an error on
         // SIGINT/SIGTERM. It is called every turn, even when behind, so a stop is never missed.
         let next = (last_slot + 1) * period_ns;
-        if node.wait(Duration::from_nanos((next - run_clock_ns()).max(0) as u64)).is_err() {
+        if plumb_runtime::serve::wait(&node, Duration::from_nanos((next - run_clock_ns()).max(0) as u64)).is_err() {
             break;
         }
         let now = run_clock_ns();
@@ -447,7 +447,12 @@ impl Gap {
         flagged: &mut u64,
     ) -> Result<Option<bool>> {
         let next = (self.last_slot + 1) * self.period_ns;
-        if node.wait(Duration::from_nanos((next - run_clock_ns()).clamp(0, REOPEN_EVERY_NS) as u64)).is_err() {
+        if plumb_runtime::serve::wait(
+            node,
+            Duration::from_nanos((next - run_clock_ns()).clamp(0, REOPEN_EVERY_NS) as u64),
+        )
+        .is_err()
+        {
             return Ok(None);
         }
         let slot = run_clock_ns() / self.period_ns;
@@ -517,7 +522,7 @@ fn run_aravis(
     let mut stats = gige::StreamStats::default();
     let flagged_frame = |seq: u64, exposure_ns: i64| FrameHeader { seq, exposure_ns, ..header };
     loop {
-        if node.wait(Duration::ZERO).is_err() {
+        if plumb_runtime::serve::wait(&node, Duration::ZERO).is_err() {
             break;
         }
         match &source {
@@ -525,7 +530,9 @@ fn run_aravis(
                 if settings.trigger == gige::Trigger::Software {
                     // Fire on the next slot of the run clock's grid, as the simulator exposes.
                     let next = (last_slot + 1) * period_ns;
-                    if node.wait(Duration::from_nanos((next - run_clock_ns()).max(0) as u64)).is_err() {
+                    if plumb_runtime::serve::wait(&node, Duration::from_nanos((next - run_clock_ns()).max(0) as u64))
+                        .is_err()
+                    {
                         break;
                     }
                     last_slot = run_clock_ns() / period_ns;
@@ -650,7 +657,7 @@ fn run_video(
     let (mut seq, mut last_ns) = (0u64, start_ns);
     while let Some(pts_ns) = stream.next_frame()? {
         let wait = if params.speed > 0.0 { start + (pts_ns as f64 / params.speed) as i64 - mono_ns() } else { 0 };
-        if node.wait(Duration::from_nanos(wait.max(0) as u64)).is_err() {
+        if plumb_runtime::serve::wait(&node, Duration::from_nanos(wait.max(0) as u64)).is_err() {
             return Ok(());
         }
         last_ns = start_ns + pts_ns;
@@ -707,7 +714,7 @@ fn run_rtsp(
     let (mut last_frame, mut gap) = (mono_ns(), Gap::begin(period_ns));
     let flagged_frame = |seq: u64, exposure_ns: i64| FrameHeader { seq, exposure_ns, ..header };
     loop {
-        if node.wait(Duration::ZERO).is_err() {
+        if plumb_runtime::serve::wait(&node, Duration::ZERO).is_err() {
             break;
         }
         match stream.as_mut() {

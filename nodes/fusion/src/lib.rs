@@ -141,19 +141,7 @@ fn first_seq(cfg: &PipelineConfig, out: &std::path::Path, node: &str) -> u64 {
         return 0;
     }
     let path = out.join("measurements.jsonl");
-    // Only the file's end is read: after hours of measuring it is large.
-    let tail = || -> std::io::Result<String> {
-        use std::io::{Read, Seek};
-        let mut file = std::fs::File::open(&path)?;
-        let len = file.metadata()?.len();
-        file.seek(std::io::SeekFrom::Start(len.saturating_sub(1 << 16)))?;
-        let mut bytes = Vec::new();
-        file.read_to_end(&mut bytes)?;
-        Ok(String::from_utf8_lossy(&bytes).into_owned())
-    };
-    let last = tail().ok().and_then(|text| {
-        text.lines().rev().find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?.get("seq")?.as_u64())
-    });
+    let last = plumb_runtime::output::last_seq_written(&path);
     let in_flight = cfg.qos.messages_buffer as u64 + 2;
     match last {
         Some(seq) => {

@@ -127,11 +127,29 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     // Started again by the launcher within a run: what is written stays, and the new lines follow.
     let restarted = std::env::var_os(plumb_runtime::env::RESTARTS).is_some();
     let mut jsonl = LineFile::open(&jsonl_path, restarted)?;
+    // The measurement service hands a new reader what is still in its history: those already
+    // written before the restart are skipped by `seq` (fusion's numbers only grow), the rest are
+    // the ones sent while this node was down.
+    let written_up_to = if restarted { plumb_runtime::output::last_seq_written(&jsonl_path) } else { None };
+    let mut skipped = 0u64;
     let camera_names: Vec<String> = cfg.rig.cameras.iter().map(|(n, _)| n.clone()).collect();
     // The truth of a replay is its dataset's; of a run on the simulator, the `truth.json` the
     // launcher wrote into the output folder.
     let truth = plumb_runtime::dataset::read_truth(params.truth_from.as_deref().unwrap_or(out_dir))?;
-    let mut summary = Summary::new(camera_names.clone(), truth);
+    let state_path = out_dir.join(STATE_FILE);
+    let mut summary = match restarted.then(|| resume(&state_path, &jsonl_path)) {
+        Some(Ok((summary, unwritten))) => {
+            tracing::info!(node = %spec.name, "started again: counting on from {} measurements", summary.count());
+            jsonl.unwritten = unwritten;
+            summary
+        }
+        Some(Err(e)) => {
+            tracing::warn!(node = %spec.name, "started again, and the counts so far are lost: {e}");
+            Summary::new(camera_names.clone(), truth)
+        }
+        None => Summary::new(camera_names.clone(), truth),
+    };
+    let mut last_checkpoint = mono_ns();
     let mut finished = false;
 
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
@@ -150,6 +168,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
                 finished = true;
                 return;
             }
+            if written_up_to.is_some_and(|seq| m.seq <= seq) {
+                skipped += 1;
+                return;
+            }
             let start = mono_ns();
             // The publish stage is stamped before the line is formatted, so the line carries it.
             m.trace.push(Stage::Publish, NO_CAMERA, start, start);
@@ -166,6 +188,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             latest = Some(m);
         });
         r?;
+        if skipped > 0 {
+            tracing::info!(node = %spec.name, "started again: {skipped} measurements handed over again were written already (seq ≤ {})", written_up_to.unwrap_or(0));
+            skipped = 0;
+        }
         if let Some(e) = error.take() {
             return Err(e);
         }
@@ -173,6 +199,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             return Ok(Flow::Stop);
         }
         let now = mono_ns();
+        if now - last_checkpoint >= CHECKPOINT_EVERY_NS {
+            save_state(&state_path, jsonl.len, jsonl.unwritten, &summary);
+            last_checkpoint = now;
+        }
         if let Some(m) = latest.filter(|_| now - last_print >= print_every_ns) {
             let rate = f64::from(since_print) * 1e9 / (now - last_print) as f64;
             let camera = camera_names.get(m.status_camera as usize).map(String::as_str);
@@ -201,8 +231,51 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", summary.human());
+    // The run is over for this node: the final counts are in summary.json.
+    let _ = std::fs::remove_file(&state_path);
     tracing::info!(node = %spec.name, "wrote {} and {}", jsonl_path.display(), path.display());
     result
+}
+
+/// Where publish keeps its counts while it runs (every 2 s), so that a publish started again
+/// within the run goes on counting; removed when it ends.
+const STATE_FILE: &str = "publish-state.json";
+const CHECKPOINT_EVERY_NS: i64 = 2_000_000_000;
+
+/// The saved counts: the summary, and how far into `measurements.jsonl` it had counted.
+#[derive(Debug, Deserialize)]
+struct State {
+    offset: u64,
+    unwritten: u64,
+    summary: Summary,
+}
+
+/// Saves the counts whole or not at all (written beside, then renamed over the last).
+fn save_state(path: &Path, offset: u64, unwritten: u64, summary: &Summary) {
+    let text = serde_json::json!({ "offset": offset, "unwritten": unwritten, "summary": summary }).to_string();
+    let tmp = path.with_extension("json.tmp");
+    if let Err(e) = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path)) {
+        tracing::debug!("saving {}: {e}", path.display());
+    }
+}
+
+/// The counts of the publish before this one: its last saved state, and the lines it wrote
+/// after that (read back from `measurements.jsonl`).
+fn resume(state: &Path, jsonl: &Path) -> Result<(Summary, u64)> {
+    use std::io::Read;
+    let text = std::fs::read_to_string(state).with_context(|| format!("{}", state.display()))?;
+    let State { offset, unwritten, mut summary } =
+        serde_json::from_str(&text).with_context(|| format!("{}", state.display()))?;
+    let mut file = std::fs::File::open(jsonl).with_context(|| format!("{}", jsonl.display()))?;
+    file.seek(std::io::SeekFrom::Start(offset))?;
+    let mut rest = String::new();
+    file.read_to_string(&mut rest).with_context(|| format!("{}", jsonl.display()))?;
+    for line in rest.lines() {
+        if let Ok(l) = serde_json::from_str::<plumb_runtime::output::MeasurementLine>(line) {
+            summary.add_line(&l);
+        }
+    }
+    Ok((summary, unwritten))
 }
 
 /// `measurements.jsonl`: each line written whole, or not at all and counted. A disk that is full

@@ -2,7 +2,7 @@
 //! stage (from the traces the stages stamped), and errors against the truth.
 
 use plumb_model::angles::{wrap_diff_deg, wrap_diff_half_turn_deg};
-use plumb_model::stats::{quantile, ErrorStats};
+use plumb_model::stats::{ErrorStats, Histogram};
 use plumb_model::PileAngles;
 use plumb_runtime::output::{
     finite, CameraLine, ErrorLine, FramesLine, LatencyLine, LatestSample, MeasurementLine, SigmaLine, SummaryFile,
@@ -141,16 +141,21 @@ pub fn stage_order(k: &str) -> (Option<usize>, String) {
 }
 
 /// The per-stage latency table (ms) for a person: count, p50, p90, p99, max.
-pub fn latency_table(latencies: &BTreeMap<String, Vec<f64>>) -> String {
+pub fn latency_table(latencies: &BTreeMap<String, LatencyLine>) -> String {
     let mut s = format!("{:<17} {:>6} {:>9} {:>9} {:>9} {:>9}", "latency (ms)", "count", "p50", "p90", "p99", "max");
     let mut keys: Vec<&String> = latencies.keys().collect();
     keys.sort_by_key(|k| stage_order(k));
     for k in keys {
-        let mut v = latencies[k].clone();
-        v.sort_by(f64::total_cmp);
-        let q = |p: f64| quantile(&v, p) / 1e3;
-        let max = v.last().copied().unwrap_or(f64::NAN) / 1e3;
-        s.push_str(&format!("\n{k:<17} {:>6} {:>9.3} {:>9.3} {:>9.3} {max:>9.3}", v.len(), q(0.5), q(0.9), q(0.99)));
+        let l = &latencies[k];
+        let ms = |us: Option<f64>| us.map_or(f64::NAN, |us| us / 1e3);
+        s.push_str(&format!(
+            "\n{k:<17} {:>6} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+            l.count,
+            ms(l.p50_us),
+            ms(l.p90_us),
+            ms(l.p99_us),
+            ms(l.max_us)
+        ));
     }
     if latencies.keys().any(|k| k.starts_with("hop:")) {
         s.push_str("\n(hop:X is the transport and wait into stage X; frame_to_out runs from the later frame leaving its camera)");
@@ -158,20 +163,35 @@ pub fn latency_table(latencies: &BTreeMap<String, Vec<f64>>) -> String {
     s
 }
 
-/// Accumulates a run's measurements into its summary.
-#[derive(Debug)]
+/// What a measurement, or a line of it read back, gives the summary.
+struct Angles {
+    status: String,
+    t_ns: i64,
+    ok: bool,
+    /// Verticality, roll, pitch, inclination, azimuth (°).
+    measured: [f64; 5],
+    sigma_deg: f64,
+    latest_sample_deg: [f64; 3],
+    /// The attitude had a heading: roll, pitch and azimuth are global.
+    global: bool,
+}
+
+/// Accumulates a run's measurements into its summary. Its memory is bounded whatever the run's
+/// length, and it can be saved and read back (a publish started again goes on counting).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Summary {
     cameras: Vec<String>,
     truth: Option<PileAngles>,
     total: u64,
     by_status: BTreeMap<String, u64>,
-    latencies: BTreeMap<String, Vec<f64>>,
+    /// Bounded whatever the run's length (a pile is driven for hours).
+    latencies: BTreeMap<String, Histogram>,
     /// Per camera: frames seen in measurements, first and last frame sequence numbers, and ok
     /// measurements that it went into.
     frames: Vec<(u64, u64, u64, u64)>,
-    errors: BTreeMap<&'static str, ErrorStats>,
+    errors: BTreeMap<String, ErrorStats>,
     /// Of the ok measurements: σ, and whether |verticality error| ≤ 3σ.
-    sigmas: Vec<f64>,
+    sigmas: Histogram,
     within_3_sigma: u64,
     first_t_ns: Option<i64>,
     last_t_ns: Option<i64>,
@@ -188,7 +208,7 @@ impl Summary {
             latencies: BTreeMap::new(),
             frames,
             errors: BTreeMap::new(),
-            sigmas: Vec::new(),
+            sigmas: Histogram::default(),
             within_3_sigma: 0,
             first_t_ns: None,
             last_t_ns: None,
@@ -196,12 +216,17 @@ impl Summary {
     }
 
     pub fn add(&mut self, m: &PileMeasurement) {
-        self.total += 1;
         let camera = self.cameras.get(m.status_camera as usize).map(String::as_str);
-        *self.by_status.entry(measurement_status::name(m.status, camera)).or_default() += 1;
-        for (k, v) in latencies_us(m, &self.cameras) {
-            self.latencies.entry(k).or_default().push(v);
-        }
+        let angles = Angles {
+            status: measurement_status::name(m.status, camera),
+            t_ns: m.t_ns,
+            ok: m.status == measurement_status::OK,
+            measured: [m.verticality_deg, m.roll_deg, m.pitch_deg, m.inclination_deg, m.azimuth_deg],
+            sigma_deg: m.sigma_deg,
+            latest_sample_deg: m.latest_sample_deg,
+            global: m.flags & measurement_flags::NO_HEADING == 0,
+        };
+        self.add_angles(&angles, latencies_us(m, &self.cameras));
         for (f, q) in self.frames.iter_mut().zip(m.cameras.iter()) {
             if q.frame_seq != u64::MAX {
                 f.0 += 1;
@@ -210,34 +235,71 @@ impl Summary {
             }
             f.3 += u64::from(q.used == 1 && m.status == measurement_status::OK);
         }
-        self.first_t_ns.get_or_insert(m.t_ns);
-        self.last_t_ns = Some(m.t_ns);
-        if let (Some(t), measurement_status::OK) = (&self.truth, m.status) {
-            let dv = m.verticality_deg - t.verticality_deg;
-            if dv.is_finite() && m.sigma_deg.is_finite() {
-                self.sigmas.push(m.sigma_deg);
-                self.within_3_sigma += u64::from(dv.abs() <= 3.0 * m.sigma_deg);
-            }
-            let e = &mut self.errors;
-            e.entry("verticality_deg").or_default().add(dv);
-            e.entry("inclination_deg").or_default().add(m.inclination_deg - t.inclination_deg);
-            // Without a heading, roll, pitch and azimuth are relative to the hull, not the truth's frame.
-            let global = m.flags & measurement_flags::NO_HEADING == 0;
-            if global {
-                e.entry("roll_deg").or_default().add(wrap_diff_half_turn_deg(m.roll_deg, t.roll_deg));
-                e.entry("pitch_deg").or_default().add(wrap_diff_half_turn_deg(m.pitch_deg, t.pitch_deg));
-            }
-            let l = m.latest_sample_deg;
-            e.entry("latest_sample.verticality_deg").or_default().add(l[0] - t.verticality_deg);
-            if global {
-                e.entry("latest_sample.roll_deg").or_default().add(wrap_diff_half_turn_deg(l[1], t.roll_deg));
-                e.entry("latest_sample.pitch_deg").or_default().add(wrap_diff_half_turn_deg(l[2], t.pitch_deg));
-            }
-            // The lean direction is only defined for a pile that leans.
-            if t.inclination_deg > 0.05 && global {
-                e.entry("azimuth_deg").or_default().add(wrap_diff_deg(m.azimuth_deg, t.azimuth_deg));
-            }
+    }
+
+    /// A line of `measurements.jsonl` read back (a publish started again counts the lines
+    /// written after its last checkpoint): everything but the frames, which a line does not
+    /// number, and publish's own time, which a line does not carry.
+    pub fn add_line(&mut self, l: &MeasurementLine) {
+        let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
+        let angles = Angles {
+            status: l.status.clone(),
+            t_ns: l.t_ns,
+            ok: l.status == "ok",
+            measured: [l.verticality_deg, l.roll_deg, l.pitch_deg, l.inclination_deg, l.azimuth_deg].map(v),
+            sigma_deg: v(l.sigma_deg),
+            latest_sample_deg: [l.latest_sample.verticality_deg, l.latest_sample.roll_deg, l.latest_sample.pitch_deg]
+                .map(v),
+            global: l.azimuth_reference != "hull",
+        };
+        self.add_angles(&angles, l.latency_us.clone());
+        for (f, name) in self.frames.iter_mut().zip(&self.cameras) {
+            f.3 += u64::from(angles.ok && l.cameras.get(name).is_some_and(|c| c.used));
         }
+    }
+
+    fn add_angles(&mut self, a: &Angles, latencies: BTreeMap<String, f64>) {
+        self.total += 1;
+        *self.by_status.entry(a.status.clone()).or_default() += 1;
+        for (k, v) in latencies {
+            self.latencies.entry(k).or_default().add(v);
+        }
+        self.first_t_ns.get_or_insert(a.t_ns);
+        self.last_t_ns = Some(a.t_ns);
+        let Some(t) = self.truth.filter(|_| a.ok) else { return };
+        let [vert, roll, pitch, incl, az] = a.measured;
+        let dv = vert - t.verticality_deg;
+        if dv.is_finite() && a.sigma_deg.is_finite() {
+            self.sigmas.add(a.sigma_deg);
+            self.within_3_sigma += u64::from(dv.abs() <= 3.0 * a.sigma_deg);
+        }
+        let mut add = |k: &str, e: f64| self.errors.entry(k.to_string()).or_default().add(e);
+        add("verticality_deg", dv);
+        add("inclination_deg", incl - t.inclination_deg);
+        // Without a heading, roll, pitch and azimuth are relative to the hull, not the truth's frame.
+        if a.global {
+            add("roll_deg", wrap_diff_half_turn_deg(roll, t.roll_deg));
+            add("pitch_deg", wrap_diff_half_turn_deg(pitch, t.pitch_deg));
+        }
+        let l = a.latest_sample_deg;
+        add("latest_sample.verticality_deg", l[0] - t.verticality_deg);
+        if a.global {
+            add("latest_sample.roll_deg", wrap_diff_half_turn_deg(l[1], t.roll_deg));
+            add("latest_sample.pitch_deg", wrap_diff_half_turn_deg(l[2], t.pitch_deg));
+        }
+        // The lean direction is only defined for a pile that leans.
+        if t.inclination_deg > 0.05 && a.global {
+            add("azimuth_deg", wrap_diff_deg(az, t.azimuth_deg));
+        }
+    }
+
+    fn latency_lines(&self) -> BTreeMap<String, LatencyLine> {
+        self.latencies.iter().map(|(k, h)| (k.clone(), LatencyLine::of_histogram(h))).collect()
+    }
+
+    /// Measurements counted so far.
+    pub fn count(&self) -> u64 {
+        self.total
     }
 
     pub fn ok_count(&self) -> u64 {
@@ -255,13 +317,12 @@ impl Summary {
             })
             .collect();
         let truth = self.truth.is_some();
-        let mut s = self.sigmas.clone();
-        s.sort_by(f64::total_cmp);
+        let s = &self.sigmas;
         SummaryFile {
             measurements: self.total,
             by_status: self.by_status.clone(),
             frames,
-            latency_us: self.latencies.iter().map(|(k, v)| (k.clone(), LatencyLine::of(v))).collect(),
+            latency_us: self.latency_lines(),
             duration_s: match (self.first_t_ns, self.last_t_ns) {
                 (Some(a), Some(b)) => Some((b - a) as f64 / 1e9),
                 _ => None,
@@ -271,13 +332,13 @@ impl Summary {
             // Set by the writer of `measurements.jsonl`.
             unwritten_lines: None,
             truth: self.truth,
-            error: truth.then(|| self.errors.iter().map(|(k, v)| ((*k).to_string(), error_line(v))).collect()),
+            error: truth.then(|| self.errors.iter().map(|(k, v)| (k.clone(), error_line(v))).collect()),
             // How honest σ was: the share of ok measurements whose verticality error is within
             // 3σ, and the median σ.
             sigma: truth.then(|| SigmaLine {
-                n: s.len(),
+                n: s.len() as usize,
                 within_3_sigma: (!s.is_empty()).then(|| self.within_3_sigma as f64 / s.len() as f64),
-                median_deg: finite(quantile(&s, 0.5)),
+                median_deg: finite(s.quantile(0.5)),
             }),
             more: Default::default(),
         }
@@ -293,7 +354,7 @@ impl Summary {
         }
         if !self.latencies.is_empty() {
             s.push('\n');
-            s.push_str(&latency_table(&self.latencies));
+            s.push_str(&latency_table(&self.latency_lines()));
         }
         if let Some(t) = &self.truth {
             s.push_str(&format!(
@@ -313,12 +374,10 @@ impl Summary {
                 }
             }
             if !self.sigmas.is_empty() {
-                let mut v = self.sigmas.clone();
-                v.sort_by(f64::total_cmp);
                 s.push_str(&format!(
                     "\nσ: median {:.6}°, {:.1}% of ok measurements within 3σ of the truth",
-                    quantile(&v, 0.5),
-                    100.0 * self.within_3_sigma as f64 / v.len() as f64
+                    self.sigmas.quantile(0.5),
+                    100.0 * self.within_3_sigma as f64 / self.sigmas.len() as f64
                 ));
             }
         }

@@ -265,6 +265,59 @@ impl Restarts {
     }
 }
 
+/// The launcher's watch on every node's status heartbeat (`plumb/status`, once a second): a
+/// node whose status stops coming (the whole process stopped, or deadlocked), or, in a live
+/// run, whose main loop has not turned for `[pipeline] hung_after_s`, is hung. A node is judged
+/// only once it has been heard from; a lossless replay's loops may wait on backpressure for as
+/// long as their readers take, so there only the status itself counts.
+struct Heartbeats {
+    subscriber: Option<iceoryx2::port::subscriber::Subscriber<ipc::Service, plumb_shm_types::NodeStatus, ()>>,
+    /// By pid: when its last status came, and that status's send time and loop beat.
+    heard: HashMap<u32, (Instant, i64, i64)>,
+    hung_after: Duration,
+    live: bool,
+}
+
+impl Heartbeats {
+    fn new(cfg: &PipelineConfig, node: &Node<ipc::Service>) -> Self {
+        let subscriber = plumb_runtime::status::status_service(node, cfg)
+            .map_err(|e| anyhow!(e))
+            .and_then(|s| s.subscriber_builder().create().map_err(|e| anyhow!("{e:?}")));
+        if let Err(e) = &subscriber {
+            eprintln!("plumb: no watch on the nodes' heartbeats: {e}");
+        }
+        Self {
+            subscriber: subscriber.ok(),
+            heard: HashMap::new(),
+            hung_after: Duration::from_secs_f64(cfg.hung_after_s),
+            live: !cfg.qos.lossless,
+        }
+    }
+
+    /// The first running node that is hung, and why.
+    fn hung(&mut self, children: &[Running]) -> Option<(usize, String)> {
+        let sub = self.subscriber.as_ref()?;
+        while let Ok(Some(sample)) = sub.receive() {
+            let s = *sample.payload();
+            self.heard.insert(s.pid, (Instant::now(), s.t_ns, s.beat_ns));
+        }
+        let limit_ns = self.hung_after.as_nanos() as i64;
+        for (i, c) in children.iter().enumerate().filter(|(_, c)| c.status.is_none()) {
+            let Some(&(at, t_ns, beat_ns)) = self.heard.get(&c.pid()) else { continue };
+            let why = if at.elapsed() > self.hung_after {
+                format!("no status for {:.1} s", at.elapsed().as_secs_f64())
+            } else if self.live && beat_ns > 0 && t_ns - beat_ns > limit_ns {
+                format!("its main loop has not turned for {:.1} s", (t_ns - beat_ns) as f64 * 1e-9)
+            } else {
+                continue;
+            };
+            self.heard.remove(&c.pid());
+            return Some((i, why));
+        }
+        None
+    }
+}
+
 fn terminate(c: &Running) {
     if c.status.is_none() {
         if let Some(pid) = rustix::process::Pid::from_raw(c.pid() as i32) {
@@ -521,11 +574,19 @@ fn start_and_watch(
     let started = Instant::now() + Duration::from_nanos(lead_ns as u64);
     // Nodes waiting to be started again: (index in `children`, when).
     let mut due: Vec<(usize, Instant)> = Vec::new();
+    let mut watch = Heartbeats::new(cfg, node);
     loop {
         // iceoryx2's wait returns an error on SIGINT/SIGTERM: the user asked us to stop.
         if node.wait(Duration::from_millis(50)).is_err() {
             println!("plumb: stopping (signal)");
             return None;
+        }
+        if let Some((i, why)) = watch.hung(children) {
+            let c = &children[i];
+            eprintln!("plumb: node {} (pid {}) is hung: {why}; killing it", c.name, c.pid());
+            if let Some(pid) = rustix::process::Pid::from_raw(c.pid() as i32) {
+                let _ = rustix::process::kill_process(pid, rustix::process::Signal::KILL);
+            }
         }
         for i in reap_all(children) {
             let c = &children[i];

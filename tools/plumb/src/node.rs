@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use plumb_runtime::contract::NodeContext;
-use plumb_runtime::viz::Viz;
+use plumb_runtime::viz::{rerun, Viz};
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -20,6 +20,17 @@ pub fn run(kind: &str, pipeline: &Path, name: &str, out: &Path) -> Result<ExitCo
     };
     // The node's Rerun logger: its own thread, so logging never waits on the stage.
     let viz = Viz::start(&cfg, spec, out);
+    // A restart shows on the timeline where it happened, and as the node's count.
+    let restarts: u32 = std::env::var(plumb_runtime::env::RESTARTS).ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    if restarts > 0 {
+        let (node, now) = (name.to_string(), plumb_runtime::clock::run_clock_ns());
+        viz.log(move |rec| {
+            rec.set_timestamp_nanos_since_epoch("exposure", now);
+            let text = format!("node {node} started again by the launcher (restart {restarts})");
+            rec.log("log/supervision", &rerun::TextLog::new(text).with_level("WARN"))?;
+            rec.log(format!("supervision/restarts/{node}"), &rerun::Scalars::single(f64::from(restarts)))
+        });
+    }
     let _status = plumb_runtime::status::Reporter::start(&cfg, name);
     let result = contract.run(NodeContext { cfg: &cfg, spec, out, viz: &viz });
     viz.finish();

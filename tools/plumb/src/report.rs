@@ -127,7 +127,7 @@ pub fn run(dir: &Path, json_out: bool) -> Result<ExitCode> {
     let ids: std::collections::BTreeSet<&String> = rerun.iter().flat_map(|r| r.recording_ids.iter()).collect();
     let report = json!({
         "measurements": lines - bad,
-        "latency_us": table,
+        "latency_us": &table,
         "drops": drops,
         "rerun": {
             "recording_ids": ids,
@@ -149,7 +149,7 @@ pub fn run(dir: &Path, json_out: bool) -> Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!("{}: {} measurements", dir.display(), lines - bad);
-        println!("{}", latency_table(&latencies));
+        println!("{}", latency_table(&table));
         let d: Vec<String> = drops.iter().map(|(k, v)| format!("{k} {v}")).collect();
         println!("drops: {}", if d.is_empty() { "none recorded".into() } else { d.join(", ") });
         if !rerun.is_empty() {

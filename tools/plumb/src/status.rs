@@ -122,6 +122,7 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
                     "name": n.name, "pid": n.pid, "alive": n.alive,
                     "rate_hz": st.and_then(node_rate),
                     "errors": st.map(|s| s.errors),
+                    "restarts": st.map(|s| s.restarts),
                     "last_error": st.map(|s| text_of(&s.last_error)).filter(|e| !e.is_empty()),
                 })
             })
@@ -140,17 +141,21 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
         return Ok(ExitCode::SUCCESS);
     }
     println!("run under iceoryx2 prefix {:?}", cfg.iceoryx_prefix);
-    println!("{:<20} {:>8} {:>6} {:>9} {:>7}  last error", "node", "pid", "state", "rate Hz", "errors");
+    println!(
+        "{:<20} {:>8} {:>6} {:>9} {:>7} {:>8}  last error",
+        "node", "pid", "state", "rate Hz", "errors", "restarts"
+    );
     for n in &graph {
         let st = latest.get(&n.name);
         let rate = st.and_then(node_rate);
         println!(
-            "{:<20} {:>8} {:>6} {:>9} {:>7}  {}",
+            "{:<20} {:>8} {:>6} {:>9} {:>7} {:>8}  {}",
             n.name,
             n.pid,
             if n.alive { "alive" } else { "dead" },
             rate.map_or("-".into(), |r| format!("{r:.1}")),
             st.map_or("-".into(), |s| s.errors.to_string()),
+            st.map_or("-".into(), |s| s.restarts.to_string()),
             st.map(|s| text_of(&s.last_error)).filter(|e| !e.is_empty()).unwrap_or_else(|| "-".into())
         );
     }
