@@ -75,3 +75,49 @@ fn a_dataset_with_a_bad_header_is_refused_with_one_line() {
     assert!(!status.success());
     assert!(err.contains("frames.csv") && err.contains("no column \"camera\""), "{err}");
 }
+
+/// The bad inputs a dataset can hold, in one replay: a cut PNG, a frame of the wrong size, an
+/// attitude row of NaN and one whose clock jumped back. Each is named or flagged; every other
+/// measurement is intact. A rig whose R is not a rotation is refused with one line.
+#[test]
+fn bad_inputs_are_named_or_flagged_and_nothing_else_is_lost() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("badinputs");
+    let ds = record(&sb, "full_clean.toml", "0.8");
+    let cut = std::fs::read(ds.join("frames/left_000001.png")).unwrap();
+    std::fs::write(ds.join("frames/left_000001.png"), &cut[..cut.len() / 2]).unwrap();
+    image::GrayImage::new(640, 480).save(ds.join("frames/right_000003.png")).unwrap();
+    let attitude = ds.join("attitude.csv");
+    let mut rows = std::fs::read_to_string(&attitude).unwrap();
+    let first_t: i64 = rows.lines().nth(1).unwrap().split(',').next().unwrap().parse().unwrap();
+    rows.push_str(&format!("{},NaN,0.0,0.0\n{},30.0,-30.0,0.0\n", first_t + 1, first_t - 10_000_000_000));
+    std::fs::write(&attitude, rows).unwrap();
+    let (status, err) = replay(&sb, &ds);
+    assert!(status.success(), "{err}");
+    assert!(err.contains("left_000001.png") && err.contains("right_000003.png"), "the bad files are named: {err}");
+    assert!(err.contains("attitude.csv") && err.contains("finite"), "the NaN row is named: {err}");
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    assert_eq!(lines.len(), 8, "one line per pair");
+    assert_eq!(lines[1]["status"], "bad_frame:left");
+    assert_eq!(lines[3]["status"], "bad_frame:right");
+    assert!(err.contains("640"), "the wrong size is said: {err}");
+    for (i, l) in lines.iter().enumerate().filter(|(i, _)| ![1, 3].contains(i)) {
+        assert_eq!(l["status"], "ok", "line {i}: {l}");
+        assert!((l["verticality_deg"].as_f64().unwrap() - 89.5).abs() < 0.01, "line {i}: {l}");
+    }
+    // A rig whose rotation is not one: refused before anything starts, naming the camera.
+    let rig = ds.join("rig.toml");
+    let text = std::fs::read_to_string(&rig).unwrap();
+    let bent = text.replacen("R_hull_cam = [", "R_hull_cam = [1.5, ", 1);
+    let bent = {
+        // Keep nine numbers: drop the first original one.
+        let (head, tail) = bent.split_once("R_hull_cam = [1.5, ").unwrap();
+        let (_, rest) = tail.split_once(',').unwrap();
+        format!("{head}R_hull_cam = [1.5,{rest}")
+    };
+    std::fs::write(&rig, bent).unwrap();
+    let (status, err) = replay(&sb, &ds);
+    assert!(!status.success());
+    assert!(err.contains("rig.toml") && err.contains("rotation"), "{err}");
+    assert_eq!(err.lines().filter(|l| l.starts_with("plumb:")).count(), 1, "{err}");
+}

@@ -275,3 +275,119 @@ fn serial_sensor_is_reopened_after_it_goes_away() {
     let ok = lines.iter().filter(|l| l["status"] == "ok").count();
     assert!(ok >= 20, "{ok} of {} ok", lines.len());
 }
+
+/// One garbage line of a flood: random bytes, broken checksums, cut sentences, numbers that are
+/// no numbers, impossible angles behind a good checksum, other talkers, and overlong lines.
+fn garbage(rng: &mut u64, good: &str) -> String {
+    let mut next = || {
+        *rng ^= *rng << 13;
+        *rng ^= *rng >> 7;
+        *rng ^= *rng << 17;
+        *rng
+    };
+    match next() % 9 {
+        0 => (0..(10 + next() % 190)).map(|_| char::from(b' ' + (next() % 95) as u8)).collect(),
+        1 => good.replacen("0.000", "9.000", 1),
+        2 => good[..(next() as usize % good.len()).max(1)].to_string(),
+        3 => plumb_sensors::with_checksum("PSXN,23,nan,inf,-0,1e999"),
+        4 => plumb_sensors::with_checksum("PSXN,23,0.000,400.000,0.000,0.000"),
+        5 => plumb_sensors::with_checksum("PSXN,23,0.000,25.000,-25.000,0.000"),
+        6 => plumb_sensors::with_checksum("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
+        7 => "A".repeat(3000),
+        _ => "$*".to_string(),
+    }
+}
+
+/// A flood of garbage beside a sensor's good sentences, for 4 s, 20 garbage lines to each good
+/// one (about 1,000 a second), on loopback: the node keeps ≥ 99% of the good samples, counts
+/// the bad ones, and the graph keeps measuring.
+fn flood(tag: &str, tcp: bool) {
+    use std::io::{BufRead, Write};
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new(tag);
+    let (source, udp_port, listener) = if tcp {
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        (format!("source = \"tcp\"\nconnect = \"127.0.0.1:{port}\""), 0, Some(listener))
+    } else {
+        let port = std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        (format!("source = \"udp\"\nlisten = \"{port}\""), port, None)
+    };
+    let path = sensor_pipeline(&sb, &source, "psxn23");
+    let mut child = sb
+        .command()
+        .arg("run")
+        .arg(&path)
+        .args(["--seconds", "9", "--no-rerun", "--out"])
+        .arg(sb.out())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The node's lines, as they come: the flood starts once it listens (or has connected).
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let stderr = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    let ready = if tcp { "sentences from tcp" } else { "sentences on udp" };
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !rx.recv_timeout(Duration::from_secs(1)).is_ok_and(|l| l.contains(ready)) {
+        assert!(std::time::Instant::now() < deadline, "the attitude node never came up");
+    }
+    let mut stream = listener.map(|l| l.accept().unwrap().0);
+    let udp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut send = |line: &str| match stream.as_mut() {
+        Some(s) => s.write_all(format!("{line}\r\n").as_bytes()).unwrap(),
+        None => {
+            udp.send_to(format!("{line}\r\n").as_bytes(), ("127.0.0.1", udp_port)).unwrap();
+        }
+    };
+    let good = plumb_sensors::with_checksum("PSXN,23,0.000,0.000,0.000,0.000");
+    let (mut rng, mut sent_good, mut sent_bad) = (0x9e37_79b9_7f4a_7c15u64, 0u64, 0u64);
+    let start = std::time::Instant::now();
+    while start.elapsed() < Duration::from_secs(4) {
+        send(&good);
+        sent_good += 1;
+        for _ in 0..20 {
+            send(&garbage(&mut rng, &good));
+            sent_bad += 1;
+            std::thread::sleep(Duration::from_micros(900));
+        }
+    }
+    let status = wait_with(&mut child, Duration::from_secs(120), |_| {});
+    drop(stream);
+    let err = reader.join().unwrap();
+    assert!(status.success(), "{err}");
+    // "stopped: N samples, M bad sentences"
+    let stopped = err.lines().find_map(|l| l.split_once("stopped: ")).map(|(_, s)| s.to_string()).expect(&err);
+    let count = |what: &str| -> u64 {
+        let words: Vec<&str> = stopped.split([' ', ',']).collect();
+        let i = words.iter().position(|w| *w == what).unwrap();
+        words[i - 1].parse().unwrap()
+    };
+    let (samples, bad) = (count("samples"), count("bad"));
+    eprintln!("{tag}: {samples} of {sent_good} good samples kept, {bad} bad counted of {sent_bad} garbage lines");
+    assert!(samples * 100 >= sent_good * 99 && samples <= sent_good, "{stopped}");
+    assert!(bad * 10 >= sent_bad * 9, "{stopped}");
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    let ok = lines.iter().filter(|l| l["status"] == "ok").count();
+    assert!(ok >= 20, "{ok} of {} ok: {err}", lines.len());
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}
+
+#[test]
+fn a_garbage_flood_over_udp_keeps_the_good_samples() {
+    flood("udpflood", false);
+}
+
+#[test]
+fn a_garbage_flood_over_tcp_keeps_the_good_samples() {
+    flood("tcpflood", true);
+}

@@ -86,7 +86,7 @@ fn listen_addr(listen: &str) -> Result<std::net::SocketAddr, String> {
 /// a port that another program holds, an address that is not this host's.
 fn bind_udp(node: &str, what: &str, listen: &str) -> Result<std::net::UdpSocket> {
     let addr = listen_addr(listen).map_err(|e| anyhow!("node {node}: {what}: {e}"))?;
-    std::net::UdpSocket::bind(addr).map_err(|e| match e.kind() {
+    let socket = std::net::UdpSocket::bind(addr).map_err(|e| match e.kind() {
         std::io::ErrorKind::AddrInUse => {
             anyhow!("node {node}: {what}: udp port {} on {} is in use by another program", addr.port(), addr.ip())
         }
@@ -94,8 +94,23 @@ fn bind_udp(node: &str, what: &str, listen: &str) -> Result<std::net::UdpSocket>
             anyhow!("node {node}: {what}: {} is not an address of this host", addr.ip())
         }
         _ => anyhow!("node {node}: {what}: cannot listen on udp {addr}: {e}"),
-    })
+    })?;
+    // Room for a second of datagrams while the node is not scheduled (a busy host, a flood of
+    // garbage beside the good sentences); the kernel caps it at net.core.rmem_max.
+    if let Err(e) = rustix::net::sockopt::set_socket_recv_buffer_size(&socket, UDP_RECEIVE_BUFFER) {
+        tracing::debug!(node, "{what}: keeping the default receive buffer: {e}");
+    }
+    Ok(socket)
 }
+
+/// The UDP receive buffer asked for: a datagram of a few dozen bytes takes about a kilobyte of
+/// it, so this holds a few thousand.
+const UDP_RECEIVE_BUFFER: usize = 4 << 20;
+
+/// The longest line a stream source reads as one: NMEA sentences are at most 82 characters and
+/// the proprietary ones not much more. Anything longer is read in pieces of this size, each a bad
+/// sentence, so a stream without newlines cannot grow the node's memory.
+const MAX_LINE_BYTES: u64 = 4096;
 
 impl Params {
     fn check(&self, cfg: &PipelineConfig) -> Result<(), String> {
@@ -395,12 +410,12 @@ fn run_stream(
     let mut sink = SentenceSink::new(cfg, &spec.name, &outlet, viz, headings)?;
     tracing::info!(node = %spec.name, "{} sentences from {what}", cfg.rig.attitude.protocol);
     let mut connections = 0u64;
-    'connect: while node.wait(Duration::ZERO).is_ok() {
+    'connect: while plumb_runtime::serve::wait(&node, Duration::ZERO).is_ok() {
         let stream = match open() {
             Ok(s) => s,
             Err(e) => {
                 tracing::warn!(node = %spec.name, "{what}: {e}; retrying in 1 s");
-                if node.wait(Duration::from_secs(1)).is_err() {
+                if plumb_runtime::serve::wait(&node, Duration::from_secs(1)).is_err() {
                     break;
                 }
                 continue;
@@ -414,7 +429,7 @@ fn run_stream(
             let mut buf = Vec::new();
             loop {
                 buf.clear();
-                let event = match lines.read_until(b'\n', &mut buf) {
+                let event = match std::io::Read::take(&mut lines, MAX_LINE_BYTES).read_until(b'\n', &mut buf) {
                     Ok(0) => StreamEvent::Closed("the stream ended".into()),
                     Ok(_) => StreamEvent::Line(String::from_utf8_lossy(&buf).into_owned(), run_clock_ns()),
                     Err(e)
@@ -436,7 +451,7 @@ fn run_stream(
             }
         });
         loop {
-            if node.wait(Duration::ZERO).is_err() {
+            if plumb_runtime::serve::wait(&node, Duration::ZERO).is_err() {
                 break 'connect;
             }
             match rx.recv_timeout(Duration::from_millis(200)) {
@@ -449,7 +464,7 @@ fn run_stream(
                 Err(crossbeam::channel::RecvTimeoutError::Disconnected) => break,
             }
         }
-        if node.wait(Duration::from_secs(1)).is_err() {
+        if plumb_runtime::serve::wait(&node, Duration::from_secs(1)).is_err() {
             break;
         }
     }
@@ -510,7 +525,7 @@ fn run_udp(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, listen: &str, headi
     let bound = socket.local_addr().map_or_else(|_| listen.to_string(), |a| a.to_string());
     tracing::info!(node = %spec.name, "{} sentences on udp {bound}", setup.protocol);
     let mut buf = vec![0u8; 4096];
-    while node.wait(Duration::ZERO).is_ok() {
+    while plumb_runtime::serve::wait(&node, Duration::ZERO).is_ok() {
         let n = match socket.recv(&mut buf) {
             Ok(n) => n,
             // Timeouts, and signals (a stop request is seen at the top of the loop).
@@ -655,7 +670,7 @@ fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, dir: &std::path
         } else {
             0
         };
-        if node.wait(Duration::from_nanos(pause as u64)).is_err() {
+        if plumb_runtime::serve::wait(&node, Duration::from_nanos(pause as u64)).is_err() {
             return Ok(());
         }
         let begin = mono_ns();
@@ -666,7 +681,7 @@ fn run_dataset(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz, dir: &std::path
     }
     tracing::info!(node = %spec.name, "end of {}", dir.join("attitude.csv").display());
     // Stay: the samples already sent stay valid while this node lives.
-    while node.wait(Duration::from_millis(200)).is_ok() {}
+    while plumb_runtime::serve::wait(&node, Duration::from_millis(200)).is_ok() {}
     Ok(())
 }
 
@@ -771,7 +786,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
         // As in the camera: wait every turn, so a stop request is never missed.
         let now = run_clock_ns();
         let next = (last_slot + 1) * period_ns;
-        if node.wait(Duration::from_nanos((next - now).max(0) as u64)).is_err() {
+        if plumb_runtime::serve::wait(&node, Duration::from_nanos((next - now).max(0) as u64)).is_err() {
             break;
         }
         let now = run_clock_ns();

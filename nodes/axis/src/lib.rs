@@ -55,7 +55,7 @@ fn default_min_points() -> usize {
 }
 
 /// The layout of a frame's pixels, or why the frame header cannot be read as the rig's camera.
-fn check_header(h: &FrameHeader, len: usize, width: u32, height: u32) -> Result<Layout, String> {
+pub fn check_header(h: &FrameHeader, len: usize, width: u32, height: u32) -> Result<Layout, String> {
     if h.flags & frame_flags::SOURCE_ERROR != 0 {
         return Err("the source marked the frame bad".into());
     }
