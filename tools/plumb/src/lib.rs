@@ -13,6 +13,7 @@ pub mod plot;
 pub mod registry;
 pub mod report;
 pub mod sim;
+pub mod soak;
 pub mod status;
 pub mod survey;
 
@@ -159,6 +160,10 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// A long run at camera rate, sampled from outside: every process's memory and file
+    /// descriptors, the shared memory, the measurements' rate and latency; fails when
+    /// descriptors or shared memory grow.
+    Soak(soak::SoakArgs),
     /// Per-stage latency (count, p50, p90, p99, max) and drops of a finished run, from the
     /// stages' own timestamps; also into DIR/summary.json and DIR/latency_cdf.png.
     Report {
@@ -217,6 +222,7 @@ pub fn main() -> ExitCode {
             .map_err(|e| anyhow::anyhow!("--codec: {e}"))
             .and_then(|codec| dataset::encode_video(&d, &out, codec)),
         Command::Report { dir, json } => report::run(&dir, json),
+        Command::Soak(args) => soak::run(args),
         Command::Status { pipeline, listen_s, json } => status::run(pipeline, listen_s, json),
         Command::Eval {
             scenes,
