@@ -66,15 +66,15 @@ fn killed_nodes_are_started_again_and_the_run_carries_on() {
         .command()
         .arg("run")
         .arg(repo().join("pipeline.toml"))
-        .args(["--seconds", "24", "--no-rerun", "--out"])
+        .args(["--seconds", "60", "--no-rerun", "--out"])
         .arg(sb.out())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let err = child.stderr.take().map(|e| std::thread::spawn(move || std::io::read_to_string(e).unwrap_or_default()));
-    // Once measurements flow, a node of each kind is killed in turn, each once 20 more
-    // measurements are written; the run clock's time of each kill is kept.
+    // Once measurements flow, a node of each kind is killed in turn, each once 80 more
+    // measurements are written (8 s at 10 Hz); the run clock's time of each kill is kept.
     let victims = ["axis-left", "camera-right", "publish", "fusion", "attitude"];
     let mut kills: Vec<(&str, i64)> = Vec::new();
     let mut next_at = 5;
@@ -86,7 +86,7 @@ fn killed_nodes_are_started_again_and_the_run_carries_on() {
             if let Some((pid, _)) = children_of(c.id()).into_iter().find(|(_, cmd)| cmd.contains(&name)) {
                 send_signal(pid, 9);
                 kills.push((victim, plumb_runtime::clock::run_clock_ns()));
-                next_at = n + 20;
+                next_at = n + 80;
             }
         }
     });
@@ -117,7 +117,19 @@ fn killed_nodes_are_started_again_and_the_run_carries_on() {
     for (victim, t_kill) in &kills {
         let back = lines.iter().find(|l| l["status"] == "ok" && l["t_ns"].as_i64().unwrap() > *t_kill);
         let back = back.unwrap_or_else(|| panic!("never ok again after {victim} was killed"));
-        eprintln!("{victim} killed: ok again {:.2} s later", (back["t_ns"].as_i64().unwrap() - t_kill) as f64 * 1e-9);
+        let t_back = back["t_ns"].as_i64().unwrap();
+        eprintln!("{victim} killed: ok again {:.2} s later", (t_back - t_kill) as f64 * 1e-9);
+        // The missing time is flagged: while an extractor or a camera is down, its pairs say so.
+        if let Some(camera) = victim.strip_prefix("axis-").or(victim.strip_prefix("camera-")) {
+            let missing: Vec<&serde_json::Value> =
+                lines.iter().filter(|l| (*t_kill..t_back).contains(&l["t_ns"].as_i64().unwrap())).collect();
+            assert!(
+                !missing.is_empty()
+                    && missing.iter().all(|l| l["status"].as_str().unwrap().ends_with(&format!(":{camera}"))),
+                "{victim}: {:?}",
+                missing.iter().map(|l| &l["status"]).collect::<Vec<_>>()
+            );
+        }
     }
     let summary: serde_json::Value = read_summary(&sb.out());
     // The restarted publish went on counting from where the killed one had got to.

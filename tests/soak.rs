@@ -24,7 +24,7 @@ fn a_short_soak_shows_no_descriptor_or_shared_memory_growth() {
     );
     let log = std::fs::read_to_string(sb.out().join("run.log")).unwrap_or_default();
     assert!(status.success(), "{out}\n{err}\n{log}");
-    assert!(out.contains("shared memory:") && out.contains("MiB/hour"), "{out}");
+    assert!(out.contains("shared memory:") && out.contains("private MiB/h"), "{out}");
     // Every process was sampled through the run.
     let csv = std::fs::read_to_string(sb.out().join("soak_processes.csv")).unwrap();
     for node in ["launcher", "camera-left", "camera-right", "attitude", "axis-left", "axis-right", "fusion", "publish"]
@@ -34,7 +34,7 @@ fn a_short_soak_shows_no_descriptor_or_shared_memory_growth() {
     }
     let run = std::fs::read_to_string(sb.out().join("soak_run.csv")).unwrap();
     let last: Vec<&str> = run.lines().last().unwrap().split(',').collect();
-    assert!(last[3].parse::<u64>().unwrap() >= 150, "measurements: {run}");
+    assert!(last[4].parse::<u64>().unwrap() >= 150, "measurements: {run}");
     assert!(last[1].parse::<u64>().unwrap() > 0, "no shared memory seen: {run}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }

@@ -86,6 +86,10 @@ pub struct CameraLine {
     pub diameter_mm: Option<f64>,
     /// Whether its plane went into the axis.
     pub used: bool,
+    /// The camera's sequence number of the frame (none when no frame was paired): gaps are
+    /// frames that no measurement used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_seq: Option<u64>,
     /// What failed, or why an ok camera was left out.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub detail: Option<String>,
@@ -188,6 +192,7 @@ mod tests {
             coverage: Some(0.97),
             diameter_mm: Some(5000.3),
             used: true,
+            frame_seq: Some(41),
             detail: None,
         };
         MeasurementLine {

@@ -81,13 +81,20 @@ impl Sinks {
         if let Some(dir) = self.file.as_ref().and_then(|f| f.parent()) {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         }
+        // No footer: the SDK builds a file's footer (an index of every chunk) in memory for the
+        // file's whole life, which grows by hundreds of MiB an hour at camera rate
+        // (rerun-io/rerun#12623); a pile is driven for hours. The file is still a whole
+        // recording, read in order; `rerun rrd optimize` adds the index afterwards.
+        let file_sink = |file: &PathBuf| {
+            let options = rerun::sink::FileSinkOptions { write_footer: false };
+            rerun::sink::FileSink::with_options(file, options).map_err(|e| format!("{}: {e}", file.display()))
+        };
         let rec = match (&self.file, &self.viewer) {
             (Some(file), Some(url)) => {
-                let file_sink = rerun::sink::FileSink::new(file).map_err(|e| format!("{}: {e}", file.display()))?;
                 let uri = url.parse().map_err(|e| format!("viewer {url}: {e}"))?;
-                builder.set_sinks((rerun::sink::GrpcSink::new(uri), file_sink))
+                builder.set_sinks((rerun::sink::GrpcSink::new(uri), file_sink(file)?))
             }
-            (Some(file), None) => builder.save(file),
+            (Some(file), None) => builder.set_sinks((file_sink(file)?,)),
             (None, Some(url)) => builder.connect_grpc_opts(url.clone()),
             (None, None) => return Err("no sink".into()),
         };

@@ -87,6 +87,7 @@ pub fn measurement_line(m: &PileMeasurement, cameras: &[String]) -> MeasurementL
             coverage: finite(q.coverage),
             diameter_mm: finite(2.0 * q.radius_mm),
             used: q.used == 1,
+            frame_seq: (q.frame_seq != u64::MAX).then_some(q.frame_seq),
             detail: says_why.then(|| text_of(&q.detail)),
         };
         cams.insert(name.clone(), camera);
@@ -238,8 +239,8 @@ impl Summary {
     }
 
     /// A line of `measurements.jsonl` read back (a publish started again counts the lines
-    /// written after its last checkpoint): everything but the frames, which a line does not
-    /// number, and publish's own time, which a line does not carry.
+    /// written after its last checkpoint): everything but publish's own time, which a line
+    /// does not carry.
     pub fn add_line(&mut self, l: &MeasurementLine) {
         let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
         let angles = Angles {
@@ -254,7 +255,13 @@ impl Summary {
         };
         self.add_angles(&angles, l.latency_us.clone());
         for (f, name) in self.frames.iter_mut().zip(&self.cameras) {
-            f.3 += u64::from(angles.ok && l.cameras.get(name).is_some_and(|c| c.used));
+            let Some(c) = l.cameras.get(name) else { continue };
+            if let Some(seq) = c.frame_seq {
+                f.0 += 1;
+                f.1 = f.1.min(seq);
+                f.2 = f.2.max(seq);
+            }
+            f.3 += u64::from(angles.ok && c.used);
         }
     }
 

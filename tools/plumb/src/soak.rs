@@ -3,8 +3,9 @@
 //! run's shared-memory segments and the measurements' rate, ok share and latency. Writes
 //! `OUT/soak_processes.csv` and `OUT/soak_run.csv`, prints a line a minute and at the end what
 //! grew. File descriptors and shared memory cannot grow in a healthy run (every port and
-//! segment is made at start), so growth of either fails the soak; memory is reported as a
-//! slope (MiB per hour) after the warm-up, for a person to judge.
+//! segment is made at start), so growth of either fails the soak; memory is reported as the
+//! private part of each process's RSS and its slope (MiB per hour) after the warm-up, for a
+//! person to judge (the rest of the RSS is shared memory, whose pages count as they are touched).
 
 use anyhow::{bail, Context, Result};
 use std::collections::BTreeMap;
@@ -44,6 +45,10 @@ struct ProcSample {
     node: String,
     pid: u32,
     rss_kib: u64,
+    /// The private part of the RSS: what a leak grows. The rest is mostly shared memory, whose
+    /// pages count once a process first touches them (a frame slot of 8 MiB at a time, up to
+    /// the segment's size).
+    anon_kib: u64,
     fds: u64,
 }
 
@@ -52,6 +57,7 @@ struct ProcSample {
 struct RunSample {
     t_s: f64,
     shm_segments: u64,
+    shm_size_kib: u64,
     shm_kib: u64,
     measurements: u64,
     ok_in_window: u64,
@@ -93,23 +99,28 @@ fn node_name(pid: u32, launcher: u32) -> String {
 
 fn proc_sample(pid: u32, launcher: u32) -> Option<ProcSample> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let rss_kib = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0);
+    let kib = |key: &str| -> u64 {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.split_whitespace().next()?.parse().ok())
+            .unwrap_or(0)
+    };
     let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count() as u64;
-    Some(ProcSample { node: node_name(pid, launcher), pid, rss_kib, fds })
+    Some(ProcSample { node: node_name(pid, launcher), pid, rss_kib: kib("VmRSS:"), anon_kib: kib("RssAnon:"), fds })
 }
 
-/// The run's shared-memory segments: the files under /dev/shm that carry its iceoryx2 prefix.
-fn shm_usage(prefix: &str) -> (u64, u64) {
-    let Ok(entries) = std::fs::read_dir("/dev/shm") else { return (0, 0) };
-    entries.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).fold((0, 0), |(n, kib), e| {
-        // Allocated blocks, not the length: a segment is sparse until it is written.
-        let used = e.metadata().map_or(0, |m| std::os::unix::fs::MetadataExt::blocks(&m) * 512 / 1024);
-        (n + 1, kib + used)
-    })
+/// The run's shared-memory segments (the files under /dev/shm that carry its iceoryx2 prefix):
+/// how many, their sizes and what of them is in use (a segment is sparse until written), KiB.
+fn shm_usage(prefix: &str) -> (u64, u64, u64) {
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else { return (0, 0, 0) };
+    entries.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).fold(
+        (0, 0, 0),
+        |(n, size, used), e| match e.metadata() {
+            Ok(m) => (n + 1, size + m.len() / 1024, used + std::os::unix::fs::MetadataExt::blocks(&m) * 512 / 1024),
+            Err(_) => (n, size, used),
+        },
+    )
 }
 
 /// Reads the lines added to `measurements.jsonl` since the last call.
@@ -233,11 +244,11 @@ pub fn run(args: SoakArgs) -> Result<ExitCode> {
         log_path.display()
     );
     let mut procs_csv = std::fs::File::create(args.out.join("soak_processes.csv"))?;
-    writeln!(procs_csv, "t_s,node,pid,rss_kib,fds")?;
+    writeln!(procs_csv, "t_s,node,pid,rss_kib,rss_anon_kib,fds")?;
     let mut run_csv = std::fs::File::create(args.out.join("soak_run.csv"))?;
     writeln!(
         run_csv,
-        "t_s,shm_segments,shm_kib,measurements,ok_in_window,rate_hz,frame_to_out_p50_ms,frame_to_out_p99_ms"
+        "t_s,shm_segments,shm_size_kib,shm_used_kib,measurements,ok_in_window,rate_hz,frame_to_out_p50_ms,frame_to_out_p99_ms"
     )?;
     let start = Instant::now();
     let mut tail = Tail::default();
@@ -260,7 +271,7 @@ pub fn run(args: SoakArgs) -> Result<ExitCode> {
         let t_s = start.elapsed().as_secs_f64();
         let procs: Vec<ProcSample> =
             descendants(launcher).into_iter().filter_map(|p| proc_sample(p, launcher)).collect();
-        let (shm_segments, shm_kib) = shm_usage(&prefix);
+        let (shm_segments, shm_size_kib, shm_kib) = shm_usage(&prefix);
         let (n, ok, mut lat) = tail.read(&run_out.join("measurements.jsonl"));
         lat.sort_by(f64::total_cmp);
         let q = |p: f64| plumb_model::stats::quantile(&lat, p);
@@ -268,6 +279,7 @@ pub fn run(args: SoakArgs) -> Result<ExitCode> {
         let sample = RunSample {
             t_s,
             shm_segments,
+            shm_size_kib,
             shm_kib,
             measurements: tail.total,
             ok_in_window: ok,
@@ -277,12 +289,13 @@ pub fn run(args: SoakArgs) -> Result<ExitCode> {
             frame_to_out_p99_ms: q(0.99),
         };
         for p in &procs {
-            writeln!(procs_csv, "{t_s:.1},{},{},{},{}", p.node, p.pid, p.rss_kib, p.fds)?;
+            writeln!(procs_csv, "{t_s:.1},{},{},{},{},{}", p.node, p.pid, p.rss_kib, p.anon_kib, p.fds)?;
         }
         writeln!(
             run_csv,
-            "{t_s:.1},{},{},{},{},{:.2},{:.3},{:.3}",
+            "{t_s:.1},{},{},{},{},{},{:.2},{:.3},{:.3}",
             sample.shm_segments,
+            sample.shm_size_kib,
             sample.shm_kib,
             sample.measurements,
             sample.ok_in_window,
@@ -346,8 +359,8 @@ fn growth(history: &[(RunSample, Vec<ProcSample>)], seconds: f64) -> Verdict {
     let after: Vec<&(RunSample, Vec<ProcSample>)> = history.iter().filter(|(r, _)| r.t_s >= warm_s).collect();
     let mut grew = Vec::new();
     let mut table = format!(
-        "{:<14} {:>10} {:>10} {:>10} {:>12} {:>8} {:>8}",
-        "process", "RSS warm", "RSS end", "RSS max", "MiB/hour", "fds warm", "fds end"
+        "{:<14} {:>9} {:>9} {:>11} {:>11} {:>12} {:>8} {:>8}",
+        "process", "RSS warm", "RSS end", "private warm", "private end", "private MiB/h", "fds warm", "fds end"
     );
     let (Some(first), Some(last)) = (after.first(), after.last()) else {
         table.push_str("\n(no sample after the warm-up: run longer)");
@@ -362,15 +375,15 @@ fn growth(history: &[(RunSample, Vec<ProcSample>)], seconds: f64) -> Verdict {
     let mib = |kib: u64| kib as f64 / 1024.0;
     for (node, samples) in &by_node {
         let (Some((_, w)), Some((_, e))) = (samples.first(), samples.last()) else { continue };
-        let max = samples.iter().map(|(_, p)| p.rss_kib).max().unwrap_or(0);
         // Only one process's life: a restarted node starts its own line of growth.
         let life: Vec<(f64, f64)> =
-            samples.iter().filter(|(_, p)| p.pid == e.pid).map(|(t, p)| (*t, mib(p.rss_kib))).collect();
+            samples.iter().filter(|(_, p)| p.pid == e.pid).map(|(t, p)| (*t, mib(p.anon_kib))).collect();
         table.push_str(&format!(
-            "\n{node:<14} {:>10.1} {:>10.1} {:>10.1} {:>12.2} {:>8} {:>8}",
+            "\n{node:<14} {:>9.1} {:>9.1} {:>11.1} {:>11.1} {:>12.2} {:>8} {:>8}",
             mib(w.rss_kib),
             mib(e.rss_kib),
-            mib(max),
+            mib(w.anon_kib),
+            mib(e.anon_kib),
             slope_per_hour(&life),
             w.fds,
             e.fds
@@ -381,10 +394,12 @@ fn growth(history: &[(RunSample, Vec<ProcSample>)], seconds: f64) -> Verdict {
     }
     let (r0, r1) = (&first.0, &last.0);
     table.push_str(&format!(
-        "\nshared memory: {} segments, {:.1} MiB after the warm-up; {} segments, {:.1} MiB at the end",
+        "\nshared memory: {} segments of {:.1} MiB ({:.1} MiB in use) after the warm-up; {} segments of {:.1} MiB ({:.1} MiB in use) at the end",
         r0.shm_segments,
+        mib(r0.shm_size_kib),
         mib(r0.shm_kib),
         r1.shm_segments,
+        mib(r1.shm_size_kib),
         mib(r1.shm_kib)
     ));
     let rates: Vec<f64> = after.iter().map(|(r, _)| r.rate_hz).collect();
@@ -403,9 +418,14 @@ fn growth(history: &[(RunSample, Vec<ProcSample>)], seconds: f64) -> Verdict {
     if r1.shm_segments > r0.shm_segments {
         grew.push(format!("shared-memory segments grew from {} to {}", r0.shm_segments, r1.shm_segments));
     }
-    // Segments are sized at creation; allocated pages may fill in, but not past the sizes.
-    if r1.shm_kib > r0.shm_kib + r0.shm_kib / 10 + 1024 {
-        grew.push(format!("shared memory in use grew from {:.1} to {:.1} MiB", mib(r0.shm_kib), mib(r1.shm_kib)));
+    // Segments are sized at creation; their pages fill in as sample slots are first used
+    // (bounded by the sizes), but the sizes themselves cannot grow.
+    if r1.shm_size_kib > r0.shm_size_kib {
+        grew.push(format!(
+            "shared-memory segments grew from {:.1} to {:.1} MiB",
+            mib(r0.shm_size_kib),
+            mib(r1.shm_size_kib)
+        ));
     }
     Verdict { table, grew }
 }
