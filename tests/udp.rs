@@ -135,10 +135,11 @@ fn tcp_sensor_that_drops_the_connection_is_reconnected() {
             while !stop.load(Ordering::Relaxed) && connections < 2 {
                 let Ok((mut s, _)) = listener.accept() else { continue };
                 connections += 1;
-                // 2 s of samples at 20 Hz, then hang up.
-                for _ in 0..40 {
+                // 2 s of samples at 20 Hz, then hang up; one of them with the sensor's clock
+                // gone back 5 s (skipped and counted).
+                for i in 0..40 {
                     let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_secs_f64();
-                    let tod = now % 86_400.0;
+                    let tod = (now - if i == 20 { 5.0 } else { 0.0 }) % 86_400.0;
                     let e = plumb_model::EulerDeg::new(0.0, 0.0, 0.0);
                     for line in plumb_sensors::write_sentence(plumb_sensors::Protocol::Pashr, &e, 0.0, tod) {
                         if s.write_all(format!("{line}\r\n").as_bytes()).is_err() {
@@ -168,6 +169,7 @@ fn tcp_sensor_that_drops_the_connection_is_reconnected() {
     let err = std::io::read_to_string(child.stderr.take().unwrap()).unwrap();
     assert!(status.success(), "{err}");
     assert!(err.contains("connection 2"), "reconnected: {err}");
+    assert!(err.contains("the sensor's time went back 4."), "a clock that jumps back is said: {err}");
     let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
     let ok = lines.iter().filter(|l| l["status"] == "ok").count();
     assert!(lines.len() >= 20 && ok * 10 >= lines.len() * 6, "{ok} of {} ok", lines.len());

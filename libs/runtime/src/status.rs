@@ -113,7 +113,7 @@ fn publish_loop(cfg: &PipelineConfig, name: &str, stop: &AtomicBool) -> Result<(
         NodeBuilder::new().name(&node_name).config(&iox).create::<ipc::Service>().map_err(|e| format!("{e:?}"))?;
     let publisher = status_service(&node, cfg)?.publisher_builder().create().map_err(|e| format!("{e:?}"))?;
     let mut last: Vec<(String, u64, i64)> = Vec::new();
-    let restarts = std::env::var(plumb_sdk::env::RESTARTS).ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    let restarts = plumb_sdk::env::restarts();
     while !stop.load(Ordering::Relaxed) {
         let now = crate::clock::run_clock_ns();
         let mut status = NodeStatus {

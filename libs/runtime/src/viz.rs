@@ -69,8 +69,10 @@ impl Sinks {
         let viewer = std::env::var(VIEWER_ENV).ok().filter(|v| !v.is_empty()).or_else(|| r.viewer.clone());
         // A node started again within the run writes a file of its own beside the first
         // (`<node>.restart<N>.rrd`, the same recording), so what it logged before is kept.
-        let restarts = std::env::var(crate::env::RESTARTS).ok().filter(|n| !n.is_empty() && n != "0");
-        let name = restarts.map_or_else(|| format!("{node}.rrd"), |n| format!("{node}.restart{n}.rrd"));
+        let name = match crate::env::restarts() {
+            0 => format!("{node}.rrd"),
+            n => format!("{node}.restart{n}.rrd"),
+        };
         let file = r.files.then(|| out.join("rerun").join(name));
         (file.is_some() || viewer.is_some()).then_some(Self { file, viewer })
     }

@@ -41,6 +41,11 @@ pub mod env {
     /// How many times the launcher has started this node again in this run (absent: never).
     /// A sink that writes files appends to them when it is set.
     pub const RESTARTS: &str = "PLUMB_RESTARTS";
+
+    /// This process's restarts within the run, from [`RESTARTS`]: 0 for a node's first start.
+    pub fn restarts() -> u32 {
+        std::env::var(RESTARTS).ok().and_then(|v| v.parse().ok()).unwrap_or(0)
+    }
 }
 
 /// QoS of the graph's services. Every process creates or opens its services from these numbers

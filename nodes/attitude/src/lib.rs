@@ -268,6 +268,12 @@ impl<'a> SentenceSink<'a> {
             Ok(Sentence::Attitude(r)) => {
                 let t_ns = stamp(arrival_ns, self.latency_ns, r.time_of_day_s);
                 if t_ns <= self.last_t {
+                    // A sensor's own clock that goes back is a fault to say; the sentences of one
+                    // datagram share an arrival time, and the first of them stands.
+                    if r.time_of_day_s.is_some() && t_ns < self.last_t {
+                        let back_s = (self.last_t - t_ns) as f64 * 1e-9;
+                        self.skip(&format!("the sensor's time went back {back_s:.3} s"));
+                    }
                     return Ok(());
                 }
                 let timed = with_heading(t_ns, &r, &lock(&self.headings));

@@ -137,7 +137,7 @@ impl NodeContract for Fusion {
 /// their way to publish, so the new numbers start beyond that: the gap in `seq` shows the
 /// restart, and no number is used twice.
 fn first_seq(cfg: &PipelineConfig, out: &std::path::Path, node: &str) -> u64 {
-    if std::env::var_os(plumb_runtime::env::RESTARTS).is_none() {
+    if plumb_runtime::env::restarts() == 0 {
         return 0;
     }
     let path = out.join("measurements.jsonl");

@@ -125,7 +125,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let jsonl_path = out_dir.join("measurements.jsonl");
     // Started again by the launcher within a run: what is written stays, and the new lines follow.
-    let restarted = std::env::var_os(plumb_runtime::env::RESTARTS).is_some();
+    let restarted = plumb_runtime::env::restarts() > 0;
     let mut jsonl = LineFile::open(&jsonl_path, restarted)?;
     // The measurement service hands a new reader what is still in its history: those already
     // written before the restart are skipped by `seq` (fusion's numbers only grow), the rest are

@@ -21,7 +21,7 @@ pub fn run(kind: &str, pipeline: &Path, name: &str, out: &Path) -> Result<ExitCo
     // The node's Rerun logger: its own thread, so logging never waits on the stage.
     let viz = Viz::start(&cfg, spec, out);
     // A restart shows on the timeline where it happened, and as the node's count.
-    let restarts: u32 = std::env::var(plumb_runtime::env::RESTARTS).ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    let restarts = plumb_runtime::env::restarts();
     if restarts > 0 {
         let (node, now) = (name.to_string(), plumb_runtime::clock::run_clock_ns());
         viz.log(move |rec| {
