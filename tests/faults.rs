@@ -62,16 +62,7 @@ fn a_node_that_fails_at_start_is_named() {
 fn killed_nodes_are_started_again_and_the_run_carries_on() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("kill");
-    let mut child = sb
-        .command()
-        .arg("run")
-        .arg(repo().join("pipeline.toml"))
-        .args(["--seconds", "60", "--no-rerun", "--out"])
-        .arg(sb.out())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = sb.spawn_run(&repo().join("pipeline.toml"), "60");
     let err = child.stderr.take().map(|e| std::thread::spawn(move || std::io::read_to_string(e).unwrap_or_default()));
     // Once measurements flow, a node of each kind is killed in turn, each once 80 more
     // measurements are written (8 s at 10 Hz); the run clock's time of each kill is kept.
@@ -154,16 +145,7 @@ fn a_hung_node_is_killed_and_started_again() {
     let text = default_pipeline().replacen("out = \"out\"\n", "out = \"out\"\nhung_after_s = 3.0\n", 1);
     assert!(text.contains("hung_after_s = 3.0"));
     std::fs::write(&path, text).unwrap();
-    let mut child = sb
-        .command()
-        .arg("run")
-        .arg(&path)
-        .args(["--seconds", "14", "--no-rerun", "--out"])
-        .arg(sb.out())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = sb.spawn_run(&path, "14");
     let err = child.stderr.take().map(|e| std::thread::spawn(move || std::io::read_to_string(e).unwrap_or_default()));
     let mut stopped: Option<i64> = None;
     let status = wait_with(&mut child, Duration::from_secs(120), |c| {

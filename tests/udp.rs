@@ -316,16 +316,7 @@ fn flood(tag: &str, tcp: bool) {
         (format!("source = \"udp\"\nlisten = \"{port}\""), port, None)
     };
     let path = sensor_pipeline(&sb, &source, "psxn23");
-    let mut child = sb
-        .command()
-        .arg("run")
-        .arg(&path)
-        .args(["--seconds", "9", "--no-rerun", "--out"])
-        .arg(sb.out())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = sb.spawn_run(&path, "9");
     // The node's lines, as they come: the flood starts once it listens (or has connected).
     let (tx, rx) = std::sync::mpsc::channel::<String>();
     let stderr = child.stderr.take().unwrap();

@@ -66,6 +66,20 @@ impl Sandbox {
         c
     }
 
+    /// `plumb run PIPELINE --seconds S --no-rerun --out OUT`, started with both pipes taken, for
+    /// a test that acts on the run while it goes.
+    pub fn spawn_run(&self, pipeline: &Path, seconds: &str) -> Child {
+        self.command()
+            .arg("run")
+            .arg(pipeline)
+            .args(["--seconds", seconds, "--no-rerun", "--out"])
+            .arg(self.out())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+
     /// Files of this run's prefix left in /dev/shm or under iceoryx2's root.
     pub fn leftovers(&self) -> Vec<String> {
         let mut found = Vec::new();
