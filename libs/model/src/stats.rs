@@ -30,7 +30,8 @@ pub struct Histogram {
     n: u64,
     min: f64,
     max: f64,
-    /// Bucket `k` holds the values in `[STEP^k, STEP^(k+1))`; values ≤ 0 go to `i32::MIN`.
+    /// Bucket `k` holds the values in `[r^k, r^(k+1))`, `r = 1 + RESOLUTION`; values ≤ 0 go to
+    /// `i32::MIN`.
     buckets: BTreeMap<i32, u64>,
 }
 

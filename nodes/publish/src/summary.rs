@@ -164,6 +164,17 @@ pub fn latency_table(latencies: &BTreeMap<String, LatencyLine>) -> String {
     s
 }
 
+/// One camera's frame in a measurement: seen (its sequence number), and whether it went into an
+/// ok one. `f` is (seen, first seq, last seq, in ok).
+fn count_frame(f: &mut (u64, u64, u64, u64), seq: Option<u64>, in_ok: bool) {
+    if let Some(seq) = seq {
+        f.0 += 1;
+        f.1 = f.1.min(seq);
+        f.2 = f.2.max(seq);
+    }
+    f.3 += u64::from(in_ok);
+}
+
 /// What a measurement, or a line of it read back, gives the summary.
 struct Angles {
     status: String,
@@ -229,12 +240,7 @@ impl Summary {
         };
         self.add_angles(&angles, latencies_us(m, &self.cameras));
         for (f, q) in self.frames.iter_mut().zip(m.cameras.iter()) {
-            if q.frame_seq != u64::MAX {
-                f.0 += 1;
-                f.1 = f.1.min(q.frame_seq);
-                f.2 = f.2.max(q.frame_seq);
-            }
-            f.3 += u64::from(q.used == 1 && m.status == measurement_status::OK);
+            count_frame(f, (q.frame_seq != u64::MAX).then_some(q.frame_seq), q.used == 1 && angles.ok);
         }
     }
 
@@ -256,12 +262,7 @@ impl Summary {
         self.add_angles(&angles, l.latency_us.clone());
         for (f, name) in self.frames.iter_mut().zip(&self.cameras) {
             let Some(c) = l.cameras.get(name) else { continue };
-            if let Some(seq) = c.frame_seq {
-                f.0 += 1;
-                f.1 = f.1.min(seq);
-                f.2 = f.2.max(seq);
-            }
-            f.3 += u64::from(angles.ok && c.used);
+            count_frame(f, c.frame_seq, c.used && angles.ok);
         }
     }
 
