@@ -99,3 +99,33 @@ fn kinds_and_edges_are_checked() {
     let err = refused(&sb, "cycle.toml", &t);
     assert!(err.contains("ping, pong feed each other in a cycle"), "{err}");
 }
+
+#[test]
+fn output_tables_are_checked() {
+    let sb = Sandbox::new("badoutput");
+    let node = |text: &str| -> toml::Value { toml::from_str(text).unwrap() };
+    let cases = [
+        ("name = \"n\"\nkind = \"nmea\"\nudp = \"localhost:10110\"", "expected an address HOST:PORT"),
+        ("name = \"n\"\nkind = \"nmea\"\nudp = \"127.0.0.1:10110\"\ntalker = \"yx\"", "two capital letters"),
+        ("name = \"n\"\nkind = \"nmea\"\nudp = \"192.168.1.255:10110\"", "set broadcast = true"),
+        ("name = \"n\"\nkind = \"nmea\"", "exactly one of udp"),
+        ("name = \"n\"\nkind = \"nmea\"\nserial = \"/dev/ttyS0\"\nbaud = 1234", "baud 1234 is not one of"),
+        ("name = \"m\"\nkind = \"modbus\"\nlisten = \"port 502\"", "listen = \"port 502\""),
+        ("name = \"m\"\nkind = \"modbus\"\nstale_after_s = 0.0", "stale_after_s must be > 0"),
+        ("name = \"z\"\nkind = \"zenoh\"", "reaches no one"),
+        ("name = \"z\"\nkind = \"zenoh\"\nconnect = [\"quic/127.0.0.1:7447\"]", "TCP only"),
+        ("name = \"z\"\nkind = \"zenoh\"\nlisten = [\"tcp/127.0.0.1:7447\"]\nkey = \"plumb/*\"", "without wildcards"),
+        ("name = \"p\"\nkind = \"publish\"\nalarm_command = [\"\"]", "alarm_command"),
+    ];
+    for (i, (text, says)) in cases.iter().enumerate() {
+        let mut t = pipeline();
+        nodes(&mut t).push(node(text));
+        let name = node(text)["name"].as_str().unwrap().to_string();
+        let err = refused(&sb, &format!("output{i}.toml"), &t);
+        assert!(err.contains(&format!("node {name}:")) && err.contains(says), "{text}: {err}");
+    }
+    let mut t = pipeline();
+    t.insert("tolerance".into(), toml::from_str::<toml::Value>("near_deg = 0.3").unwrap());
+    let err = refused(&sb, "tolerance.toml", &t);
+    assert!(err.contains("near_deg ≤ inclination_deg"), "{err}");
+}

@@ -437,6 +437,31 @@ pub mod measurement_flags {
     /// A rig of three or more cameras measured without one of them: its observation failed, or
     /// its plane did not meet the others' axis ([`super::CameraQuality::used`] says which).
     pub const CAMERAS_LEFT_OUT: u32 = 2;
+    /// The tolerance alarm is raised: the last measured inclination was outside `[tolerance]`
+    /// (with hysteresis). It stays raised through measurements without angles, until one is
+    /// back within.
+    pub const ALARM: u32 = 4;
+}
+
+/// [`PileMeasurement::tolerance`]: where the inclination lies against `[tolerance]`.
+pub mod tolerance_band {
+    /// No angles (the measurement is not ok).
+    pub const NONE: u32 = 0;
+    pub const WITHIN: u32 = 1;
+    /// Past `near_deg`, within `inclination_deg`.
+    pub const NEAR: u32 = 2;
+    /// Past `inclination_deg`.
+    pub const OUTSIDE: u32 = 3;
+
+    /// As written in `measurements.jsonl` (`null` for `NONE`).
+    pub fn name(band: u32) -> Option<&'static str> {
+        match band {
+            WITHIN => Some("within"),
+            NEAR => Some("near"),
+            OUTSIDE => Some("outside"),
+            _ => None,
+        }
+    }
 }
 
 impl Default for AxisObservation {
@@ -516,7 +541,9 @@ pub struct PileMeasurement {
     pub status_camera: u32,
     /// [`measurement_flags`] bits.
     pub flags: u32,
-    pub _pad: u32,
+    /// Where the inclination lies against `[tolerance]`: one of [`tolerance_band`] (`NONE`
+    /// when the measurement has no angles). The alarm itself is [`measurement_flags::ALARM`].
+    pub tolerance: u32,
     pub verticality_deg: f64,
     pub roll_deg: f64,
     pub pitch_deg: f64,
@@ -551,7 +578,7 @@ impl Default for PileMeasurement {
             status: measurement_status::OK,
             status_camera: 0,
             flags: 0,
-            _pad: 0,
+            tolerance: tolerance_band::NONE,
             verticality_deg: 0.0,
             roll_deg: 0.0,
             pitch_deg: 0.0,

@@ -12,6 +12,7 @@ pub mod error_model;
 pub mod plane;
 pub mod stats;
 pub mod survey;
+pub mod tolerance;
 
 pub use angles::PileAngles;
 pub use attitude::{global_from_hull_relative, rotation_from_euler_deg, EulerDeg, InclinometerDeg};

@@ -2,6 +2,7 @@
 //! the nodes. Parsed once into checked types; nothing downstream re-checks it.
 
 use crate::rig::{Rig, RigError};
+pub use plumb_model::tolerance::Tolerance;
 pub use plumb_sdk::Qos;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -53,9 +54,6 @@ pub struct RerunSettings {
     pub edge_points: usize,
     /// Log calls a node's queue holds before it drops them.
     pub queue: usize,
-    /// The installation tolerance on inclination, degrees: the band on the time series and the
-    /// alarm of the publish node.
-    pub tolerance_deg: f64,
 }
 
 impl Default for RerunSettings {
@@ -69,7 +67,6 @@ impl Default for RerunSettings {
             jpeg_quality: 0,
             edge_points: 64,
             queue: 64,
-            tolerance_deg: 0.25,
         }
     }
 }
@@ -173,6 +170,8 @@ struct PipelineToml {
     attitude: Option<crate::rig::AttitudeToml>,
     #[serde(default)]
     rerun: RerunSettings,
+    #[serde(default)]
+    tolerance: Tolerance,
     node: Vec<NodeToml>,
 }
 
@@ -193,6 +192,8 @@ pub struct PipelineConfig {
     /// with `plumb-sim`, in their contract's check).
     pub scene: Option<toml::Table>,
     pub rerun: RerunSettings,
+    /// `[tolerance]`: the inclination thresholds of the band and the alarm every output carries.
+    pub tolerance: Tolerance,
     pub nodes: Vec<NodeSpec>,
 }
 
@@ -242,15 +243,10 @@ impl PipelineConfig {
             return Err(invalid("services: buffers and publishers must be ≥ 1, max_nodes ≥ 2".into()));
         }
         let r = &raw.rerun;
-        if r.image_scale == 0
-            || r.jpeg_quality > 100
-            || r.queue == 0
-            || !(r.tolerance_deg.is_finite() && r.tolerance_deg > 0.0)
-        {
-            return Err(invalid(
-                "rerun: image_scale and queue must be ≥ 1, jpeg_quality 0–100, tolerance_deg > 0".into(),
-            ));
+        if r.image_scale == 0 || r.jpeg_quality > 100 || r.queue == 0 {
+            return Err(invalid("rerun: image_scale and queue must be ≥ 1, jpeg_quality 0–100".into()));
         }
+        raw.tolerance.check().map_err(invalid)?;
         if let Some(v) = &r.viewer {
             if !(v.starts_with("rerun+http://") || v.starts_with("rerun+https://") || v.starts_with("rerun://")) {
                 return Err(invalid(format!("rerun.viewer {v:?}: expected rerun+http://HOST:PORT/proxy")));
@@ -325,6 +321,7 @@ impl PipelineConfig {
             rig,
             scene,
             rerun: raw.rerun,
+            tolerance: raw.tolerance,
             nodes,
         })
     }

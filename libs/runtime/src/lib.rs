@@ -9,6 +9,8 @@ pub mod config;
 pub mod contract;
 pub mod csv_file;
 pub mod dataset;
+pub mod feed;
+pub mod glyphs;
 pub mod output;
 pub mod ports;
 pub mod rig;

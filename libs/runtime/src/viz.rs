@@ -12,7 +12,7 @@
 //! - `series/*` (angles and their tolerance band), `attitude/*`, `quality/<camera>/*`,
 //!   `latency/<node>_ms`, `drops/<node>/*`, `log/status`.
 
-use crate::config::{NodeSpec, PipelineConfig, RerunSettings};
+use crate::config::{NodeSpec, PipelineConfig, RerunSettings, Tolerance};
 use crossbeam::channel::{bounded, Sender, TrySendError};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -44,6 +44,8 @@ pub struct Viz {
     camera: Option<String>,
     /// What to log, from `[rerun]`.
     pub settings: RerunSettings,
+    /// `[tolerance]`, for the bands drawn on the series and the bullseye.
+    pub tolerance: Tolerance,
 }
 
 impl std::fmt::Debug for Viz {
@@ -126,10 +128,10 @@ const LOGGING_NICE: i32 = 10;
 impl Viz {
     /// A logger that does nothing.
     pub fn disabled(node: &str) -> Self {
-        Self::off(node, None, RerunSettings::default())
+        Self::off(node, None, RerunSettings::default(), Tolerance::default())
     }
 
-    fn off(node: &str, camera: Option<String>, settings: RerunSettings) -> Self {
+    fn off(node: &str, camera: Option<String>, settings: RerunSettings, tolerance: Tolerance) -> Self {
         Self {
             tx: None,
             thread: None,
@@ -139,6 +141,7 @@ impl Viz {
             node: node.to_string(),
             camera,
             settings,
+            tolerance,
         }
     }
 
@@ -146,7 +149,7 @@ impl Viz {
     /// to stop: a sink that cannot be opened is warned about and logging is off.
     pub fn start(cfg: &PipelineConfig, spec: &NodeSpec, out: &Path) -> Self {
         let node = spec.name.as_str();
-        let disabled = || Self::off(node, spec.camera.clone(), cfg.rerun.clone());
+        let disabled = || Self::off(node, spec.camera.clone(), cfg.rerun.clone(), cfg.tolerance);
         let Some(sinks) = Sinks::of(cfg, node, out) else { return disabled() };
         let (tx, rx) = bounded::<Job>(cfg.rerun.queue);
         let dropped = Arc::new(AtomicU64::new(0));
@@ -205,6 +208,7 @@ impl Viz {
                 node: node.to_string(),
                 camera: spec.camera.clone(),
                 settings: cfg.rerun.clone(),
+                tolerance: cfg.tolerance,
             },
             Err(e) => {
                 tracing::warn!(node, "Rerun logging is off: no thread: {e}");
@@ -419,6 +423,7 @@ mod tests {
             node: "y".into(),
             camera: None,
             settings: RerunSettings::default(),
+            tolerance: Tolerance::default(),
         };
         v.log(|_| Ok(()));
         v.log(|_| Ok(()));

@@ -263,8 +263,10 @@ pub fn frames_inlet<S: Service>(node: &Node<S>, name: &str, qos: &Qos) -> Result
 static COUNTERS: std::sync::Mutex<Vec<(String, std::sync::Arc<std::sync::atomic::AtomicU64>)>> =
     std::sync::Mutex::new(Vec::new());
 
-/// The counter an outlet of `service` bumps on every send.
-fn counter(service: &str) -> std::sync::Arc<std::sync::atomic::AtomicU64> {
+/// The counter an outlet of `service` bumps on every send; a node that sends outside iceoryx2
+/// (an output's sentences, a server's replies) counts them on one of its own, under a name
+/// that says where they go, and `plumb status` shows it with the outlets.
+pub fn counter(service: &str) -> std::sync::Arc<std::sync::atomic::AtomicU64> {
     let c = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     if let Ok(mut all) = COUNTERS.lock() {
         all.push((service.to_string(), c.clone()));

@@ -26,6 +26,7 @@ use plumb_runtime::{ports, NodeSpec, PipelineConfig};
 use plumb_shm_types::{frame_flags, names, pixel_format, FrameHeader, Stage, Trace};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 pub mod fake_gige;
@@ -175,6 +176,9 @@ impl NodeContract for Camera {
 
 type FrameOutlet = plumb_runtime::Outlet<ipc::Service, [u8], FrameHeader>;
 
+/// Whether this process has logged a frame's image to Rerun yet.
+static FIRST_IMAGE_LOGGED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 /// Sends one frame: `fill` writes the pixels in place and returns the header's flags. Every
 /// `image_every`-th frame is also decimated for Rerun (when the logger has room) and logged
 /// with the stage's latency, after the frame has left.
@@ -189,12 +193,15 @@ fn send_frame(
     let mut sample = outlet.publisher.loan_slice(len).map_err(|e| anyhow!("{}: loan: {e:?}", outlet.name()))?;
     let flags = fill(sample.payload_mut());
     let r = &viz.settings;
-    let image =
-        (flags == 0 && len > 0 && r.image_every > 0 && header.seq.is_multiple_of(r.image_every) && viz.has_room())
-            .then(|| {
-                let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
-                decimate_frame(sample.payload(), (w, h, stride), header.pixel_format, r.image_scale as usize)
-            });
+    // The first frame is logged whatever its number, so the operator's camera panels show an
+    // image from the start, not only from the first multiple of `image_every`.
+    let due =
+        r.image_every > 0 && (header.seq.is_multiple_of(r.image_every) || !FIRST_IMAGE_LOGGED.load(Ordering::Relaxed));
+    let image = (flags == 0 && len > 0 && due && viz.has_room()).then(|| {
+        FIRST_IMAGE_LOGGED.store(true, Ordering::Relaxed);
+        let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
+        decimate_frame(sample.payload(), (w, h, stride), header.pixel_format, r.image_scale as usize)
+    });
     let end = mono_ns();
     let mut trace = Trace::default();
     trace.push(Stage::Camera, header.camera as u8, start, end);

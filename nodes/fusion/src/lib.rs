@@ -158,6 +158,24 @@ fn first_seq(cfg: &PipelineConfig, out: &std::path::Path, node: &str) -> u64 {
     }
 }
 
+/// The measurement's band against `[tolerance]`, and the alarm (raised while the last measured
+/// band is outside). Fusion owns it, so every output (publish, NMEA, Modbus, Zenoh) carries the
+/// same state; publish acts on it (Rerun, the alarm command).
+fn apply_tolerance(alarm: &mut plumb_model::tolerance::Alarm, m: &mut PileMeasurement) {
+    use plumb_model::tolerance::Band;
+    use plumb_shm_types::{measurement_flags, tolerance_band};
+    let ok = m.status == measurement_status::OK;
+    m.tolerance = match alarm.update(ok.then_some(m.inclination_deg)) {
+        None => tolerance_band::NONE,
+        Some(Band::Within) => tolerance_band::WITHIN,
+        Some(Band::Near) => tolerance_band::NEAR,
+        Some(Band::Outside) => tolerance_band::OUTSIDE,
+    };
+    if alarm.raised() {
+        m.flags |= measurement_flags::ALARM;
+    }
+}
+
 /// How far past the newest exposure the attitude buffer reads ahead.
 const ATTITUDE_LOOKAHEAD_NS: i64 = 2_000_000_000;
 /// Live, how long after the first observation a camera that has sent nothing is taken to be
@@ -218,6 +236,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out: &std::path::Path, viz: &p
         max_sigma_deg: p.max_sigma_deg,
     };
     let mut radii = PileHistory::new(15);
+    let mut alarm = plumb_model::tolerance::Alarm::new(cfg.tolerance);
     let mut seq = first_seq(cfg, out, &spec.name);
     let mut counts = [0u64; measurement_status::ALL.len()];
     let mut rejected_attitude = 0u64;
@@ -295,6 +314,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out: &std::path::Path, viz: &p
             let narrow_px = solve::narrowest_width_px(&pair, &cameras, &m);
             radii.check(&mut m, narrow_px, &solve_params);
             solve::null_unless_ok(&mut m);
+            apply_tolerance(&mut alarm, &mut m);
             m.seq = seq;
             seq += 1;
             for o in pair.obs.iter().flatten() {

@@ -24,6 +24,22 @@ pub fn log_rig(viz: &Viz, names: &[String], cameras: &[CameraModel]) {
     let rig: Vec<(String, CameraModel)> = names.iter().cloned().zip(cameras.iter().copied()).collect();
     viz.log(move |rec| {
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        // The series' names and colours: the tolerance red, the near band amber.
+        for (path, name, colour, width) in [
+            ("series/inclination/inclination_deg", "inclination", [60, 140, 255], 2.5),
+            ("series/inclination/sigma_deg", "σ", [150, 150, 150], 1.0),
+            ("series/inclination/tolerance_deg", "tolerance", [200, 30, 30], 2.0),
+            ("series/inclination/near_deg", "near", [225, 150, 0], 1.5),
+            ("series/verticality/verticality_deg", "verticality", [60, 140, 255], 2.5),
+            ("series/verticality/tolerance_min_deg", "90° − tolerance", [200, 30, 30], 2.0),
+            ("series/roll_pitch/roll_deg", "roll", [230, 90, 60], 1.5),
+            ("series/roll_pitch/pitch_deg", "pitch", [60, 180, 90], 1.5),
+        ] {
+            rec.log_static(
+                path,
+                &rerun::SeriesLines::new().with_names([name]).with_colors([colour]).with_widths([width]),
+            )?;
+        }
         for (name, cam) in &rig {
             let hull_from_cam: Mat3 = cam.cam_from_hull.transpose();
             let m = hull_from_cam.transpose(); // column-major for Rerun = row-major of the transpose
@@ -45,11 +61,31 @@ pub fn log_rig(viz: &Viz, names: &[String], cameras: &[CameraModel]) {
                     [(f64::from(k.width) / scale) as f32, (f64::from(k.height) / scale) as f32],
                 )
                 .with_principal_point([(k.cx / scale) as f32, (k.cy / scale) as f32])
-                .with_image_plane_distance(3000.0),
+                .with_image_plane_distance(8000.0),
             )?;
         }
         Ok(())
     });
+}
+
+/// The measured pile as a wireframe: rings and lines on a cylinder of `radius_mm` from `lo` to
+/// `hi` (hull frame, mm), so the 3-D view shows the pile itself between the cameras.
+fn pile_wireframe(lo: &Vec3, hi: &Vec3, radius_mm: f64) -> rerun::LineStrips3D {
+    let axis = (hi - lo).normalize();
+    let side = if axis.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+    let (u, w) = {
+        let u = axis.cross(&side).normalize();
+        (u, axis.cross(&u))
+    };
+    let at = |t: f64, a: f64| lo + (hi - lo) * t + (u * a.cos() + w * a.sin()) * radius_mm;
+    let tau = std::f64::consts::TAU;
+    let rings =
+        (0..=8).map(|i| (0..=48).map(|j| v3(&at(f64::from(i) / 8.0, tau * f64::from(j) / 48.0))).collect::<Vec<_>>());
+    let lines = (0..12).map(|j| {
+        let a = tau * f64::from(j) / 12.0;
+        vec![v3(&at(0.0, a)), v3(&at(1.0, a))]
+    });
+    rerun::LineStrips3D::new(rings.chain(lines).collect::<Vec<_>>()).with_colors([[230, 120, 30]])
 }
 
 /// One measurement: series always; the 3-D axis and planes when it is ok.
@@ -65,7 +101,7 @@ pub fn log_measurement(
     if !viz.enabled() {
         return;
     }
-    let tol = viz.settings.tolerance_deg;
+    let (tol, near) = (viz.tolerance.inclination_deg, viz.tolerance.near_deg);
     let (m, node) = (*m, viz.node().to_string());
     // The planes of the cameras in use, drawn through the axis point nearest their centroid.
     let used: Vec<(String, Vec3)> = names
@@ -76,6 +112,9 @@ pub fn log_measurement(
         .map(|((n, c), _)| (n.clone(), c.centre_in_hull_mm()))
         .collect();
     let (point, axis) = (Vec3::from(m.axis_point_hull_mm), Vec3::from(m.axis_hull));
+    let radii: Vec<f64> =
+        m.cameras.iter().filter(|q| q.used == 1 && q.radius_mm.is_finite()).map(|q| q.radius_mm).collect();
+    let radius_mm = if radii.is_empty() { f64::NAN } else { radii.iter().sum::<f64>() / radii.len() as f64 };
     let geometry = (m.status == measurement_status::OK && !used.is_empty() && point.iter().all(|v| v.is_finite()))
         .then(|| {
             let centroid = used.iter().map(|(_, c)| c).sum::<Vec3>() / used.len() as f64;
@@ -87,6 +126,7 @@ pub fn log_measurement(
         rec.log(format!("drops/{node}/attitude_rejected"), &rerun::Scalars::single(rejected as f64))?;
         rec.log("series/verticality/tolerance_min_deg", &rerun::Scalars::single(90.0 - tol))?;
         rec.log("series/inclination/tolerance_deg", &rerun::Scalars::single(tol))?;
+        rec.log("series/inclination/near_deg", &rerun::Scalars::single(near))?;
         if m.status != measurement_status::OK {
             return Ok(());
         }
@@ -98,6 +138,9 @@ pub fn log_measurement(
         rec.log("series/azimuth/azimuth_deg", &rerun::Scalars::single(m.azimuth_deg))?;
         let Some((p, centres)) = geometry else { return Ok(()) };
         let (lo, hi) = (p - axis * AXIS_HALF_MM, p + axis * AXIS_HALF_MM);
+        if radius_mm.is_finite() {
+            rec.log("world/hull/pile", &pile_wireframe(&lo, &hi, radius_mm))?;
+        }
         rec.log(
             "world/hull/axis",
             &rerun::Arrows3D::from_vectors([v3(&(hi - lo))]).with_origins([v3(&lo)]).with_colors([[255, 140, 0]]),

@@ -3,6 +3,7 @@
 //! a human line per second on stdout, and `summary.json` with counts, latency percentiles per
 //! stage and, when the simulator knows the truth, the error statistics.
 
+pub mod operator;
 pub mod summary;
 
 use anyhow::{anyhow, Context, Result};
@@ -11,49 +12,61 @@ use plumb_runtime::clock::mono_ns;
 use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, Flow, NodeSpec, PipelineConfig};
-use plumb_shm_types::{measurement_status, names, PileMeasurement, Stage, NO_CAMERA};
+use plumb_shm_types::{
+    measurement_flags, measurement_status, names, tolerance_band, PileMeasurement, Stage, NO_CAMERA,
+};
 use serde::Deserialize;
 use std::io::{Seek, Write};
 use std::path::{Path, PathBuf};
 use summary::Summary;
 
-/// What the operator was last told: the status, and whether the tilt was over tolerance.
+/// What the operator was last told: the status, and whether the alarm was raised.
 #[derive(Debug, Default)]
-struct Alarms {
+struct Told {
     status: Option<u32>,
-    over: bool,
+    alarm: bool,
 }
 
-/// Logs a status change or a tolerance alarm as text (once per change, not per frame), and the
-/// end-to-end latency of every measurement.
-fn log_measurement(viz: &Viz, m: &PileMeasurement, cameras: &[String], alarms: &mut Alarms) {
+/// The alarm's change at this measurement, if any: `Some(true)` raised, `Some(false)` cleared.
+/// Fusion decides the alarm (`measurement_flags::ALARM`, with hysteresis); publish acts on it.
+fn alarm_change(m: &PileMeasurement, told: &mut Told) -> Option<bool> {
+    let raised = m.flags & measurement_flags::ALARM != 0;
+    (raised != told.alarm).then(|| {
+        told.alarm = raised;
+        raised
+    })
+}
+
+/// The alarm in words, for the log, Rerun and the console.
+fn alarm_text(m: &PileMeasurement, raised: bool, tol_deg: f64) -> String {
+    if raised {
+        format!(
+            "ALARM: inclination {:.3}° is outside the {tol_deg}° tolerance (leaning towards {:.1}°)",
+            m.inclination_deg, m.azimuth_deg
+        )
+    } else if m.status == measurement_status::OK {
+        format!("alarm cleared: inclination {:.3}° is back within the {tol_deg}° tolerance", m.inclination_deg)
+    } else {
+        "alarm cleared".to_string()
+    }
+}
+
+/// Logs a status change or the alarm's change as text (once per change, not per frame), and
+/// the end-to-end latency of every measurement.
+fn log_measurement(viz: &Viz, m: &PileMeasurement, cameras: &[String], told: &mut Told, alarm: Option<bool>) {
     if !viz.enabled() {
         return;
     }
-    let tol = viz.settings.tolerance_deg;
     let mut texts: Vec<(String, &'static str)> = Vec::new();
-    if alarms.status != Some(m.status) {
+    if told.status != Some(m.status) {
         let camera = cameras.get(m.status_camera as usize).map(String::as_str);
         let level = if m.status == measurement_status::OK { "INFO" } else { "WARN" };
         texts.push((format!("status: {}", measurement_status::name(m.status, camera)), level));
-        alarms.status = Some(m.status);
+        told.status = Some(m.status);
     }
-    if m.status == measurement_status::OK {
-        let over = m.inclination_deg > tol;
-        if over != alarms.over {
-            texts.push(if over {
-                (
-                    format!(
-                        "ALARM: inclination {:.3}° is over the {tol}° tolerance (leaning to {:.1}°)",
-                        m.inclination_deg, m.azimuth_deg
-                    ),
-                    "ERROR",
-                )
-            } else {
-                (format!("inclination {:.3}° is back within the {tol}° tolerance", m.inclination_deg), "INFO")
-            });
-            alarms.over = over;
-        }
+    if let Some(raised) = alarm {
+        let text = alarm_text(m, raised, viz.tolerance.inclination_deg);
+        texts.push((text, if raised { "ERROR" } else { "INFO" }));
     }
     let node = viz.node().to_string();
     let (seq, t_ns) = (m.seq, m.t_ns);
@@ -89,6 +102,11 @@ struct Params {
     /// A dataset folder whose `truth.json` holds the truth (replay).
     #[serde(default)]
     truth_from: Option<std::path::PathBuf>,
+    /// A program (and its arguments) run when the alarm is raised and when it clears, e.g. a
+    /// horn relay's script. It gets `PLUMB_ALARM=raised|cleared`, `PLUMB_SEQ`, `PLUMB_T_NS`,
+    /// `PLUMB_INCLINATION_DEG` and `PLUMB_AZIMUTH_DEG`; publish does not wait for it.
+    #[serde(default)]
+    alarm_command: Vec<String>,
 }
 
 fn default_print() -> f64 {
@@ -111,6 +129,9 @@ impl NodeContract for Publish {
         }
         if let Some(dir) = params.truth_from.as_deref().filter(|d| !d.is_dir()) {
             return Err(format!("truth_from {:?} is not a folder", dir));
+        }
+        if params.alarm_command.first().is_some_and(String::is_empty) {
+            return Err("alarm_command: the program's name is empty".into());
         }
         Ok(Ports { inputs: vec![Port::of::<PileMeasurement>(names::MEASUREMENT)], outputs: vec![] })
     }
@@ -158,7 +179,9 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     let mut last_print = mono_ns();
     let mut since_print = 0u32;
     let mut error: Option<anyhow::Error> = None;
-    let mut alarms = Alarms::default();
+    let mut told = Told::default();
+    let mut operator = operator::Operator::default();
+    let mut horn = AlarmCommand::new(params.alarm_command.clone(), &spec.name);
     tracing::info!(node = %spec.name, "writing {}", jsonl_path.display());
 
     let step = || -> Result<Flow> {
@@ -183,11 +206,26 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
                 last.end_mono_ns = mono_ns();
             }
             summary.add(&m);
-            log_measurement(viz, &m, &camera_names, &mut alarms);
+            let alarm = alarm_change(&m, &mut told);
+            if let Some(raised) = alarm {
+                let text = alarm_text(&m, raised, cfg.tolerance.inclination_deg);
+                if raised {
+                    tracing::warn!(node = %spec.name, seq = m.seq, "{text}");
+                } else {
+                    tracing::info!(node = %spec.name, seq = m.seq, "{text}");
+                }
+                horn.run(&m, raised);
+            }
+            log_measurement(viz, &m, &camera_names, &mut told, alarm);
+            if viz.enabled() {
+                let camera = camera_names.get(m.status_camera as usize).map(String::as_str);
+                operator.log(viz, &m, measurement_status::name(m.status, camera));
+            }
             since_print += 1;
             latest = Some(m);
         });
         r?;
+        horn.reap();
         if skipped > 0 {
             tracing::info!(node = %spec.name, "started again: {skipped} measurements handed over again were written already (seq ≤ {})", written_up_to.unwrap_or(0));
             skipped = 0;
@@ -206,8 +244,10 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
         if let Some(m) = latest.filter(|_| now - last_print >= print_every_ns) {
             let rate = f64::from(since_print) * 1e9 / (now - last_print) as f64;
             let camera = camera_names.get(m.status_camera as usize).map(String::as_str);
+            let band = tolerance_band::name(m.tolerance).unwrap_or("-");
+            let alarm = if m.flags & measurement_flags::ALARM != 0 { "  ALARM" } else { "" };
             println!(
-                "verticality {:>8.4}°  inclination {:>7.4}°  azimuth {:>6.1}°  σ {:.4}°  {:>4.1} Hz  {}",
+                "verticality {:>8.4}°  inclination {:>7.4}°  azimuth {:>6.1}°  σ {:.4}°  {:>4.1} Hz  {}  {band}{alarm}",
                 m.verticality_deg,
                 m.inclination_deg,
                 m.azimuth_deg,
@@ -221,6 +261,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
         Ok(Flow::Continue)
     };
     let result = plumb_runtime::serve(&[&inlet.listener], None, step);
+    horn.finish();
     // Whatever ended the run, the summary is written.
     let path = out_dir.join("summary.json");
     let mut report = summary.to_file();
@@ -235,6 +276,64 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     let _ = std::fs::remove_file(&state_path);
     tracing::info!(node = %spec.name, "wrote {} and {}", jsonl_path.display(), path.display());
     result
+}
+
+/// `alarm_command`: started on each change of the alarm, never waited for on the measurement's
+/// path (its exits are collected on later turns of the loop, and at the end).
+struct AlarmCommand {
+    argv: Vec<String>,
+    node: String,
+    running: Vec<std::process::Child>,
+}
+
+impl AlarmCommand {
+    fn new(argv: Vec<String>, node: &str) -> Self {
+        Self { argv, node: node.to_string(), running: Vec::new() }
+    }
+
+    fn run(&mut self, m: &PileMeasurement, raised: bool) {
+        let Some((program, args)) = self.argv.split_first() else { return };
+        let spawned = std::process::Command::new(program)
+            .args(args)
+            .env("PLUMB_ALARM", if raised { "raised" } else { "cleared" })
+            .env("PLUMB_SEQ", m.seq.to_string())
+            .env("PLUMB_T_NS", m.t_ns.to_string())
+            .env("PLUMB_INCLINATION_DEG", format!("{:.4}", m.inclination_deg))
+            .env("PLUMB_AZIMUTH_DEG", format!("{:.2}", m.azimuth_deg))
+            .stdin(std::process::Stdio::null())
+            .spawn();
+        match spawned {
+            Ok(child) => self.running.push(child),
+            Err(e) => tracing::error!(node = %self.node, "alarm_command {program:?} could not be started: {e}"),
+        }
+    }
+
+    /// Collects the commands that have ended, and says which failed.
+    fn reap(&mut self) {
+        let node = &self.node;
+        self.running.retain_mut(|c| match c.try_wait() {
+            Ok(Some(status)) => {
+                if !status.success() {
+                    tracing::warn!(node = %node, "alarm_command exited with {status}");
+                }
+                false
+            }
+            Ok(None) => true,
+            Err(_) => false,
+        });
+    }
+
+    /// At the end of the run: the commands still running get 2 s to end.
+    fn finish(&mut self) {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
+        while !self.running.is_empty() && std::time::Instant::now() < deadline {
+            self.reap();
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        for c in &mut self.running {
+            tracing::warn!(node = %self.node, "alarm_command (pid {}) still running at the end: left to finish on its own", c.id());
+        }
+    }
 }
 
 /// Where publish keeps its counts while it runs (every 2 s), so that a publish started again

@@ -4,125 +4,11 @@
 use plumb_model::angles::{wrap_diff_deg, wrap_diff_half_turn_deg};
 use plumb_model::stats::{ErrorStats, Histogram};
 use plumb_model::PileAngles;
-use plumb_runtime::output::{
-    finite, CameraLine, ErrorLine, FramesLine, LatencyLine, LatestSample, MeasurementLine, SigmaLine, SummaryFile,
-};
-use plumb_shm_types::{axis_status, measurement_flags, measurement_status, text_of, PileMeasurement, Stage, NO_CAMERA};
+use plumb_runtime::output::{finite, ErrorLine, FramesLine, LatencyLine, MeasurementLine, SigmaLine, SummaryFile};
+use plumb_shm_types::{measurement_flags, measurement_status, PileMeasurement};
 use std::collections::BTreeMap;
 
-/// Per-stage latencies of a measurement in µs, from the stamps of its trace:
-/// - each stage's own work (end − start), keyed `stage` or `stage:camera`;
-/// - each hop's transport and wait, from one stage's end to the next one's start, keyed
-///   `hop:` and the stage it goes into (`hop:axis:left` from camera:left, `hop:fusion:left`
-///   from axis:left, `hop:publish` from fusion);
-/// - `frame_to_out`, from the later frame leaving its camera to the publish stamp's end;
-/// - `total`, from the earliest camera start to the publish stamp's end.
-///
-/// Publish stamps its end after it has written the line, so a line carries its publish stage
-/// as it started (0 µs of its own) and the summary the whole.
-pub fn latencies_us(m: &PileMeasurement, cameras: &[String]) -> BTreeMap<String, f64> {
-    let mut out = BTreeMap::new();
-    let camera_name = |c: u8| cameras.get(c as usize).map_or("?", String::as_str).to_string();
-    let us = |from: i64, to: i64| (to - from) as f64 / 1e3;
-    let (mut camera_stamps, mut axis) = (BTreeMap::new(), BTreeMap::new());
-    let (mut fusion, mut publish) = (None, None);
-    for s in m.trace.iter() {
-        let Some(stage) = Stage::from_u8(s.stage) else { continue };
-        let key = if s.camera == NO_CAMERA {
-            stage.name().to_string()
-        } else {
-            format!("{}:{}", stage.name(), camera_name(s.camera))
-        };
-        out.insert(key, us(s.start_mono_ns, s.end_mono_ns));
-        match stage {
-            Stage::Camera => {
-                camera_stamps.insert(s.camera, (s.start_mono_ns, s.end_mono_ns));
-            }
-            Stage::Axis => {
-                axis.insert(s.camera, (s.start_mono_ns, s.end_mono_ns));
-            }
-            Stage::Fusion => fusion = Some((s.start_mono_ns, s.end_mono_ns)),
-            Stage::Publish => publish = Some((s.start_mono_ns, s.end_mono_ns)),
-            Stage::Attitude => {}
-        }
-    }
-    for (c, (start, end)) in &axis {
-        if let Some((_, camera)) = camera_stamps.get(c) {
-            out.insert(format!("hop:axis:{}", camera_name(*c)), us(*camera, *start));
-        }
-        if let Some((fusion_start, _)) = fusion {
-            out.insert(format!("hop:fusion:{}", camera_name(*c)), us(*end, fusion_start));
-        }
-    }
-    if let (Some((_, fusion_end)), Some((publish_start, _))) = (fusion, publish) {
-        out.insert("hop:publish".into(), us(fusion_end, publish_start));
-    }
-    if let Some((_, publish_end)) = publish {
-        if let Some(later) = camera_stamps.values().map(|(_, end)| *end).max() {
-            out.insert("frame_to_out".into(), us(later, publish_end));
-        }
-        if let Some(first) = camera_stamps.values().map(|(start, _)| *start).min() {
-            out.insert("total".into(), us(first, publish_end));
-        }
-    }
-    out
-}
-
-/// One line of `measurements.jsonl` (INTERFACES.md §5).
-pub fn measurement_line(m: &PileMeasurement, cameras: &[String]) -> MeasurementLine {
-    let mut cams = BTreeMap::new();
-    for (name, q) in cameras.iter().zip(&m.cameras) {
-        let status = match q.status {
-            axis_status::OK => "ok",
-            axis_status::PILE_NOT_FOUND => "pile_not_found",
-            axis_status::POOR_FIT => "poor_fit",
-            axis_status::BAD_FRAME => "bad_frame",
-            _ => "lost",
-        };
-        let says_why = q.status != axis_status::OK || (q.used == 0 && m.status == measurement_status::OK);
-        let camera = CameraLine {
-            residual_px: finite(q.residual_rms_px),
-            inliers: q.inliers,
-            status: status.to_string(),
-            coverage: finite(q.coverage),
-            diameter_mm: finite(2.0 * q.radius_mm),
-            used: q.used == 1,
-            frame_seq: (q.frame_seq != u64::MAX).then_some(q.frame_seq),
-            detail: says_why.then(|| text_of(&q.detail)),
-        };
-        cams.insert(name.clone(), camera);
-    }
-    // Publish's own time is not known until its line is written, so the line leaves it out
-    // (the summary has it).
-    let lat =
-        latencies_us(m, cameras).into_iter().filter(|(k, _)| k != "publish").map(|(k, v)| (k, v.round())).collect();
-    let camera = cameras.get(m.status_camera as usize).map(String::as_str);
-    let three = |v: [f64; 3]| v.map(finite);
-    MeasurementLine {
-        t_ns: m.t_ns,
-        seq: m.seq,
-        verticality_deg: finite(m.verticality_deg),
-        roll_deg: finite(m.roll_deg),
-        pitch_deg: finite(m.pitch_deg),
-        inclination_deg: finite(m.inclination_deg),
-        azimuth_deg: finite(m.azimuth_deg),
-        axis_global: three(m.axis_global),
-        axis_hull: three(m.axis_hull),
-        axis_point_hull_mm: three(m.axis_point_hull_mm),
-        sigma_deg: finite(m.sigma_deg),
-        status: measurement_status::name(m.status, camera),
-        status_detail: (m.status != measurement_status::OK).then(|| text_of(&m.detail)),
-        azimuth_reference: if m.flags & measurement_flags::NO_HEADING != 0 { "hull" } else { "global" }.into(),
-        latest_sample: LatestSample {
-            verticality_deg: finite(m.latest_sample_deg[0]),
-            roll_deg: finite(m.latest_sample_deg[1]),
-            pitch_deg: finite(m.latest_sample_deg[2]),
-        },
-        cameras: cams,
-        cameras_used: m.cameras.iter().take(cameras.len()).filter(|q| q.used == 1).count(),
-        latency_us: lat,
-    }
-}
+pub use plumb_runtime::output::{latencies_us, measurement_line};
 
 fn error_line(e: &ErrorStats) -> ErrorLine {
     let some = |v: f64| (e.n > 0).then_some(v).and_then(finite);
@@ -396,7 +282,7 @@ impl Summary {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use plumb_shm_types::Trace;
+    use plumb_shm_types::{Stage, Trace, NO_CAMERA};
 
     #[test]
     fn latency_from_the_trace_and_errors_from_the_truth() {

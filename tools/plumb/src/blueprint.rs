@@ -4,7 +4,8 @@
 use plumb_runtime::viz::{self, rerun, Sinks};
 use plumb_runtime::PipelineConfig;
 use rerun::blueprint::{
-    Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, TimeSeriesView, Vertical,
+    Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextDocumentView, TextLogView,
+    TimeSeriesView, Vertical,
 };
 use std::path::Path;
 
@@ -25,6 +26,9 @@ pub fn prepare(cfg: &PipelineConfig, out: &Path) -> Option<String> {
     let id = std::env::var(viz::RECORDING_ID_ENV).ok().filter(|v| !v.is_empty()).unwrap_or_else(viz::new_recording_id);
     match sinks.open(&id) {
         Ok(rec) => {
+            if let Err(e) = rec.send_recording_name(recording_name(cfg, out)) {
+                tracing::warn!("rerun recording name: {e}");
+            }
             if let Err(e) = layout(cfg).send(&rec, BlueprintActivation::default()) {
                 tracing::warn!("rerun blueprint: {e}");
             }
@@ -35,8 +39,33 @@ pub fn prepare(cfg: &PipelineConfig, out: &Path) -> Option<String> {
     Some(id)
 }
 
-/// The default layout: the cameras' images with their fits on the left, the 3-D scene in the
-/// middle, the series on the right.
+/// The recording's name, as the viewer lists it: the pipeline, the output folder and the
+/// run's start (UTC).
+fn recording_name(cfg: &PipelineConfig, out: &Path) -> String {
+    let file = |p: &Path| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let secs = plumb_runtime::clock::run_clock_ns().div_euclid(1_000_000_000);
+    let (days, day) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let (y, m, d) = civil_from_days(days);
+    format!("plumb {} → {} {y:04}-{m:02}-{d:02} {:02}:{:02} UTC", file(&cfg.path), file(out), day / 3600, day / 60 % 60)
+}
+
+/// The proleptic Gregorian date of a day count from 1970-01-01 (H. Hinnant's algorithm).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (yoe + era * 400 + i64::from(m <= 2), m, d)
+}
+
+/// The default layout, two tabs. **operator**: the state at a glance (lamp, readout, bullseye),
+/// each camera's latest image with its edges and axis, the 3-D view of the pile and cameras,
+/// and the inclination against its tolerance. **engineer**: the angles and the attitude, the
+/// latency per stage and hop, the drops, and the log.
 fn layout(cfg: &PipelineConfig) -> Blueprint {
     let cameras: Vec<_> = cfg
         .rig
@@ -45,17 +74,44 @@ fn layout(cfg: &PipelineConfig) -> Blueprint {
         .map(|(name, _)| Spatial2DView::new(format!("camera {name}")).with_origin(viz::camera_entity(name)).into())
         .collect();
     let series = |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin).into();
-    Blueprint::new(Horizontal::new([
-        Vertical::new(cameras).into(),
-        Spatial3DView::new("pile, planes and cameras").with_origin("world").into(),
+    let operator = Horizontal::new([
         Vertical::new([
-            series("verticality (°) and tolerance", "series/verticality"),
-            series("inclination (°), σ and tolerance", "series/inclination"),
+            Spatial2DView::new("state").with_origin("operator/lamp").into(),
+            TextDocumentView::new("readout").with_origin("operator/readout").into(),
+            Spatial2DView::new("where the top leans (m°)").with_origin("operator/bullseye").into(),
+        ])
+        .with_row_shares([1.0, 1.5, 2.5])
+        .into(),
+        Horizontal::new(cameras).into(),
+        Vertical::new([
+            Spatial3DView::new("pile and cameras").with_origin("world").into(),
+            series("inclination (°) and tolerance", "series/inclination"),
+        ])
+        .with_row_shares([1.5, 1.0])
+        .into(),
+    ])
+    .with_column_shares([1.0, 1.1, 1.3])
+    .with_name("operator");
+    let engineer = Horizontal::new([
+        Vertical::new([
+            series("verticality (°)", "series/verticality"),
             series("roll, pitch of the pile (°)", "series/roll_pitch"),
-            series("vessel attitude", "attitude"),
-            series("latency per stage (ms)", "latency"),
-            series("drops", "drops"),
+            series("vessel attitude (°)", "attitude"),
         ])
         .into(),
-    ]))
+        Vertical::new([series("latency per stage and hop (ms)", "latency"), series("drops", "drops")]).into(),
+        TextLogView::new("log").with_origin("log").into(),
+    ])
+    .with_name("engineer");
+    Blueprint::new(Tabs::new([operator.into(), engineer.into()]))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn days_become_dates() {
+        assert_eq!(super::civil_from_days(0), (1970, 1, 1));
+        assert_eq!(super::civil_from_days(11_016), (2000, 2, 29));
+        assert_eq!(super::civil_from_days(20_805), (2026, 12, 18));
+    }
 }

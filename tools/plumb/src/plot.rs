@@ -2,7 +2,6 @@
 //! ticks, labelled in an 8×8 bitmap font, so a plot needs no font files or system libraries.
 
 use anyhow::{Context, Result};
-use font8x8::UnicodeFonts;
 use image::{Rgb, RgbImage};
 use std::path::Path;
 
@@ -94,35 +93,17 @@ fn line(img: &mut RgbImage, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: Rgb<u
 
 /// Text at (x, y) (top-left), `scale`× the 8 px font; `vertical` writes bottom-to-top.
 fn text(img: &mut RgbImage, s: &str, x: i64, y: i64, scale: i64, c: Rgb<u8>, vertical: bool) {
-    for (k, ch) in s.chars().enumerate() {
-        let glyph = font8x8::BASIC_FONTS
-            .get(ch)
-            .or_else(|| font8x8::LATIN_FONTS.get(ch))
-            .or_else(|| font8x8::GREEK_FONTS.get(ch));
-        let Some(g) = glyph else { continue };
-        let off = k as i64 * 8 * scale;
-        for (row, bits) in g.iter().enumerate() {
-            for col in 0..8 {
-                if bits & (1 << col) == 0 {
-                    continue;
-                }
-                for sy in 0..scale {
-                    for sx in 0..scale {
-                        let (px, py) = (col as i64 * scale + sx, row as i64 * scale + sy);
-                        if vertical {
-                            put(img, x + py, y - off - px, c);
-                        } else {
-                            put(img, x + off + px, y + py, c);
-                        }
-                    }
-                }
-            }
+    for (px, py) in plumb_runtime::glyphs::pixels(s, scale) {
+        if vertical {
+            put(img, x + py, y - px, c);
+        } else {
+            put(img, x + px, y + py, c);
         }
     }
 }
 
 fn text_width(s: &str, scale: i64) -> i64 {
-    s.chars().count() as i64 * 8 * scale
+    plumb_runtime::glyphs::width(s, scale)
 }
 
 impl Chart {

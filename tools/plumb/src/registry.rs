@@ -14,6 +14,9 @@ pub const KINDS: &[&dyn NodeContract] = &[
     &plumb_axis::Axis,
     &plumb_fusion::Fusion,
     &plumb_publish::Publish,
+    &plumb_nmea::Nmea,
+    &plumb_modbus::Modbus,
+    &plumb_zenoh::Zenoh,
 ];
 
 /// The contract of a built-in kind.
