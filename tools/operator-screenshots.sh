@@ -14,16 +14,22 @@ work="$(mktemp -d)"
 trap 'kill "${xvfb:-0}" 2>/dev/null || true; rm -rf "$work"' EXIT
 mkdir -p docs/img
 
-Xvfb :77 -screen 0 1920x1200x24 >/dev/null 2>&1 &
+Xvfb :77 -screen 0 8000x4800x24 >/dev/null 2>&1 &
 xvfb=$!
-sleep 1
+sleep 2
+# A screen large enough that its centre, where Xvfb keeps the pointer, lies outside the
+# viewer's window (1600×1000 at the viewer's scale of 2): no hover tooltip covers a view.
 
 shoot() { # name inclination_deg
   local name=$1 incl=$2
   sed "s/^inclination_deg = 0.5$/inclination_deg = $incl/" pipeline.toml > "$work/$name.toml"
   "$plumb" run "$work/$name.toml" --seconds "${PLUMB_SECONDS:-6}" --out "$work/$name" >/dev/null
   DISPLAY=:77 WGPU_BACKEND=vulkan timeout 120 rerun "$work/$name"/rerun/*.rrd \
-    --window-size 1600x1000 --screenshot-to "docs/img/operator-$name.png" >/dev/null 2>&1
+    --window-size 1600x1000 --screenshot-to "docs/img/operator-$name.png" >/dev/null 2>&1 || true
+  test -s "docs/img/operator-$name.png"
+  # Half size for the README (the viewer renders at scale 2).
+  python3 -c 'import sys; from PIL import Image; p = sys.argv[1]; i = Image.open(p); i.resize((i.width // 2, i.height // 2), Image.LANCZOS).save(p, optimize=True)' \
+    "docs/img/operator-$name.png" 2>/dev/null || true
   echo "docs/img/operator-$name.png"
 }
 shoot within 0.12

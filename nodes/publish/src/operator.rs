@@ -164,14 +164,19 @@ fn log_rings(rec: &rerun::RecordingStream, tol: &Tolerance) -> Result<(), rerun:
         "operator/bullseye/tolerance",
         &rerun::LineStrips2D::new([circle(out)])
             .with_colors([band_colour(tolerance_band::OUTSIDE)])
-            .with_radii([rerun::Radius::new_ui_points(2.0)])
-            .with_labels([format!("{}°", tol.inclination_deg)]),
+            .with_radii([rerun::Radius::new_ui_points(2.0)]),
     )?;
     rec.log_static(
         "operator/bullseye/near",
-        &rerun::LineStrips2D::new([circle(near)])
-            .with_colors([band_colour(tolerance_band::NEAR)])
-            .with_labels([format!("{}°", tol.near_deg)]),
+        &rerun::LineStrips2D::new([circle(near)]).with_colors([band_colour(tolerance_band::NEAR)]),
+    )?;
+    // The circles' values on their rims, apart (a strip's label would sit at its centre).
+    rec.log_static(
+        "operator/bullseye/values",
+        &rerun::Points2D::new([[out * 0.707, out * 0.707], [-near * 0.707, near * 0.707]])
+            .with_labels([format!("{}°", tol.inclination_deg), format!("{}°", tol.near_deg)])
+            .with_colors([band_colour(tolerance_band::OUTSIDE), band_colour(tolerance_band::NEAR)])
+            .with_radii([rerun::Radius::new_ui_points(2.0)]),
     )?;
     let r = 2.0 * out;
     rec.log_static(

@@ -3,9 +3,10 @@
 
 use plumb_runtime::viz::{self, rerun, Sinks};
 use plumb_runtime::PipelineConfig;
+use rerun::blueprint::components::{PanelState, PlayState};
 use rerun::blueprint::{
-    Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextDocumentView, TextLogView,
-    TimeSeriesView, Vertical,
+    Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, Spatial3DView, Tabs,
+    TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 use std::path::Path;
 
@@ -103,7 +104,12 @@ fn layout(cfg: &PipelineConfig) -> Blueprint {
         TextLogView::new("log").with_origin("log").into(),
     ])
     .with_name("engineer");
+    // The views get the screen: the side panels start collapsed, and the time follows the
+    // newest data (a live run's now; a recording's end, where the trail is whole).
     Blueprint::new(Tabs::new([operator.into(), engineer.into()]))
+        .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
+        .with_time_panel(TimePanel::new().with_state(PanelState::Collapsed).with_play_state(PlayState::Following))
 }
 
 #[cfg(test)]
