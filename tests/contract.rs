@@ -114,7 +114,7 @@ fn output_tables_are_checked() {
         ("name = \"m\"\nkind = \"modbus\"\nstale_after_s = 0.0", "stale_after_s must be > 0"),
         ("name = \"z\"\nkind = \"zenoh\"", "reaches no one"),
         ("name = \"z\"\nkind = \"zenoh\"\nconnect = [\"quic/127.0.0.1:7447\"]", "TCP only"),
-        ("name = \"z\"\nkind = \"zenoh\"\nlisten = [\"tcp/127.0.0.1:7447\"]\nkey = \"plumb/*\"", "without wildcards"),
+        ("name = \"z\"\nkind = \"zenoh\"\nlisten = [\"tcp/127.0.0.1:7447\"]\nkey = \"plumb/*\"", "needs no wildcards"),
         ("name = \"p\"\nkind = \"publish\"\nalarm_command = [\"\"]", "alarm_command"),
     ];
     for (i, (text, says)) in cases.iter().enumerate() {

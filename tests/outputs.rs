@@ -475,3 +475,49 @@ fn the_alarm_is_raised_and_cleared_with_hysteresis_and_runs_its_command() {
     assert!(err.contains("ALARM: inclination"), "{err}");
     assert!(err.contains("alarm cleared"), "{err}");
 }
+
+#[test]
+fn nmea_over_a_serial_port() {
+    use rustix::pty::{grantpt, openpt, ptsname, unlockpt, OpenptFlags};
+    let _one = SERIAL.lock();
+    let sb = Sandbox::new("nmeaserial");
+    // A pseudo-terminal stands in for the serial line: the node writes to its device end, this
+    // test reads the other, as the receiving instrument would.
+    let master = openpt(OpenptFlags::RDWR | OpenptFlags::NOCTTY).unwrap();
+    grantpt(&master).unwrap();
+    unlockpt(&master).unwrap();
+    let device = ptsname(&master, Vec::new()).unwrap().into_string().unwrap();
+    let text = std::fs::read_to_string(repo().join("pipeline.toml")).unwrap()
+        + &format!("\n[[node]]\nname = \"nmea\"\nkind = \"nmea\"\nserial = \"{device}\"\nbaud = 115200\n");
+    let path = sb.dir.path().join("pipeline.toml");
+    std::fs::write(&path, text).unwrap();
+    let mut line = std::fs::File::from(master);
+    let reader = std::thread::spawn(move || {
+        use std::io::Read;
+        let mut all = Vec::new();
+        let mut buf = [0u8; 4096];
+        // The device end closes when the node exits: the read then fails (EIO) and ends.
+        while let Ok(n) = line.read(&mut buf) {
+            if n == 0 {
+                break;
+            }
+            all.extend_from_slice(&buf[..n]);
+        }
+        String::from_utf8_lossy(&all).into_owned()
+    });
+    let (status, _, err) = run_to_end(
+        sb.command().arg("run").arg(&path).args(["--seconds", "5", "--no-rerun", "--out"]).arg(sb.out()),
+        Duration::from_secs(120),
+    );
+    assert!(status.success(), "{err}");
+    let received = reader.join().unwrap();
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    let sentences: Vec<String> = received.split_inclusive("\r\n").map(str::to_string).collect();
+    assert!(sentences.iter().all(|s| s.ends_with("\r\n")), "a sentence cut short: {sentences:?}");
+    let plmv: Vec<&str> = sentences.iter().map(|s| checked_body(s)).filter(|b| b.starts_with("PPLMV,")).collect();
+    assert_eq!(plmv.len(), lines.len(), "one PPLMV per measurement over the serial line");
+    for (p, l) in plmv.iter().zip(&lines) {
+        let f: Vec<&str> = p.split(',').collect();
+        assert!(same(field(&f, 3), l["inclination_deg"].as_f64(), 4), "{p} {l}");
+    }
+}
