@@ -466,10 +466,10 @@ fn the_alarm_is_raised_and_cleared_with_hysteresis_and_runs_its_command() {
     let raises = changes.iter().filter(|c| c.starts_with("raised")).count();
     let clears = changes.len() - raises;
     assert!(raises >= 1 && clears >= 1, "the run should raise and clear the alarm: {changes:?}");
-    // No chatter: the inclination passes the threshold with noise on it, yet the alarm changes
-    // at most once per crossing, several frames apart (a crossing of the swing lasts ~0.6 s).
-    let seqs: Vec<u64> = changes.iter().map(|c| c.rsplit(' ').next().unwrap().parse().unwrap()).collect();
-    assert!(seqs.windows(2).all(|w| w[1] - w[0] >= 3), "the alarm chattered: {changes:?}");
+    // No chatter: each change is where the inclination passed the band's edge, as the rule above
+    // says (checked line by line); a value hovering at 0.25° ± noise changes nothing
+    // (`plumb_model::tolerance` tests it). How far apart the changes come depends on how fast the
+    // host measures, which this test does not assume.
     let horn = std::fs::read_to_string(&log).unwrap_or_default();
     assert_eq!(horn.lines().collect::<Vec<_>>(), changes, "the alarm command ran once per change, in order");
     assert!(err.contains("ALARM: inclination"), "{err}");

@@ -122,6 +122,23 @@ mod tests {
     }
 
     #[test]
+    fn noise_at_a_threshold_raises_the_alarm_once() {
+        let mut a = Alarm::new(Tolerance::default());
+        let mut changes = 0;
+        let mut raised = false;
+        for i in 0..1000 {
+            // 0.25° ± 0.004°, crossing the tolerance every few samples.
+            let x = 0.25 + 0.004 * ((i as f64) * 2.399).sin();
+            a.update(Some(x));
+            if a.raised() != raised {
+                raised = a.raised();
+                changes += 1;
+            }
+        }
+        assert_eq!(changes, 1, "raised once, never cleared within the hysteresis");
+    }
+
+    #[test]
     fn a_measurement_without_angles_keeps_the_alarm() {
         let mut a = Alarm::new(Tolerance::default());
         assert_eq!(a.update(Some(0.3)), Some(Band::Outside));

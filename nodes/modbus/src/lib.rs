@@ -92,6 +92,9 @@ impl NodeContract for Modbus {
                 Ok(())
             },
             || {
+                if let Some(why) = server.stopped() {
+                    anyhow::bail!("modbus on {addr}: {why}");
+                }
                 if last.get().is_some_and(|t| plumb_runtime::clock::mono_ns() - t > stale_ns) {
                     if let Ok(mut regs) = map.lock() {
                         registers::clear(&mut regs);
@@ -145,6 +148,9 @@ impl tokio_modbus::server::Service for Service {
 /// The server's runtime: one tokio thread, serving every client and counting the heartbeat.
 struct Server {
     runtime: tokio::runtime::Runtime,
+    /// Why the server stopped accepting, if it did: the node then fails, and its `restart`
+    /// policy starts it again, rather than go on holding a socket that answers no one.
+    stopped: Arc<Mutex<Option<String>>>,
 }
 
 impl Server {
@@ -170,7 +176,9 @@ impl Server {
                 }
             }
         });
-        let node = node.to_string();
+        let stopped = Arc::new(Mutex::new(None));
+        let stopped_by = stopped.clone();
+        let quiet = node.to_string();
         let listener = {
             let _guard = runtime.enter();
             tokio::net::TcpListener::from_std(listener).context("modbus: handing the socket to its runtime")?
@@ -184,13 +192,21 @@ impl Server {
                 let new_service = new_service.clone();
                 async move { tokio_modbus::server::tcp::accept_tcp_connection(stream, peer, new_service) }
             };
-            let quiet = node.clone();
             let on_error = move |e: std::io::Error| tracing::debug!(node = %quiet, "modbus client: {e}");
-            if let Err(e) = server.serve(&on_connected, on_error).await {
-                tracing::error!(node = %node, "modbus server: {e}");
+            let why = match server.serve(&on_connected, on_error).await {
+                Err(e) => format!("the server stopped accepting clients: {e}"),
+                Ok(()) => "the server stopped accepting clients".to_string(),
+            };
+            if let Ok(mut s) = stopped_by.lock() {
+                *s = Some(why);
             }
         });
-        Ok(Self { runtime })
+        Ok(Self { runtime, stopped })
+    }
+
+    /// Why the server stopped, if it has.
+    fn stopped(&self) -> Option<String> {
+        self.stopped.lock().ok().and_then(|s| s.clone())
     }
 
     fn stop(self) {

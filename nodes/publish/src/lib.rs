@@ -104,7 +104,8 @@ struct Params {
     truth_from: Option<std::path::PathBuf>,
     /// A program (and its arguments) run when the alarm is raised and when it clears, e.g. a
     /// horn relay's script. It gets `PLUMB_ALARM=raised|cleared`, `PLUMB_SEQ`, `PLUMB_T_NS`,
-    /// `PLUMB_INCLINATION_DEG` and `PLUMB_AZIMUTH_DEG`; publish does not wait for it.
+    /// `PLUMB_INCLINATION_DEG` and `PLUMB_AZIMUTH_DEG`; one at a time, in order, and publish does
+    /// not wait for it.
     #[serde(default)]
     alarm_command: Vec<String>,
 }
@@ -278,60 +279,75 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     result
 }
 
-/// `alarm_command`: started on each change of the alarm, never waited for on the measurement's
-/// path (its exits are collected on later turns of the loop, and at the end).
+/// `alarm_command`: run on each change of the alarm, one at a time and in order (a horn relay
+/// must get "cleared" after "raised", never both at once), never waited for on the measurement's
+/// path: a change is queued, and the loop's later turns start the next when the last has ended.
 struct AlarmCommand {
     argv: Vec<String>,
     node: String,
-    running: Vec<std::process::Child>,
+    queued: std::collections::VecDeque<Vec<(&'static str, String)>>,
+    running: Option<(std::process::Child, std::time::Instant)>,
 }
+
+/// A command still running after this long is killed, so that a hung script does not hold
+/// back the changes after it.
+const ALARM_COMMAND_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
 impl AlarmCommand {
     fn new(argv: Vec<String>, node: &str) -> Self {
-        Self { argv, node: node.to_string(), running: Vec::new() }
+        Self { argv, node: node.to_string(), queued: Default::default(), running: None }
     }
 
     fn run(&mut self, m: &PileMeasurement, raised: bool) {
-        let Some((program, args)) = self.argv.split_first() else { return };
-        let spawned = std::process::Command::new(program)
-            .args(args)
-            .env("PLUMB_ALARM", if raised { "raised" } else { "cleared" })
-            .env("PLUMB_SEQ", m.seq.to_string())
-            .env("PLUMB_T_NS", m.t_ns.to_string())
-            .env("PLUMB_INCLINATION_DEG", format!("{:.4}", m.inclination_deg))
-            .env("PLUMB_AZIMUTH_DEG", format!("{:.2}", m.azimuth_deg))
-            .stdin(std::process::Stdio::null())
-            .spawn();
+        if self.argv.is_empty() {
+            return;
+        }
+        self.queued.push_back(vec![
+            ("PLUMB_ALARM", if raised { "raised" } else { "cleared" }.to_string()),
+            ("PLUMB_SEQ", m.seq.to_string()),
+            ("PLUMB_T_NS", m.t_ns.to_string()),
+            ("PLUMB_INCLINATION_DEG", format!("{:.4}", m.inclination_deg)),
+            ("PLUMB_AZIMUTH_DEG", format!("{:.2}", m.azimuth_deg)),
+        ]);
+        self.reap();
+    }
+
+    /// Collects the command that has ended (saying when it failed), kills one past its
+    /// timeout, and starts the next change's.
+    fn reap(&mut self) {
+        if let Some((child, started)) = &mut self.running {
+            match child.try_wait() {
+                Ok(None) if started.elapsed() < ALARM_COMMAND_TIMEOUT => return,
+                Ok(None) => {
+                    tracing::warn!(node = %self.node, "alarm_command (pid {}) still running after {ALARM_COMMAND_TIMEOUT:?}: killed", child.id());
+                    let _ = child.kill();
+                    let _ = child.wait();
+                }
+                Ok(Some(status)) if !status.success() => {
+                    tracing::warn!(node = %self.node, "alarm_command exited with {status}");
+                }
+                _ => {}
+            }
+            self.running = None;
+        }
+        let (Some(env), Some((program, args))) = (self.queued.pop_front(), self.argv.split_first()) else { return };
+        let spawned =
+            std::process::Command::new(program).args(args).envs(env).stdin(std::process::Stdio::null()).spawn();
         match spawned {
-            Ok(child) => self.running.push(child),
+            Ok(child) => self.running = Some((child, std::time::Instant::now())),
             Err(e) => tracing::error!(node = %self.node, "alarm_command {program:?} could not be started: {e}"),
         }
     }
 
-    /// Collects the commands that have ended, and says which failed.
-    fn reap(&mut self) {
-        let node = &self.node;
-        self.running.retain_mut(|c| match c.try_wait() {
-            Ok(Some(status)) => {
-                if !status.success() {
-                    tracing::warn!(node = %node, "alarm_command exited with {status}");
-                }
-                false
-            }
-            Ok(None) => true,
-            Err(_) => false,
-        });
-    }
-
-    /// At the end of the run: the commands still running get 2 s to end.
+    /// At the end of the run: what is queued still runs, in order, for up to 5 s.
     fn finish(&mut self) {
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
-        while !self.running.is_empty() && std::time::Instant::now() < deadline {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        while (self.running.is_some() || !self.queued.is_empty()) && std::time::Instant::now() < deadline {
             self.reap();
-            std::thread::sleep(std::time::Duration::from_millis(20));
+            std::thread::sleep(std::time::Duration::from_millis(10));
         }
-        for c in &mut self.running {
-            tracing::warn!(node = %self.node, "alarm_command (pid {}) still running at the end: left to finish on its own", c.id());
+        if let Some((c, _)) = &self.running {
+            tracing::warn!(node = %self.node, "alarm_command (pid {}) still running at the end: left to finish on its own; {} changes not run", c.id(), self.queued.len());
         }
     }
 }
