@@ -32,6 +32,15 @@ pub struct Ports {
     pub outputs: Vec<Port>,
 }
 
+impl Ports {
+    /// The ports of a sink of the measurements (publish and the outputs): it reads
+    /// `plumb/measurement` and writes nothing the graph sees.
+    pub fn measurement_sink() -> Self {
+        use plumb_shm_types::{names, PileMeasurement};
+        Self { inputs: vec![Port::of::<PileMeasurement>(names::MEASUREMENT)], outputs: vec![] }
+    }
+}
+
 /// What a node process is handed to run.
 #[derive(Debug, Clone, Copy)]
 pub struct NodeContext<'a> {

@@ -5,9 +5,8 @@
 pub mod registers;
 
 use anyhow::{anyhow, Context, Result};
-use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
+use plumb_runtime::contract::{NodeContext, NodeContract, Ports};
 use plumb_runtime::{NodeSpec, PipelineConfig};
-use plumb_shm_types::{names, PileMeasurement};
 use registers::COUNT;
 use serde::Deserialize;
 use std::net::SocketAddr;
@@ -58,7 +57,7 @@ impl NodeContract for Modbus {
     fn check(&self, _cfg: &PipelineConfig, spec: &NodeSpec) -> Result<Ports, String> {
         let params: Params = spec.params()?;
         params.check()?;
-        Ok(Ports { inputs: vec![Port::of::<PileMeasurement>(names::MEASUREMENT)], outputs: vec![] })
+        Ok(Ports::measurement_sink())
     }
 
     fn run(&self, ctx: NodeContext<'_>) -> Result<()> {

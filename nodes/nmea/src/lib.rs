@@ -5,9 +5,8 @@
 pub mod sentence;
 
 use anyhow::{anyhow, Context, Result};
-use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
+use plumb_runtime::contract::{NodeContext, NodeContract, Ports};
 use plumb_runtime::{NodeSpec, PipelineConfig};
-use plumb_shm_types::{names, PileMeasurement};
 use serde::Deserialize;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
@@ -90,7 +89,7 @@ impl NodeContract for Nmea {
     fn check(&self, _cfg: &PipelineConfig, spec: &NodeSpec) -> Result<Ports, String> {
         let params: Params = spec.params()?;
         params.check()?;
-        Ok(Ports { inputs: vec![Port::of::<PileMeasurement>(names::MEASUREMENT)], outputs: vec![] })
+        Ok(Ports::measurement_sink())
     }
 
     fn run(&self, ctx: NodeContext<'_>) -> Result<()> {

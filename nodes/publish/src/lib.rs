@@ -9,7 +9,7 @@ pub mod summary;
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::clock::mono_ns;
-use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
+use plumb_runtime::contract::{NodeContext, NodeContract, Ports};
 use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, Flow, NodeSpec, PipelineConfig};
 use plumb_shm_types::{
@@ -134,7 +134,7 @@ impl NodeContract for Publish {
         if params.alarm_command.first().is_some_and(String::is_empty) {
             return Err("alarm_command: the program's name is empty".into());
         }
-        Ok(Ports { inputs: vec![Port::of::<PileMeasurement>(names::MEASUREMENT)], outputs: vec![] })
+        Ok(Ports::measurement_sink())
     }
 
     fn run(&self, ctx: NodeContext<'_>) -> Result<()> {

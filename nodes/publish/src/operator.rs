@@ -103,12 +103,13 @@ impl Operator {
         };
         let figure = if ok { format!("{:.3}°", m.inclination_deg) } else { status.clone() };
         let lamp_due = words != self.lamp_words || m.t_ns - self.lamp_t_ns >= LAMP_EVERY_NS || first;
-        let lamp_rgb = lamp_due.then(|| {
+        // What the lamp says and its colour; it is drawn on the logging thread, not here.
+        let lamp_text = lamp_due.then(|| {
             self.lamp_words = words.clone();
             self.lamp_t_ns = m.t_ns;
             // With no measurement, a raised alarm keeps the lamp red.
             let colour = if ok || !alarm { band_colour(m.tolerance) } else { band_colour(tolerance_band::OUTSIDE) };
-            lamp(&[&words, &figure], colour)
+            (words, figure, colour)
         });
         let readout = readout(m, &status, &tol, hull, alarm);
         let trail: Vec<[f32; 2]> = self.trail.iter().copied().collect();
@@ -128,7 +129,8 @@ impl Operator {
                         .with_colors([[200, 200, 200]]),
                 )?;
             }
-            if let Some(rgb) = lamp_rgb {
+            if let Some((words, figure, colour)) = lamp_text {
+                let rgb = lamp(&[&words, &figure], colour);
                 rec.log(
                     "operator/lamp",
                     &rerun::Image::from_color_model_and_bytes(

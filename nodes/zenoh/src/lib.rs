@@ -8,7 +8,7 @@ use anyhow::{anyhow, Result};
 use iceoryx2::prelude::*;
 use plumb_runtime::contract::{NodeContext, NodeContract, Port, Ports};
 use plumb_runtime::{ports, NodeSpec, PipelineConfig};
-use plumb_shm_types::{attitude_flags, names, text_of, AttitudeSample, NodeStatus, PileMeasurement, Stage, NO_CAMERA};
+use plumb_shm_types::{attitude_flags, names, text_of, AttitudeSample, NodeStatus, Stage, NO_CAMERA};
 use serde::{Deserialize, Serialize};
 use std::cell::Cell;
 use std::sync::atomic::Ordering;
@@ -182,11 +182,11 @@ impl NodeContract for Zenoh {
                 Ports { inputs: vec![], outputs: vec![Port::of::<AttitudeSample>(names::ATTITUDE)] }
             }
             Mode::Out { attitude_key, .. } => {
-                let mut inputs = vec![Port::of::<PileMeasurement>(names::MEASUREMENT)];
+                let mut ports = Ports::measurement_sink();
                 if attitude_key.is_some() {
-                    inputs.push(Port::of::<AttitudeSample>(names::ATTITUDE));
+                    ports.inputs.push(Port::of::<AttitudeSample>(names::ATTITUDE));
                 }
-                Ports { inputs, outputs: vec![] }
+                ports
             }
         })
     }
