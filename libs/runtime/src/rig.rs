@@ -93,6 +93,10 @@ pub struct AttitudeToml {
     /// The sensor's noise, 1σ, degrees: one number for roll and pitch, or `[roll, pitch, yaw]`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sigma_deg: Option<SigmaToml>,
+    /// The sensor's bias, 1σ, degrees, in the same forms: an error common to all its samples
+    /// (what its datasheet's accuracy adds to its noise), which averaging samples does not reduce.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bias_deg: Option<SigmaToml>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reference_deg: Option<[f64; 3]>,
     /// The sensor's attitude in the hull frame (Euler, degrees): a sensor not mounted square.
@@ -128,6 +132,8 @@ pub struct AttitudeSetup {
     pub latency_ms: f64,
     /// The sensor's noise per sample, 1σ, degrees (roll, pitch, yaw); zeros when not given.
     pub sigma_deg: [f64; 3],
+    /// The sensor's bias, 1σ, degrees (roll, pitch, yaw): common to every sample; zeros when not given.
+    pub bias_deg: [f64; 3],
 }
 
 impl Default for AttitudeSetup {
@@ -139,6 +145,7 @@ impl Default for AttitudeSetup {
             signs: [1.0; 3],
             latency_ms: 0.0,
             sigma_deg: [0.0; 3],
+            bias_deg: [0.0; 3],
         }
     }
 }
@@ -172,15 +179,20 @@ impl AttitudeSetup {
             Some(_) => return Err(invalid("attitude.mounting_deg must be finite".into())),
             None => None,
         };
-        let sigma_deg = match a.sigma_deg {
-            None => [0.0; 3],
-            Some(SigmaToml::One(v)) => [v, v, 0.0],
-            Some(SigmaToml::Three(v)) => v,
+        let per_axis = |key: &str, v: Option<SigmaToml>| {
+            let v = match v {
+                None => [0.0; 3],
+                Some(SigmaToml::One(v)) => [v, v, 0.0],
+                Some(SigmaToml::Three(v)) => v,
+            };
+            if v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+                return Err(invalid(format!("attitude.{key} must be finite and ≥ 0, got {v:?}")));
+            }
+            Ok(v)
         };
-        if sigma_deg.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-            return Err(invalid(format!("attitude.sigma_deg must be finite and ≥ 0, got {sigma_deg:?}")));
-        }
-        Ok(Self { reference, mounting, protocol, signs, latency_ms, sigma_deg })
+        let sigma_deg = per_axis("sigma_deg", a.sigma_deg)?;
+        let bias_deg = per_axis("bias_deg", a.bias_deg)?;
+        Ok(Self { reference, mounting, protocol, signs, latency_ms, sigma_deg, bias_deg })
     }
 
     /// `R_sg` for a reading as the sensor gives it, in the device's own signs. The one place
@@ -301,6 +313,7 @@ impl Rig {
             signs: Some(a.signs),
             latency_ms: Some(a.latency_ms),
             sigma_deg: a.sigma_deg.iter().any(|v| *v > 0.0).then_some(SigmaToml::Three(a.sigma_deg)),
+            bias_deg: a.bias_deg.iter().any(|v| *v > 0.0).then_some(SigmaToml::Three(a.bias_deg)),
             reference_deg: a.reference.as_ref().map(euler),
             mounting_deg: a.mounting.as_ref().map(euler),
         };
@@ -392,6 +405,7 @@ mod tests {
         // Every key, every digit: what is written reads back to the same rig.
         let mut full = rig.clone();
         full.attitude.sigma_deg = [0.01, 0.01, 0.05];
+        full.attitude.bias_deg = [0.02, 0.01, 0.0];
         full.attitude.mounting = Some(EulerDeg::new(0.1, -0.2, 90.0));
         full.cameras[0].1.rotation_sigma_rad = 0.003_f64.to_radians();
         full.pixel_formats.insert("left".into(), plumb_shm_types::pixel_format::BAYER_RG8);

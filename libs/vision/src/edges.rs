@@ -28,6 +28,15 @@ pub struct EdgeParams {
     /// The camera's tone curve exponent (1: linear output): levels are decoded as
     /// `255·(level/255)^gamma` before an edge is located (see [`crate::tone`]).
     pub gamma: f32,
+    /// How much a colour frame's hue counts against its luma, in where an edge is located and
+    /// how much its point weighs (1, the default: the plain colour difference; grey frames:
+    /// unused). Hue is coarser than luma in many colour cameras' frames (a Bayer mosaic samples
+    /// red and blue at half the pitch; most JPEG, H.264 and RTSP streams carry chroma at half
+    /// the resolution, 4:2:0), and there a weight below 1 locates an edge that has a luma step
+    /// on it. But a tone curve bends each channel's blurred step towards its dark side, and
+    /// across a change of hue the channels' bends partly cancel in the colour difference:
+    /// measured, no one weight wins on every scene (BENCHMARKS.md, "4:2:0").
+    pub chroma_weight: f32,
 }
 
 impl Default for EdgeParams {
@@ -41,6 +50,7 @@ impl Default for EdgeParams {
             row_average: 5,
             max_flank_residual: 0.25,
             gamma: 1.0,
+            chroma_weight: 1.0,
         }
     }
 }
@@ -162,6 +172,20 @@ pub fn strongest_step(row: &[f32], lo: usize, hi: usize, p: &EdgeParams) -> Opti
     at.filter(|_| best >= p.min_contrast * 0.5)
 }
 
+/// A colour difference `d` (one entry per channel) with its chroma scaled by `weight`: its part
+/// along the Rec. 601 luma direction ŷ kept, the part orthogonal to it (a change of hue at the
+/// same luma, which ŷ does not see) scaled: `(d·ŷ)·ŷ + weight·(d − (d·ŷ)·ŷ)`. At weight 0 the
+/// profile projected on it is the luma.
+fn weigh_chroma(d: [f32; 3], channels: usize, weight: f32) -> [f32; 3] {
+    if channels != 3 || weight == 1.0 {
+        return d;
+    }
+    const Y: [f32; 3] = [0.299, 0.587, 0.114];
+    let y2 = Y[0] * Y[0] + Y[1] * Y[1] + Y[2] * Y[2];
+    let along_y = (d[0] * Y[0] + d[1] * Y[1] + d[2] * Y[2]) / y2;
+    [0, 1, 2].map(|c| along_y * Y[c] + weight * (d[c] - along_y * Y[c]))
+}
+
 /// Rec. 601 luma of a colour given per channel (one channel: itself).
 fn luma(c: &[f32]) -> f32 {
     match c {
@@ -236,6 +260,21 @@ pub fn edge_points_near(
         if norm < p.min_contrast {
             continue;
         }
+        // The difference to project on, and (below 1) how its step compares with the plain one's.
+        let d0 = d;
+        let d = weigh_chroma(d, nc, p.chroma_weight);
+        let (norm, along, weight_scale) = if d == d0 {
+            (norm, norm * norm, 1.0)
+        } else {
+            let scaled = d.iter().map(|x| x * x).sum::<f32>().sqrt();
+            let along = (0..nc).map(|c| d0[c] * d[c]).sum::<f32>();
+            if scaled < 1e-3 || along <= 1e-3 {
+                continue;
+            }
+            // The point's weight goes as its step: a step carried by hue counts
+            // `chroma_weight` of one carried by luma.
+            (scaled, along, scaled * scaled / along)
+        };
         // The profile on the colour difference, over the window and its flanks (a grey
         // frame's own levels, signed so the step rises).
         let (a, b) = (i - hw - fl, i + hw + fl);
@@ -261,6 +300,7 @@ pub fn edge_points_near(
                 let r: f32 = row[i + hw + 1..=b].iter().map(|&y| tone.linear(y)).sum();
                 *dc = (r - l) / fl as f32;
             }
+            let dl = weigh_chroma(dl, nc, p.chroma_weight);
             let norm_l = dl.iter().map(|x| x * x).sum::<f32>().sqrt();
             if norm_l <= 1e-3 {
                 continue;
@@ -269,14 +309,16 @@ pub fn edge_points_near(
                 s.proj[x] = (0..nc).map(|ch| dl[ch] * tone.linear(seg[ch * n + x])).sum::<f32>() / norm_l;
             }
             subpixel_edge(&s.proj, i, &EdgeParams { min_contrast: 1e-3, ..*p }).map(|(u, step, residual)| {
-                let scale = norm / step.abs().max(1e-3);
-                (u, step.signum() * norm, residual * scale)
+                let level_step = if weight_scale == 1.0 { norm } else { along / norm };
+                let scale = level_step / step.abs().max(1e-3);
+                (u, step.signum() * level_step, residual * scale)
             })
         };
         let Some((u, step, residual)) = located else { continue };
         if residual > p.max_flank_residual * step.abs() {
             continue;
         }
+        let step = if weight_scale == 1.0 { step } else { step * weight_scale };
         // The edge's spread: the RMS width of the projected profile's derivative.
         let (mut m0, mut m2) = (0.0f32, 0.0f32);
         for x in i - hw..=i + hw {
@@ -325,6 +367,36 @@ mod tests {
                 assert!((u - e).abs() < 0.03, "edge {e} ({a}→{b}, slope {slope}): got {u}");
             }
         }
+    }
+
+    #[test]
+    fn a_low_chroma_weight_locates_a_colour_edge_on_its_luma() {
+        // Grey 100 → grey 160 at u = 29.5 (a luma step), then at u = 31.5 a change of hue at
+        // the same luma (Rec. 601): where a frame's chroma is coarser than its luma, it smears.
+        let (w, h) = (64usize, 8usize);
+        let colour = |u: usize| -> [u8; 3] {
+            if u < 30 {
+                [100, 100, 100]
+            } else if u < 32 {
+                [160, 160, 160]
+            } else {
+                [200, 140, 160]
+            }
+        };
+        let raw: Vec<u8> = (0..h).flat_map(|_| (0..w).flat_map(colour)).collect();
+        let img = ImageView::new(&raw, w, h, 3 * w, crate::image::Layout::Rgb).unwrap();
+        let locate = |chroma_weight: f32| {
+            let p = EdgeParams { chroma_weight, row_average: 1, row_step: 1, ..EdgeParams::default() };
+            let mut out = Vec::new();
+            edge_points_near(&img, 3..4, |_| 30.0, &p, &mut EdgeScratch::default(), &mut out);
+            out[0]
+        };
+        let (plain, luma) = (locate(1.0), locate(0.05));
+        // The plain colour difference puts the edge between the two steps; the luma, on the first.
+        assert!(plain.u > 29.8, "{}", plain.u);
+        assert!((luma.u - 29.5).abs() < 0.05, "{}", luma.u);
+        // A step whose colour difference is part hue weighs less.
+        assert!(luma.step < plain.step);
     }
 
     #[test]

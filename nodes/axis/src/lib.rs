@@ -34,6 +34,14 @@ struct Params {
     /// sRGB output): levels are decoded as `255·(level/255)^gamma` before edges are located.
     #[serde(default = "default_gamma")]
     gamma: f32,
+    /// How much a colour frame's hue counts against its luma in locating and weighing edges
+    /// (`EdgeParams::chroma_weight`; 1 takes the plain colour difference).
+    #[serde(default = "default_chroma_weight")]
+    chroma_weight: f32,
+}
+
+fn default_chroma_weight() -> f32 {
+    EdgeParams::default().chroma_weight
 }
 
 fn default_gamma() -> f32 {
@@ -88,6 +96,9 @@ impl Params {
         if !(self.gamma.is_finite() && (0.2..=5.0).contains(&self.gamma)) {
             return Err(format!("gamma must be in [0.2, 5], got {}", self.gamma));
         }
+        if !(self.chroma_weight.is_finite() && (0.05..=1.0).contains(&self.chroma_weight)) {
+            return Err(format!("chroma_weight must be in [0.05, 1], got {}", self.chroma_weight));
+        }
         match self.roi {
             Some([u0, v0, u1, v1]) if u1 > u0 && v1 > v0 => Ok(Some(Roi { u0, v0, u1, v1 })),
             Some(r) => Err(format!("roi {r:?} must be [u0, v0, u1, v1] with u1 > u0 and v1 > v0")),
@@ -131,6 +142,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
             row_step: params.row_step.max(1),
             min_contrast: params.min_contrast,
             gamma: params.gamma,
+            chroma_weight: params.chroma_weight,
             ..EdgeParams::default()
         },
         min_points: params.min_points,

@@ -230,6 +230,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out: &std::path::Path, viz: &p
     let solve_params = SolveParams {
         min_sine: p.min_plane_angle_deg.to_radians().sin(),
         attitude_sigma_rad: cfg.rig.attitude.sigma_deg.map(f64::to_radians),
+        attitude_bias_rad: cfg.rig.attitude.bias_deg.map(f64::to_radians),
         radius_tolerance: p.radius_tolerance,
         radius_tolerance_px: p.radius_tolerance_px,
         pile_diameter_mm: p.pile_diameter_mm,

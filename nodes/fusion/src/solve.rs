@@ -5,7 +5,7 @@
 use nalgebra::{Rotation3, UnitQuaternion};
 use plumb_model::angles::upward;
 use plumb_model::camera::CameraModel;
-use plumb_model::plane::{axis_from_planes_weighted, plane_intersection_sine, point_on_axis};
+use plumb_model::plane::{axis_from_planes_weighted, plane_intersection_sine, point_on_axis, ImageLine};
 use plumb_model::{Mat3, PileAngles, Vec3};
 use plumb_shm_types::{
     attitude_flags, axis_status, fixed_text, measurement_flags, measurement_status, text_of, AttitudeSample,
@@ -406,6 +406,8 @@ pub struct SolveParams {
     pub min_sine: f64,
     /// The attitude sensor's noise per sample, 1σ, radians (roll, pitch, yaw).
     pub attitude_sigma_rad: [f64; 3],
+    /// The attitude sensor's bias, 1σ, radians (roll, pitch, yaw): the same in every sample.
+    pub attitude_bias_rad: [f64; 3],
     /// The cameras' implied radii may differ by this share of the radius ...
     pub radius_tolerance: f64,
     /// ... or by this many pixels of apparent width in the narrower view, whichever is more.
@@ -421,6 +423,7 @@ impl Default for SolveParams {
         Self {
             min_sine: 5f64.to_radians().sin(),
             attitude_sigma_rad: [0.0; 3],
+            attitude_bias_rad: [0.0; 3],
             radius_tolerance: 0.015,
             radius_tolerance_px: 2.5,
             pile_diameter_mm: None,
@@ -492,6 +495,41 @@ fn radii_agree(a: f64, b: f64, width_px: f64, p: &SolveParams) -> bool {
     (a - b).abs() <= share * mean
 }
 
+/// How far a tangent plane may lean off the axis, in its σ (√2 × its camera's axis plane's:
+/// the axis plane is the mean of two).
+pub const PARALLEL_SIGMAS: f64 = 5.0;
+
+/// Why one of an observation's silhouette edges is not the pile's, if it is not: each tangent
+/// plane of a cylinder holds a line of its surface, so it is parallel to the axis. An edge
+/// that followed something else over part of its height (a wire closing on the limb, a far
+/// tower beside it), straight but at an angle to the limb, leans its plane off the axis, and
+/// its camera's axis plane with it; the axis then lies in that leaning axis plane, and the
+/// tangent planes are off it by the half-angle's share of the lean.
+fn edge_off_parallel(o: &AxisObservation, cam: &CameraModel, f: &Fit) -> Option<String> {
+    let axis = f.axis_hull.try_normalize(1e-12)?;
+    let cov = Mat3::from_row_slice(&o.plane_normal_cov);
+    let sigma = std::f64::consts::SQRT_2 * cov.trace().max(0.0).sqrt();
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return None;
+    }
+    // The axis lies in the camera's axis plane, so both tangent planes lean by the same angle:
+    // which edge is not the pile's, this cannot tell.
+    let lean = o
+        .edge_lines
+        .iter()
+        .filter_map(|l| cam.plane_normal_in_hull(&ImageLine { a: l[0], b: l[1], c: l[2] }).try_normalize(1e-12))
+        .map(|n| n.dot(&axis).clamp(-1.0, 1.0).asin().abs())
+        .fold(0.0, f64::max);
+    (lean > PARALLEL_SIGMAS * sigma).then(|| {
+        format!(
+            "camera {}'s edges lean {:.3}° off the axis ({:.0}σ): one is not the pile's",
+            o.camera,
+            lean.to_degrees(),
+            lean / sigma
+        )
+    })
+}
+
 /// Whether the cameras `used` see one pile on the fitted axis: every plane within
 /// [`OUTLIER_SIGMAS`] of it, the implied radii in agreement, and with the configured diameter.
 fn agreement(
@@ -504,6 +542,9 @@ fn agreement(
     let worst = f.residual_sigmas.iter().map(|r| r.abs()).fold(0.0, f64::max);
     if worst > OUTLIER_SIGMAS {
         return Err(format!("the planes do not meet in one line: one is {worst:.1}σ off the axis"));
+    }
+    if let Some(why) = used.iter().find_map(|&i| edge_off_parallel(&obs[i], &cameras[i], f)) {
+        return Err(why);
     }
     // An observation without an apparent size cannot be checked this way.
     if used.iter().any(|&i| obs[i].half_angle_rad <= 0.0) {
@@ -672,16 +713,16 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
     };
     let cov_dir = f.cov_dir;
     let mut cov_g = r * cov_dir * r.transpose();
-    // The attitude's noise: a roll error turns the axis about Rz·Ry·x̂, pitch about Rz·ŷ, yaw
-    // about ẑ, each scaled by how the samples were combined.
-    if att.variance_factor.is_finite() && att.variance_factor > 0.0 {
-        let rz = plumb_model::rotation_from_euler_deg(0.0, 0.0, e.yaw_deg);
-        let ry = plumb_model::rotation_from_euler_deg(0.0, e.pitch_deg, 0.0);
-        let axes = [rz * ry * Vec3::x(), rz * Vec3::y(), Vec3::z()];
-        for (g, s) in axes.iter().zip(p.attitude_sigma_rad) {
-            let d = g.cross(&axis_global);
-            cov_g += d * d.transpose() * (s * s * att.variance_factor);
-        }
+    // The attitude's error: a roll error turns the axis about Rz·Ry·x̂, pitch about Rz·ŷ, yaw
+    // about ẑ. Its noise is scaled by how the samples were combined; its bias is in them all.
+    let noise_factor =
+        if att.variance_factor.is_finite() && att.variance_factor > 0.0 { att.variance_factor } else { 0.0 };
+    let rz = plumb_model::rotation_from_euler_deg(0.0, 0.0, e.yaw_deg);
+    let ry = plumb_model::rotation_from_euler_deg(0.0, e.pitch_deg, 0.0);
+    let axes = [rz * ry * Vec3::x(), rz * Vec3::y(), Vec3::z()];
+    for ((g, s), b) in axes.iter().zip(p.attitude_sigma_rad).zip(p.attitude_bias_rad) {
+        let d = g.cross(&axis_global);
+        cov_g += d * d.transpose() * (s * s * noise_factor + b * b);
     }
     m.sigma_deg = inclination_sigma_deg(&axis_global, &cov_g);
     m.verticality_deg = angles.verticality_deg;
@@ -1090,6 +1131,40 @@ mod tests {
     }
 
     #[test]
+    fn an_edge_that_leans_off_the_axis_makes_the_cameras_inconsistent() {
+        let (cams, mut obs) = rig(&[Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0)], 2500.0);
+        // Each camera's tangent planes, as its edge lines: vertical planes touching the pile,
+        // the first tilted by `lean` about the ray to the pile (an edge that followed a wire).
+        let set_edges = |obs: &mut [AxisObservation], lean_rad: f64| {
+            for (o, cam) in obs.iter_mut().zip(&cams) {
+                let n = Vec3::from(o.plane_normal_hull);
+                let c = (Mat3::identity() - n * n.transpose()) * 1e-10;
+                o.plane_normal_cov.copy_from_slice(c.transpose().as_slice());
+                let ray = Vec3::z().cross(&n);
+                for (k, sign) in [(0, 1.0), (1, -1.0)] {
+                    let about_z = Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), sign * o.half_angle_rad);
+                    let tilt = if k == 0 && o.camera == 1 { lean_rad } else { 0.0 };
+                    let tilted = Rotation3::new(ray.normalize() * tilt);
+                    let tangent = tilted * (about_z * n);
+                    let k_inv_t = cam.intrinsics.k().transpose().try_inverse().unwrap();
+                    let l = k_inv_t * (cam.cam_from_hull * tangent);
+                    o.edge_lines[k] = [l.x, l.y, l.z];
+                }
+            }
+        };
+        let p = SolveParams::default();
+        let att = Interpolated::exact(Mat3::identity());
+        // σ of a tangent plane here: √2 · √(2·1e-10) = 2e-5 rad, 0.0011°.
+        set_edges(&mut obs, 0.002f64.to_radians());
+        let m = measure(&pair_of(&obs), &cams, &att, &p);
+        assert_ne!(m.status, measurement_status::INCONSISTENT_CAMERAS, "{}", text_of(&m.detail));
+        set_edges(&mut obs, 0.02f64.to_radians());
+        let m = measure(&pair_of(&obs), &cams, &att, &p);
+        assert_eq!(m.status, measurement_status::INCONSISTENT_CAMERAS);
+        assert!(text_of(&m.detail).contains("camera 1's edges lean 0.020°"), "{}", text_of(&m.detail));
+    }
+
+    #[test]
     fn sigma_grows_with_the_attitude_noise_and_the_calibration() {
         let (mut cams, mut obs) = rig(&[Vec3::new(-30_000.0, 0.0, 0.0), Vec3::new(30_000.0, 0.0, 0.0)], 2500.0);
         for o in &mut obs {
@@ -1106,6 +1181,12 @@ mod tests {
         let with_attitude = measure(&pair_of(&obs), &cams, &att, &noisy).sigma_deg;
         // A vertical axis: the worst horizontal direction takes all of one angle's 0.01°.
         assert!((with_attitude.powi(2) - vision.powi(2) - 0.01f64.powi(2)).abs() < 1e-9, "{with_attitude}");
+        // Averaging four samples quarters the noise's variance, not the bias's.
+        let averaged = Interpolated { variance_factor: 0.25, ..att };
+        let biased = SolveParams { attitude_bias_rad: [0.01f64.to_radians(); 3], ..noisy };
+        let with_bias = measure(&pair_of(&obs), &cams, &averaged, &biased).sigma_deg;
+        let expected = vision.powi(2) + 0.25 * 0.01f64.powi(2) + 0.01f64.powi(2);
+        assert!((with_bias.powi(2) - expected).abs() < 1e-9, "{with_bias}");
         cams[0].rotation_sigma_rad = 0.005f64.to_radians();
         let with_calibration = measure(&pair_of(&obs), &cams, &att, &p).sigma_deg;
         assert!(with_calibration > vision + 0.001, "{with_calibration} vs {vision}");

@@ -63,6 +63,9 @@ pub fn record(
         },
     };
     rig.attitude.signs = scene.sensor.signs;
+    // What the sensor's datasheet would say, as an operator enters it: its noise and its bias.
+    rig.attitude.sigma_deg = [scene.sensor.noise_deg; 3];
+    rig.attitude.bias_deg = scene.sensor.bias_deg.map(f64::abs);
     if let Some(p) = attitude_log {
         rig.attitude.protocol = p;
         rig.attitude.latency_ms = scene.sensor.latency_ms;

@@ -245,6 +245,9 @@ fn eval_scene(
                 Ok(fit) => {
                     obs.plane_normal_hull = fit.normal_hull.into();
                     obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
+                    for (dst, l) in obs.edge_lines.iter_mut().zip(fit.edge_lines.iter()) {
+                        *dst = [l.a, l.b, l.c];
+                    }
                     obs.inliers = fit.inliers as u32;
                     obs.residual_rms_px = fit.residual_rms_px;
                     obs.half_angle_rad = fit.half_angle_rad;
