@@ -260,20 +260,20 @@ pub fn edge_points_near(
         if norm < p.min_contrast {
             continue;
         }
-        // The difference to project on, and (below 1) how its step compares with the plain one's.
+        // The difference to project on; the step across it in the camera's levels; and how the
+        // point's weight (its step) compares with the plain difference's: a step carried by hue
+        // counts `chroma_weight` of one carried by luma.
         let d0 = d;
         let d = weigh_chroma(d, nc, p.chroma_weight);
-        let (norm, along, weight_scale) = if d == d0 {
-            (norm, norm * norm, 1.0)
+        let (norm, level_step, weight_scale) = if d == d0 {
+            (norm, norm, 1.0)
         } else {
             let scaled = d.iter().map(|x| x * x).sum::<f32>().sqrt();
             let along = (0..nc).map(|c| d0[c] * d[c]).sum::<f32>();
             if scaled < 1e-3 || along <= 1e-3 {
                 continue;
             }
-            // The point's weight goes as its step: a step carried by hue counts
-            // `chroma_weight` of one carried by luma.
-            (scaled, along, scaled * scaled / along)
+            (scaled, along / scaled, scaled * scaled / along)
         };
         // The profile on the colour difference, over the window and its flanks (a grey
         // frame's own levels, signed so the step rises).
@@ -309,7 +309,6 @@ pub fn edge_points_near(
                 s.proj[x] = (0..nc).map(|ch| dl[ch] * tone.linear(seg[ch * n + x])).sum::<f32>() / norm_l;
             }
             subpixel_edge(&s.proj, i, &EdgeParams { min_contrast: 1e-3, ..*p }).map(|(u, step, residual)| {
-                let level_step = if weight_scale == 1.0 { norm } else { along / norm };
                 let scale = level_step / step.abs().max(1e-3);
                 (u, step.signum() * level_step, residual * scale)
             })
@@ -318,7 +317,7 @@ pub fn edge_points_near(
         if residual > p.max_flank_residual * step.abs() {
             continue;
         }
-        let step = if weight_scale == 1.0 { step } else { step * weight_scale };
+        let step = step * weight_scale;
         // The edge's spread: the RMS width of the projected profile's derivative.
         let (mut m0, mut m2) = (0.0f32, 0.0f32);
         for x in i - hw..=i + hw {
