@@ -12,7 +12,7 @@ use plumb_runtime::contract::{rig_camera, NodeContext, NodeContract, Port, Ports
 use plumb_runtime::viz::{rerun, Viz};
 use plumb_runtime::{ports, Flow, NodeSpec, PipelineConfig};
 use plumb_shm_types::{axis_status, fixed_text, frame_flags, names, pixel_format, AxisObservation, FrameHeader, Stage};
-use plumb_vision::{EdgeParams, ExtractParams, Extractor, ImageView, Layout, Roi};
+use plumb_vision::{AxisFit, EdgeParams, ExtractError, ExtractParams, Extractor, ImageView, Layout, Roi};
 use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
@@ -105,6 +105,29 @@ impl Params {
             None => Ok(None),
         }
     }
+}
+
+/// An observation's fields from a fit of its frame, status ok: what fusion reads of an axis
+/// (the node and `plumb eval` fill it the same way).
+pub fn observed(obs: &mut AxisObservation, fit: &AxisFit) {
+    obs.status = axis_status::OK;
+    obs.plane_normal_hull = fit.normal_hull.into();
+    obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
+    for (dst, l) in obs.edge_lines.iter_mut().zip(fit.edge_lines.iter()) {
+        *dst = [l.a, l.b, l.c];
+    }
+    obs.inliers = fit.inliers as u32;
+    obs.candidates = fit.candidates as u32;
+    obs.residual_rms_px = fit.residual_rms_px;
+    obs.edge_contrast = fit.contrast;
+    obs.half_angle_rad = fit.half_angle_rad;
+    obs.coverage = fit.coverage;
+}
+
+/// An observation's status and detail when its frame gave no axis.
+pub fn not_observed(obs: &mut AxisObservation, e: &ExtractError) {
+    obs.status = if e.is_not_found() { axis_status::PILE_NOT_FOUND } else { axis_status::POOR_FIT };
+    obs.detail = fixed_text(&e.to_string());
 }
 
 /// `kind = "axis"`: one camera's axis plane from its frames.
@@ -214,24 +237,11 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                                 if viz.enabled() && viz.has_room() {
                                     log_fit(viz, &extractor, &fit, &cam, &header, (mono_ns() - start, skipped));
                                 }
-                                obs.status = axis_status::OK;
-                                obs.plane_normal_hull = fit.normal_hull.into();
-                                obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
-                                for (dst, l) in obs.edge_lines.iter_mut().zip(fit.edge_lines.iter()) {
-                                    *dst = [l.a, l.b, l.c];
-                                }
-                                obs.inliers = fit.inliers as u32;
-                                obs.candidates = fit.candidates as u32;
-                                obs.residual_rms_px = fit.residual_rms_px;
-                                obs.edge_contrast = fit.contrast;
-                                obs.half_angle_rad = fit.half_angle_rad;
-                                obs.coverage = fit.coverage;
+                                observed(&mut obs, &fit);
                             }
                             Some(Err(e)) => {
                                 failed += 1;
-                                obs.status =
-                                    if e.is_not_found() { axis_status::PILE_NOT_FOUND } else { axis_status::POOR_FIT };
-                                obs.detail = fixed_text(&e.to_string());
+                                not_observed(&mut obs, &e);
                                 if failed.is_power_of_two() {
                                     tracing::warn!(node = %spec.name, seq = header.seq, "no axis ({failed} frames so far): {e}");
                                 }

@@ -12,7 +12,7 @@ use plumb_model::angles::wrap_diff_half_turn_deg;
 use plumb_model::plane::axis_from_planes_weighted;
 use plumb_model::stats::{median, ErrorStats};
 use plumb_model::{PileAngles, Vec3};
-use plumb_shm_types::{axis_status, fixed_text, measurement_status, AxisObservation};
+use plumb_shm_types::{measurement_status, AxisObservation};
 use plumb_sim::{Output, Renderer, Scene};
 use plumb_vision::baseline::baseline_plane;
 use plumb_vision::{EdgeParams, ExtractParams, Extractor, ImageView, Layout};
@@ -242,23 +242,12 @@ fn eval_scene(
             let mut obs =
                 AxisObservation { camera: c as u32, exposure_ns: f as i64, seq: f as u64, ..Default::default() };
             match fit {
-                Ok(fit) => {
-                    obs.plane_normal_hull = fit.normal_hull.into();
-                    obs.plane_normal_cov.copy_from_slice(fit.normal_cov.transpose().as_slice());
-                    for (dst, l) in obs.edge_lines.iter_mut().zip(fit.edge_lines.iter()) {
-                        *dst = [l.a, l.b, l.c];
-                    }
-                    obs.inliers = fit.inliers as u32;
-                    obs.residual_rms_px = fit.residual_rms_px;
-                    obs.half_angle_rad = fit.half_angle_rad;
-                    obs.coverage = fit.coverage;
-                }
+                Ok(fit) => plumb_axis::observed(&mut obs, &fit),
                 Err(e) => {
                     if verbose {
                         eprintln!("{name} frame {f} camera {c}: plumb: {e}");
                     }
-                    obs.status = if e.is_not_found() { axis_status::PILE_NOT_FOUND } else { axis_status::POOR_FIT };
-                    obs.detail = fixed_text(&e.to_string());
+                    plumb_axis::not_observed(&mut obs, &e);
                 }
             }
             pair.obs[c] = Some(obs);
