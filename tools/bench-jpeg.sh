@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Frames from another JPEG encoder: records each scene without its own JPEG (PNG frames), then
-# re-encodes every frame with Pillow (libjpeg) at QUALITY, once with full chroma (4:4:4) and once
+# re-encodes every frame with Pillow (libjpeg) at QUALITY into .jpg files, once with full chroma (4:4:4) and once
 # with chroma at half resolution (4:2:0, what most cameras, PIL, OpenCV and video streams send),
 # and replays the PNG, 4:4:4 and 4:2:0 datasets through the graph. Prints, per dataset, the
 # statuses, the largest and RMS verticality error and the median σ of the ok pairs.
@@ -19,14 +19,16 @@ for scene in "$@"; do
   for sub in 444 420; do
     cp -r "$work/$name-png" "$work/$name-$sub"
     python3 - "$work/$name-$sub" "$quality" "$sub" <<'PY'
-import glob, io, sys
+import glob, os, sys
 from PIL import Image
 folder, quality, sub = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 for f in glob.glob(folder + "/frames/*.png"):
     im = Image.open(f)
-    buf = io.BytesIO()
-    im.save(buf, "JPEG", quality=quality, subsampling={"444": 0, "420": 2}[sub])
-    Image.open(io.BytesIO(buf.getvalue())).convert(im.mode).save(f)
+    im.save(f[:-4] + ".jpg", "JPEG", quality=quality, subsampling={"444": 0, "420": 2}[sub])
+    os.remove(f)
+csv = folder + "/frames.csv"
+text = open(csv).read()
+open(csv, "w").write(text.replace(".png", ".jpg"))
 PY
   done
   for kind in png 444 420; do

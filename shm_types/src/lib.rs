@@ -257,7 +257,8 @@ pub struct FrameHeader {
     pub pixel_format: u32,
     /// Camera index in the rig.
     pub camera: u32,
-    /// 1 = the source marked this frame bad (e.g. unreadable file); the payload is not an image.
+    /// [`frame_flags`] bits (1 = the source marked this frame bad, e.g. an unreadable file;
+    /// the payload is then not an image).
     pub flags: u32,
     pub trace: Trace,
 }
@@ -268,6 +269,10 @@ pub mod frame_flags {
     pub const SOURCE_ERROR: u32 = 1;
     /// The last frame of a finite source (replay): downstream may finish after it.
     pub const END_OF_STREAM: u32 = 2;
+    /// A good frame whose colours were carried at half resolution (a 4:2:0 or 4:2:2 JPEG file,
+    /// a decoded video stream): its hue is coarser than its luma, and the extractor weighs it
+    /// so. Not an error: the payload is the image.
+    pub const CHROMA_SUBSAMPLED: u32 = 4;
 }
 
 /// One attitude sample, already mapped to `R_sg` (global_from_hull) by the attitude node:

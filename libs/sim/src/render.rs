@@ -806,6 +806,8 @@ pub struct Renderer {
     visible: bool,
     noise: NoiseTable,
     tone: Vec<u8>,
+    /// The last frame's JPEG file, when the look compresses (empty otherwise).
+    jpeg: Vec<u8>,
 }
 
 impl Default for Renderer {
@@ -825,7 +827,20 @@ const EXPOSURE_SAMPLES: usize = 5;
 
 impl Renderer {
     pub fn new() -> Self {
-        Self { planes: Vec::new(), key: None, visible: false, noise: NoiseTable::new(), tone: Vec::new() }
+        Self {
+            planes: Vec::new(),
+            key: None,
+            visible: false,
+            noise: NoiseTable::new(),
+            tone: Vec::new(),
+            jpeg: Vec::new(),
+        }
+    }
+
+    /// The JPEG file of the last frame rendered, when the look compresses: what a camera or
+    /// recorder that compresses would have written (`plumb sim record` writes it as it is).
+    pub fn last_jpeg(&self) -> Option<&[u8]> {
+        (!self.jpeg.is_empty()).then_some(&self.jpeg[..])
     }
 
     /// Renders frame `frame_seq` of camera `camera` (its index, for the noise stream) at `t_s`
@@ -930,8 +945,10 @@ impl Renderer {
                 }
             }
         }
+        self.jpeg.clear();
         if scene.look.jpeg_quality > 0 && !matches!(output, Output::Bayer(_)) {
-            jpeg_round_trip(out, w, h, stride, bpp, scene.look.jpeg_quality);
+            let chroma = if scene.subsampled_chroma() { Chroma::Half } else { Chroma::Full };
+            jpeg_round_trip(out, w, h, stride, bpp, scene.look.jpeg_quality, chroma, &mut self.jpeg);
         }
         self.visible
     }
@@ -1071,23 +1088,53 @@ impl Drop for FramePool {
     }
 }
 
+/// How a JPEG carries colour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Chroma {
+    /// 4:4:4: chroma at full resolution (the `image` crate's encoder).
+    Full,
+    /// 4:2:0: chroma averaged over 2×2 pixels (libjpeg's and most cameras' default; here the
+    /// `jpeg-encoder` crate's), upsampled again by the decoder.
+    Half,
+}
+
 /// Passes an 8-bit frame through JPEG at `quality` and back, in place (a camera or a
-/// recorder that compresses).
-fn jpeg_round_trip(out: &mut [u8], w: usize, h: usize, stride: usize, bpp: usize, quality: u8) {
+/// recorder that compresses); `encoded` keeps the JPEG file's bytes (a recorder writes them).
+#[allow(clippy::too_many_arguments)]
+fn jpeg_round_trip(
+    out: &mut [u8],
+    w: usize,
+    h: usize,
+    stride: usize,
+    bpp: usize,
+    quality: u8,
+    chroma: Chroma,
+    encoded: &mut Vec<u8>,
+) {
     use image::ImageDecoder;
     let mut packed = Vec::with_capacity(w * h * bpp);
     for row in out.chunks(stride).take(h) {
         packed.extend_from_slice(&row[..w * bpp]);
     }
-    let colour = if bpp == 3 { image::ExtendedColorType::Rgb8 } else { image::ExtendedColorType::L8 };
-    let mut encoded = Vec::new();
-    let ok = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut encoded, quality)
-        .encode(&packed, w as u32, h as u32, colour)
-        .is_ok();
+    encoded.clear();
+    let ok = match chroma {
+        Chroma::Half if bpp == 3 && w <= usize::from(u16::MAX) && h <= usize::from(u16::MAX) => {
+            let mut encoder = jpeg_encoder::Encoder::new(&mut *encoded, quality);
+            encoder.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_2_0);
+            encoder.encode(&packed, w as u16, h as u16, jpeg_encoder::ColorType::Rgb).is_ok()
+        }
+        _ => {
+            let colour = if bpp == 3 { image::ExtendedColorType::Rgb8 } else { image::ExtendedColorType::L8 };
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut *encoded, quality)
+                .encode(&packed, w as u32, h as u32, colour)
+                .is_ok()
+        }
+    };
     if !ok {
+        encoded.clear();
         return;
     }
-    let Ok(decoder) = image::codecs::jpeg::JpegDecoder::new(std::io::Cursor::new(&encoded)) else { return };
+    let Ok(decoder) = image::codecs::jpeg::JpegDecoder::new(std::io::Cursor::new(&*encoded)) else { return };
     if decoder.total_bytes() != packed.len() as u64 || decoder.read_image(&mut packed).is_err() {
         return;
     }

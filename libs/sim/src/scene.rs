@@ -111,6 +111,9 @@ pub struct Look {
     pub gamma: f32,
     /// Frames pass through JPEG at this quality, 1–100 (0 = not).
     pub jpeg_quality: u8,
+    /// How that JPEG carries colour: "444" (chroma at full resolution) or "420" (at half the
+    /// resolution each way, as most cameras, encoders and video streams send it).
+    pub jpeg_chroma: String,
     /// "gray", "rgb", or a Bayer mosaic "bayer_rggb" | "bayer_bggr" | "bayer_grbg" | "bayer_gbrg".
     pub output: String,
     /// How pixels sample edges: "area" (each covered by the fraction inside) or "point" (its
@@ -165,6 +168,7 @@ impl Default for Look {
             bands: Vec::new(),
             gamma: 1.0,
             jpeg_quality: 0,
+            jpeg_chroma: "444".into(),
             output: "gray".into(),
             sampling: "area".into(),
             sky_tint: "#c4d8ff".into(),
@@ -303,6 +307,8 @@ pub struct Optics {
     pub haze_tint: [f32; 3],
     pub output: Output,
     pub point_sampling: bool,
+    /// The frames' JPEG carries chroma at half resolution (4:2:0); colour output only.
+    pub subsampled_chroma: bool,
 }
 
 impl Look {
@@ -364,6 +370,14 @@ impl Look {
         if !(self.exposure_ms.is_finite() && (0.0..=1000.0).contains(&self.exposure_ms)) {
             return Err(SceneError::Invalid("look.exposure_ms must be in [0, 1000]".into()));
         }
+        let subsampled_chroma = match self.jpeg_chroma.as_str() {
+            "444" => false,
+            "420" => true,
+            other => return Err(SceneError::Invalid(format!("look.jpeg_chroma {other:?}: use 444 or 420"))),
+        };
+        if subsampled_chroma && self.jpeg_quality == 0 {
+            return Err(SceneError::Invalid("look.jpeg_chroma = \"420\" needs a jpeg_quality".into()));
+        }
         let point_sampling = match self.sampling.as_str() {
             "area" => false,
             "point" => true,
@@ -384,6 +398,7 @@ impl Look {
             haze_tint: tint_of(&self.haze_tint, "haze_tint")?,
             output: Output::parse(&self.output)?,
             point_sampling,
+            subsampled_chroma,
         })
     }
 }
@@ -801,6 +816,12 @@ impl Scene {
         } else {
             m.heave_amplitude_mm * (std::f64::consts::TAU * t_s / m.heave_period_s + 0.4).sin()
         }
+    }
+
+    /// Whether the frames' colours reach the extractor at half resolution (4:2:0 JPEG): the
+    /// camera node flags such frames, as it does a dataset's 4:2:0 JPEG files.
+    pub fn subsampled_chroma(&self) -> bool {
+        self.optics.subsampled_chroma && matches!(self.optics.output, Output::Rgb)
     }
 
     /// Whether the vessel moves at all.

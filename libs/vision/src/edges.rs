@@ -29,14 +29,19 @@ pub struct EdgeParams {
     /// `255·(level/255)^gamma` before an edge is located (see [`crate::tone`]).
     pub gamma: f32,
     /// How much a colour frame's hue counts against its luma, in where an edge is located and
-    /// how much its point weighs (1, the default: the plain colour difference; grey frames:
-    /// unused). Hue is coarser than luma in many colour cameras' frames (a Bayer mosaic samples
-    /// red and blue at half the pitch; most JPEG, H.264 and RTSP streams carry chroma at half
-    /// the resolution, 4:2:0), and there a weight below 1 locates an edge that has a luma step
-    /// on it. But a tone curve bends each channel's blurred step towards its dark side, and
-    /// across a change of hue the channels' bends partly cancel in the colour difference:
-    /// measured, no one weight wins on every scene (BENCHMARKS.md, "4:2:0").
+    /// how much its point weighs, when the frame's chroma is at full resolution (1, the
+    /// default: the plain colour difference; grey frames: unused).
     pub chroma_weight: f32,
+    /// The same for a frame whose hue is coarser than its luma (`ImageView::coarse_chroma`: a
+    /// 4:2:0 JPEG file, a video stream). Such chroma is averaged over 2×2 pixels and then
+    /// quantised harder than the luma, and that moves its step by a tenth of a pixel or two,
+    /// the same way along a near-vertical edge, so no fit averages it out (measured: Pillow's
+    /// 4:2:0 at quality 75 moved the hue of hard_cluttered's limbs by 0.07–0.14 px and their
+    /// luma by under 0.02 px). The luma keeps the full resolution.
+    /// Why not 0.25 everywhere: a tone curve bends each channel's blurred step towards its own
+    /// dark side, and across a change of hue those bends partly cancel in the plain colour
+    /// difference, which the luma alone does not (BENCHMARKS.md, "4:2:0").
+    pub subsampled_chroma_weight: f32,
 }
 
 impl Default for EdgeParams {
@@ -51,6 +56,7 @@ impl Default for EdgeParams {
             max_flank_residual: 0.25,
             gamma: 1.0,
             chroma_weight: 1.0,
+            subsampled_chroma_weight: 0.25,
         }
     }
 }
@@ -66,6 +72,9 @@ pub struct EdgePoint {
     pub levels: [f32; 2],
     /// The edge's spread: the RMS width of the step's derivative, px (blur, defocus).
     pub width_px: f32,
+    /// The share of the (weighted) colour difference that is hue, not luma: 0 for a grey
+    /// frame or a step of brightness alone, 1 for a change of hue at the same luma.
+    pub chroma_share: f32,
 }
 
 /// Buffers for edge location, reused from row to row.
@@ -213,6 +222,7 @@ pub fn edge_points_near(
     let half = p.row_average / 2;
     let (w, nc) = (img.width(), img.channels());
     let (hw, fl) = (p.half_window, p.flank);
+    let chroma_weight = if img.coarse_chroma() { p.subsampled_chroma_weight } else { p.chroma_weight };
     for v in rows.step_by(p.row_step.max(1)) {
         if v >= img.height() {
             break;
@@ -264,7 +274,17 @@ pub fn edge_points_near(
         // point's weight (its step) compares with the plain difference's: a step carried by hue
         // counts `chroma_weight` of one carried by luma.
         let d0 = d;
-        let d = weigh_chroma(d, nc, p.chroma_weight);
+        let d = weigh_chroma(d, nc, chroma_weight);
+        let chroma_share = {
+            let luma_part = weigh_chroma(d, nc, 0.0);
+            let total = d.iter().map(|x| x * x).sum::<f32>();
+            let hue = (0..nc).map(|c| (d[c] - luma_part[c]).powi(2)).sum::<f32>();
+            if nc == 3 && total > 0.0 {
+                (hue / total).clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        };
         let (norm, level_step, weight_scale) = if d == d0 {
             (norm, norm, 1.0)
         } else {
@@ -300,7 +320,7 @@ pub fn edge_points_near(
                 let r: f32 = row[i + hw + 1..=b].iter().map(|&y| tone.linear(y)).sum();
                 *dc = (r - l) / fl as f32;
             }
-            let dl = weigh_chroma(dl, nc, p.chroma_weight);
+            let dl = weigh_chroma(dl, nc, chroma_weight);
             let norm_l = dl.iter().map(|x| x * x).sum::<f32>().sqrt();
             if norm_l <= 1e-3 {
                 continue;
@@ -333,6 +353,7 @@ pub fn edge_points_near(
             step: step.abs(),
             levels: [luma(&left[..nc]), luma(&right[..nc])],
             width_px,
+            chroma_share,
         });
     }
 }
@@ -396,6 +417,14 @@ mod tests {
         assert!((luma.u - 29.5).abs() < 0.05, "{}", luma.u);
         // A step whose colour difference is part hue weighs less.
         assert!(luma.step < plain.step);
+        // A frame its source marks as carrying chroma at half resolution takes the other weight.
+        let coarse = img.with_subsampled_chroma(true);
+        assert!(coarse.coarse_chroma() && !img.coarse_chroma());
+        let p = EdgeParams { subsampled_chroma_weight: 0.05, row_average: 1, row_step: 1, ..EdgeParams::default() };
+        let mut out = Vec::new();
+        edge_points_near(&coarse, 3..4, |_| 30.0, &p, &mut EdgeScratch::default(), &mut out);
+        assert_eq!(out[0], luma);
+        assert!(out[0].chroma_share < plain.chroma_share && plain.chroma_share > 0.0, "{out:?} {plain:?}");
     }
 
     #[test]

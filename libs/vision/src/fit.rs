@@ -63,8 +63,13 @@ pub struct ExtractParams {
     pub min_inlier_share: f64,
     /// The floor of σ: an edge position bias that residuals do not show, px, ...
     pub bias_floor_px: f64,
-    /// ... plus this share of the edge's width (blur makes tone-curve biases grow).
+    /// ... plus this share of the edge's width (blur makes tone-curve biases grow) ...
     pub bias_per_width: f64,
+    /// ... plus, in a frame with coarse chroma (`ImageView::coarse_chroma`), this much times the
+    /// share of the edge's step that is hue: such chroma is coded over 2×2 pixels and
+    /// quantised harder than luma, and its step lands a tenth of a pixel or two off, the same
+    /// way along a near-vertical edge (measured on 4:2:0 JPEG: BENCHMARKS.md, "4:2:0").
+    pub coarse_chroma_bias_px: f64,
     /// Track the pile from frame to frame (a full search only on start-up and on loss).
     pub track: bool,
     /// The operator's region of interest; the whole image when `None`.
@@ -85,6 +90,7 @@ impl Default for ExtractParams {
             min_inlier_share: 0.5,
             bias_floor_px: 0.015,
             bias_per_width: 0.03,
+            coarse_chroma_bias_px: 0.1,
             track: true,
             roi: None,
         }
@@ -763,11 +769,20 @@ impl Extractor {
         };
 
         // What residuals cannot show: a bias along each edge that changes over its length
-        // (background, tone curve, blur), taken as a linear trend of ±bias end to end.
+        // (background, tone curve, blur, coarse chroma), taken as a linear trend of ±bias end
+        // to end.
         let bias = p.bias_floor_px + p.bias_per_width * edge_width_px;
+        let hue_bias = |points: &[EdgePoint]| {
+            if img.coarse_chroma() {
+                p.coarse_chroma_bias_px * median(points.iter().map(|e| e.chroma_share).collect())
+            } else {
+                0.0
+            }
+        };
+        let biases = [bias + hue_bias(&s.left), bias + hue_bias(&s.right)];
         // First-order propagation: numeric Jacobian of the normal w.r.t. (k, b0) of both fits.
         let mut cov = Mat3::zeros();
-        for (fit, other, left_side) in [(&fl, &fr, true), (&fr, &fl, false)] {
+        for ((fit, other, left_side), bias) in [(&fl, &fr, true), (&fr, &fl, false)].into_iter().zip(biases) {
             let length = (fit.span.1 - fit.span.0).abs().max(1.0);
             let var_k = fit.var_k + fit.doubt.0 + (2.0 * bias / length).powi(2);
             let var_b0 = fit.var_b0 + fit.doubt.1 + bias * bias;

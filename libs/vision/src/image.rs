@@ -38,6 +38,8 @@ pub struct ImageView<'a> {
     height: usize,
     stride: usize,
     layout: Layout,
+    /// The frame's colours came at half resolution (4:2:0 JPEG, a video stream).
+    subsampled_chroma: bool,
 }
 
 /// The weight of a 3×3 neighbour in the bilinear demosaic: centre 1, edges ½, corners ¼.
@@ -54,7 +56,23 @@ impl<'a> ImageView<'a> {
             height,
             stride,
             layout,
+            subsampled_chroma: false,
         })
+    }
+
+    /// The same frame, marked as one whose colours were carried at half resolution (its
+    /// source said so: a 4:2:0 JPEG file, a decoded video stream).
+    pub fn with_subsampled_chroma(self, subsampled: bool) -> Self {
+        Self { subsampled_chroma: subsampled, ..self }
+    }
+
+    /// Whether the frame's hue is coarser than its luma, and coded so: its source marked it
+    /// (a 4:2:0 JPEG file, a video stream). A Bayer mosaic is not: its red and blue are sampled
+    /// at half the pitch, but a step blurred over a pixel or more (σ ≥ 0.9 px) comes out of
+    /// the bilinear demosaic within 0.01 px of where it is (worked in ARCHITECTURE.md), and
+    /// nothing quantises its hue.
+    pub fn coarse_chroma(&self) -> bool {
+        self.subsampled_chroma
     }
 
     /// An 8-bit grey image.

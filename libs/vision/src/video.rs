@@ -100,6 +100,21 @@ impl Stream {
         }
     }
 
+    /// Whether the stream codes its colour at a lower resolution than its luma, from the
+    /// decoder's pixel format (FFmpeg's tag for it: `I420`, `Y42B`, `NV12`, …; FFV1 from RGB
+    /// and 4:4:4 streams give none of these). When the backend does not say, a stream is taken
+    /// as subsampled: H.264, H.265 and Motion JPEG streams almost always are.
+    pub fn chroma_subsampled(&self) -> bool {
+        let tag = self.cap.get(videoio::CAP_PROP_CODEC_PIXEL_FORMAT).unwrap_or(0.0);
+        if !(tag.is_finite() && tag > 0.0) {
+            return true;
+        }
+        let code = (tag as u32).to_le_bytes();
+        const SUBSAMPLED: [&[u8; 4]; 10] =
+            [b"I420", b"IYUV", b"YV12", b"NV12", b"NV21", b"J420", b"Y42B", b"J422", b"YUY2", b"UYVY"];
+        SUBSAMPLED.iter().any(|t| **t == code)
+    }
+
     /// Whether the last frame's colours are all grey (a grey video decodes as equal B, G, R).
     pub fn is_grey(&self) -> bool {
         match (self.frame.channels(), self.frame.data_bytes()) {

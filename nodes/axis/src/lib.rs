@@ -35,13 +35,21 @@ struct Params {
     #[serde(default = "default_gamma")]
     gamma: f32,
     /// How much a colour frame's hue counts against its luma in locating and weighing edges
-    /// (`EdgeParams::chroma_weight`; 1 takes the plain colour difference).
+    /// (`EdgeParams::chroma_weight`; 1 takes the plain colour difference) ...
     #[serde(default = "default_chroma_weight")]
     chroma_weight: f32,
+    /// ... and in a frame whose source flagged its chroma `CHROMA_SUBSAMPLED` (a 4:2:0 JPEG file,
+    /// a video stream): `EdgeParams::subsampled_chroma_weight`.
+    #[serde(default = "default_subsampled_chroma_weight")]
+    subsampled_chroma_weight: f32,
 }
 
 fn default_chroma_weight() -> f32 {
     EdgeParams::default().chroma_weight
+}
+
+fn default_subsampled_chroma_weight() -> f32 {
+    EdgeParams::default().subsampled_chroma_weight
 }
 
 fn default_gamma() -> f32 {
@@ -96,8 +104,12 @@ impl Params {
         if !(self.gamma.is_finite() && (0.2..=5.0).contains(&self.gamma)) {
             return Err(format!("gamma must be in [0.2, 5], got {}", self.gamma));
         }
-        if !(self.chroma_weight.is_finite() && (0.05..=1.0).contains(&self.chroma_weight)) {
-            return Err(format!("chroma_weight must be in [0.05, 1], got {}", self.chroma_weight));
+        for (key, w) in
+            [("chroma_weight", self.chroma_weight), ("subsampled_chroma_weight", self.subsampled_chroma_weight)]
+        {
+            if !(w.is_finite() && (0.05..=1.0).contains(&w)) {
+                return Err(format!("{key} must be in [0.05, 1], got {w}"));
+            }
         }
         match self.roi {
             Some([u0, v0, u1, v1]) if u1 > u0 && v1 > v0 => Ok(Some(Roi { u0, v0, u1, v1 })),
@@ -166,6 +178,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
             min_contrast: params.min_contrast,
             gamma: params.gamma,
             chroma_weight: params.chroma_weight,
+            subsampled_chroma_weight: params.subsampled_chroma_weight,
             ..EdgeParams::default()
         },
         min_points: params.min_points,
@@ -231,7 +244,8 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                             header.height as usize,
                             header.stride as usize,
                             layout,
-                        );
+                        )
+                        .map(|v| v.with_subsampled_chroma(header.flags & frame_flags::CHROMA_SUBSAMPLED != 0));
                         match view.map(|v| extractor.extract(&v, &cam)) {
                             Some(Ok(fit)) => {
                                 if viz.enabled() && viz.has_room() {

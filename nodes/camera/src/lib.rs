@@ -197,11 +197,13 @@ fn send_frame(
     // image from the start, not only from the first multiple of `image_every`.
     let due =
         r.image_every > 0 && (header.seq.is_multiple_of(r.image_every) || !FIRST_IMAGE_LOGGED.load(Ordering::Relaxed));
-    let image = (flags == 0 && len > 0 && due && viz.has_room()).then(|| {
-        FIRST_IMAGE_LOGGED.store(true, Ordering::Relaxed);
-        let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
-        decimate_frame(sample.payload(), (w, h, stride), header.pixel_format, r.image_scale as usize)
-    });
+    let image =
+        (flags & (frame_flags::SOURCE_ERROR | frame_flags::END_OF_STREAM) == 0 && len > 0 && due && viz.has_room())
+            .then(|| {
+                FIRST_IMAGE_LOGGED.store(true, Ordering::Relaxed);
+                let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
+                decimate_frame(sample.payload(), (w, h, stride), header.pixel_format, r.image_scale as usize)
+            });
     let end = mono_ns();
     let mut trace = Trace::default();
     trace.push(Stage::Camera, header.camera as u8, start, end);
@@ -237,23 +239,70 @@ fn dataset_format(frames: &[FrameRow], stated: Option<u32>) -> u32 {
     pixel_format::GRAY8
 }
 
+/// Whether a JPEG file carries its colour at a lower resolution than its luma (4:2:0, 4:2:2:
+/// a chroma component with smaller sampling factors than the first), from its frame header;
+/// `None` when the bytes are not a JPEG file with one.
+pub fn jpeg_chroma_subsampled(bytes: &[u8]) -> Option<bool> {
+    if bytes.get(..2)? != [0xFF, 0xD8] {
+        return None;
+    }
+    let mut at = 2;
+    loop {
+        // Markers may be padded with any number of 0xFF.
+        while *bytes.get(at)? == 0xFF && *bytes.get(at + 1)? == 0xFF {
+            at += 1;
+        }
+        if *bytes.get(at)? != 0xFF {
+            return None;
+        }
+        let marker = *bytes.get(at + 1)?;
+        if marker == 0x01 || (0xD0..=0xD8).contains(&marker) {
+            at += 2;
+            continue;
+        }
+        let len = usize::from(u16::from_be_bytes([*bytes.get(at + 2)?, *bytes.get(at + 3)?]));
+        let segment = bytes.get(at + 4..at + 2 + len)?;
+        match marker {
+            // Start of frame (any coding but the DHT, JPG and DAC markers in that range).
+            0xC0..=0xCF if ![0xC4, 0xC8, 0xCC].contains(&marker) => {
+                let components = usize::from(*segment.get(5)?);
+                let factors = |i: usize| segment.get(6 + 3 * i + 1).map(|hv| (hv >> 4, hv & 0x0F));
+                let (h0, v0) = factors(0)?;
+                let mut subsampled = false;
+                for i in 1..components {
+                    let (h, v) = factors(i)?;
+                    subsampled |= h < h0 || v < v0;
+                }
+                return Some(subsampled);
+            }
+            // The scan began without a frame header: not a file this reads.
+            0xDA | 0xD9 => return None,
+            _ => at += 2 + len,
+        }
+    }
+}
+
 /// Decodes a frame file (PNG, JPEG, ...) into `out` (`w × h` pixels of `format`): straight into
-/// it when the file already holds that layout, else through a conversion. The error names the
-/// file.
-pub fn decode_frame(path: &Path, (w, h): (u32, u32), format: u32, out: &mut [u8]) -> Result<()> {
+/// it when the file already holds that layout, else through a conversion. Returns the frame's
+/// flags: [`frame_flags::CHROMA_SUBSAMPLED`] for a colour frame from a 4:2:0 or 4:2:2 JPEG file.
+/// The error names the file.
+pub fn decode_frame(path: &Path, (w, h): (u32, u32), format: u32, out: &mut [u8]) -> Result<u32> {
     use image::ImageDecoder;
-    let reader = image::ImageReader::open(path)
-        .and_then(|r| r.with_guessed_format())
+    let bytes = std::fs::read(path).with_context(|| format!("{}", path.display()))?;
+    let reader = image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+        .with_guessed_format()
         .with_context(|| format!("{}", path.display()))?;
     let decoder = reader.into_decoder().with_context(|| format!("{}", path.display()))?;
     if decoder.dimensions() != (w, h) {
         bail!("{}: image is {:?}, the rig says {w}×{h}", path.display(), decoder.dimensions());
     }
     let bpp = pixel_format::bytes_per_pixel(format).unwrap_or(1);
+    let flags =
+        if bpp == 3 && jpeg_chroma_subsampled(&bytes) == Some(true) { frame_flags::CHROMA_SUBSAMPLED } else { 0 };
     let want = if bpp == 3 { image::ColorType::Rgb8 } else { image::ColorType::L8 };
     if decoder.color_type() == want && out.len() == (w * h) as usize * bpp {
         decoder.read_image(out).with_context(|| format!("{}", path.display()))?;
-        return Ok(());
+        return Ok(flags);
     }
     let img = image::DynamicImage::from_decoder(decoder).with_context(|| format!("{}", path.display()))?;
     if bpp == 3 {
@@ -261,7 +310,7 @@ pub fn decode_frame(path: &Path, (w, h): (u32, u32), format: u32, out: &mut [u8]
     } else {
         out.copy_from_slice(img.to_luma8().as_raw());
     }
-    Ok(())
+    Ok(flags)
 }
 
 /// Idles until SIGINT/SIGTERM: the frames already sent stay valid while this node lives.
@@ -323,7 +372,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                 }
                 let hdr = FrameHeader { seq: seq as u64, exposure_ns: f.t_ns, ..header };
                 send_frame(&outlet, hdr, len, viz, |buf| match decode_frame(&f.file, (w, h), format, buf) {
-                    Ok(()) => 0,
+                    Ok(flags) => flags,
                     Err(e) => {
                         bad += 1;
                         tracing::warn!(node = %spec.name, "skipping an unreadable frame: {e:#}");
@@ -404,9 +453,10 @@ fn run_sim(
         let hdr = FrameHeader { seq: slot as u64, exposure_ns: slot * period_ns, ..header };
         let t_s = plumb_sim::live_time_s(hdr.exposure_ns);
         let mut visible = true;
+        let flags = if scene.subsampled_chroma() { frame_flags::CHROMA_SUBSAMPLED } else { 0 };
         send_frame(&outlet, hdr, len, viz, |buf| {
             visible = pool.frame(scene, &true_cam, index, t_s, slot as u64, buf, stride);
-            0
+            flags
         })?;
         if !visible {
             tracing::warn!(node = %spec.name, "the pile is not in view of camera {camera}");
@@ -654,6 +704,7 @@ fn run_video(
         video::Stream::open(&file.display().to_string(), size, false).with_context(|| format!("camera {camera}"))?;
     let header = header(video_format(&stream, cfg.rig.pixel_formats.get(camera).copied()));
     let (len, bpp) = ((header.stride * header.height) as usize, (header.stride / header.width.max(1)) as usize);
+    let coded = coded_chroma(&stream, bpp);
     let node = ports::create_node::<ipc::Service>(cfg, &spec.name)?;
     let outlet = ports::frames_outlet(&node, &names::frames(camera), &cfg.qos, len)?;
     tracing::info!(node = %spec.name, "{}×{} {} frames of {camera} from {} at {}× real time", header.width, header.height, pixel_format::name(header.pixel_format), file.display(), params.speed);
@@ -674,7 +725,7 @@ fn run_video(
             hdr,
             len,
             viz,
-            |buf| if stream.copy_into(bpp, buf) { 0 } else { frame_flags::SOURCE_ERROR },
+            |buf| if stream.copy_into(bpp, buf) { coded } else { frame_flags::SOURCE_ERROR },
         )?;
         seq += 1;
         if params.max_frames > 0 && seq >= params.max_frames {
@@ -685,6 +736,16 @@ fn run_video(
     tracing::info!(node = %spec.name, "end of {}: {seq} frames sent", file.display());
     idle(&node);
     Ok(())
+}
+
+/// The flags of a good frame from a video stream read as `bpp` bytes a pixel: its chroma's
+/// resolution, for colour frames.
+fn coded_chroma(stream: &video::Stream, bpp: usize) -> u32 {
+    if bpp == 3 && stream.chroma_subsampled() {
+        frame_flags::CHROMA_SUBSAMPLED
+    } else {
+        0
+    }
 }
 
 /// `source = "rtsp"`: a live stream's frames, its presentation times mapped onto the run clock.
@@ -733,7 +794,7 @@ fn run_rtsp(
                         let hdr = FrameHeader { seq, exposure_ns, ..header };
                         send_frame(&outlet, hdr, len, viz, |buf| {
                             if s.copy_into(bpp, buf) {
-                                0
+                                coded_chroma(s, bpp)
                             } else {
                                 frame_flags::SOURCE_ERROR
                             }
@@ -769,4 +830,59 @@ fn run_rtsp(
     }
     tracing::info!(node = %spec.name, "stopped after {sent} frames ({flagged} flagged) from {url}");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The catalogue's cluttered colour scene through JPEG at `chroma` ("444" or "420"): its
+    /// left camera's JPEG file (1024×1536).
+    fn rendered_jpeg(chroma: &str) -> Vec<u8> {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/hard_cluttered.toml");
+        let mut t: plumb_sim::scene::SceneToml = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        (t.look.jpeg_quality, t.look.jpeg_chroma) = (80, chroma.into());
+        let scene = plumb_sim::Scene::from_toml(&t).unwrap();
+        assert_eq!(scene.subsampled_chroma(), chroma == "420");
+        let cam = scene.camera("left").unwrap().model;
+        let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+        let mut out = vec![0u8; w * h * 3];
+        let mut renderer = plumb_sim::render::Renderer::new();
+        assert!(renderer.render(&scene, &cam, 0, 0.0, 0, &mut out, w * 3));
+        renderer.last_jpeg().unwrap().to_vec()
+    }
+
+    #[test]
+    fn a_jpeg_files_chroma_sampling_is_read_from_its_header() {
+        assert_eq!(jpeg_chroma_subsampled(&rendered_jpeg("420")), Some(true));
+        assert_eq!(jpeg_chroma_subsampled(&rendered_jpeg("444")), Some(false));
+        // A grey JPEG has no chroma to subsample.
+        let mut grey = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut grey, 80)
+            .encode(&[128u8; 64 * 32], 64, 32, image::ExtendedColorType::L8)
+            .unwrap();
+        assert_eq!(jpeg_chroma_subsampled(&grey), Some(false));
+        // Not a JPEG, or one cut short before its frame header: no answer, and no panic.
+        let jpeg = rendered_jpeg("420");
+        let sof = jpeg.windows(2).position(|w| w == [0xFF, 0xC0]).unwrap();
+        for bad in [&b"\x89PNG\r\n"[..], &[], &[0xFF, 0xD8], &jpeg[..sof + 6], &[0xFF, 0xD8, 0xFF, 0xE0, 0xFF, 0xFF]] {
+            assert_eq!(jpeg_chroma_subsampled(bad), None, "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn a_4_2_0_jpeg_frame_is_flagged_and_a_png_is_not() {
+        let dir = tempfile::tempdir().unwrap();
+        let jpg = dir.path().join("f.jpg");
+        std::fs::write(&jpg, rendered_jpeg("420")).unwrap();
+        let (w, h) = (1024u32, 1536u32);
+        let mut out = vec![0u8; (w * h * 3) as usize];
+        assert_eq!(decode_frame(&jpg, (w, h), pixel_format::RGB8, &mut out).unwrap(), frame_flags::CHROMA_SUBSAMPLED);
+        // Read as grey, the frame has no chroma to flag.
+        let mut grey = vec![0u8; (w * h) as usize];
+        assert_eq!(decode_frame(&jpg, (w, h), pixel_format::GRAY8, &mut grey).unwrap(), 0);
+        let png = dir.path().join("f.png");
+        image::save_buffer(&png, &out, w, h, image::ExtendedColorType::Rgb8).unwrap();
+        assert_eq!(decode_frame(&png, (w, h), pixel_format::RGB8, &mut out).unwrap(), 0);
+    }
 }

@@ -85,13 +85,23 @@ pub fn record(
             let (w, h) = (cam.model.intrinsics.width, cam.model.intrinsics.height);
             let mut img = vec![0u8; (w * h) as usize * bpp];
             renderers[c].render(&scene, &cam.model, c, t_s, k as u64, &mut img, w as usize * bpp);
-            let file = format!("frames/{}_{k:06}.png", cam.name);
+            // A look whose JPEG carries chroma at half resolution is written as that JPEG file,
+            // so a replay reads (and flags) it as it would a camera's; any other frame as PNG,
+            // which keeps the pixels as rendered.
+            let jpeg = renderers[c].last_jpeg().filter(|_| scene.subsampled_chroma());
+            let file = format!("frames/{}_{k:06}.{}", cam.name, if jpeg.is_some() { "jpg" } else { "png" });
             let path = dataset.join(&file);
-            let out =
-                std::io::BufWriter::new(std::fs::File::create(&path).with_context(|| format!("{}", path.display()))?);
-            PngEncoder::new_with_quality(out, CompressionType::Fast, FilterType::Sub)
-                .write_image(&img, w, h, colour)
-                .with_context(|| format!("writing {}", path.display()))?;
+            match jpeg {
+                Some(bytes) => std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?,
+                None => {
+                    let out = std::io::BufWriter::new(
+                        std::fs::File::create(&path).with_context(|| format!("{}", path.display()))?,
+                    );
+                    PngEncoder::new_with_quality(out, CompressionType::Fast, FilterType::Sub)
+                        .write_image(&img, w, h, colour)
+                        .with_context(|| format!("writing {}", path.display()))?;
+                }
+            }
             frame_rows.push(FrameRecord { t_ns: t, camera: cam.name.clone(), file });
         }
     }

@@ -230,7 +230,9 @@ fn eval_scene(
             let cam = &cams[c];
             let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
             renderers[c].render(scene, cam, c, t_s, f as u64, &mut bufs[c], w * bpp);
-            let view = ImageView::new(&bufs[c], w, h, w * bpp, layout_of(output)).context("frame buffer")?;
+            let view = ImageView::new(&bufs[c], w, h, w * bpp, layout_of(output))
+                .context("frame buffer")?
+                .with_subsampled_chroma(scene.subsampled_chroma());
             let t0 = Instant::now();
             let fit = extractors[c].extract(&view, cam);
             ours.seconds += t0.elapsed().as_secs_f64();
