@@ -50,6 +50,42 @@ fn replay_measures_every_pair_and_matches_eval() {
 }
 
 #[test]
+fn a_4_2_0_recording_is_its_jpeg_files_flagged_and_measured_as_eval_measures_it() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("replay420");
+    let ds = record(&sb, "hard_cluttered_420.toml", "0.6");
+    // The frames are the JPEG files the simulated camera coded, 4:2:0 in their headers.
+    let frames: Vec<_> = std::fs::read_dir(ds.join("frames")).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(frames.len(), 12);
+    for f in &frames {
+        assert_eq!(f.extension().unwrap(), "jpg", "{f:?}");
+        let bytes = std::fs::read(f).unwrap();
+        assert_eq!(plumb_camera::jpeg_chroma_subsampled(&bytes), Some(true), "{f:?}");
+    }
+    let (status, err) = replay(&sb, &ds);
+    assert!(status.success(), "replay failed: {status}\n{err}");
+    let lines = read_jsonl(&sb.out().join("measurements.jsonl"));
+    assert_eq!(lines.len(), 6, "one line per frame pair");
+    assert!(lines.iter().all(|l| l["status"] == "ok"), "{lines:?}");
+    let max_v = read_summary(&sb.out())["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
+    // The camera node flagged the files' chroma as eval flags the simulator's: the same figures
+    // (unflagged, the extractor weighs the hue in full and the figures differ).
+    let out = sb
+        .command()
+        .arg("eval")
+        .arg(repo().join("scenes/hard_cluttered_420.toml"))
+        .args(["--frames", "6", "--json", "--no-baseline"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let eval_max = eval[0]["plumb"]["max_abs_verticality_deg"].as_f64().unwrap();
+    assert!((eval_max - max_v).abs() < 1e-9, "replay {max_v} vs eval {eval_max}");
+    assert!(max_v <= 0.01, "max verticality error {max_v}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}
+
+#[test]
 fn a_broken_frame_is_a_flagged_line_and_nothing_else_is_lost() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("broken");

@@ -1093,8 +1093,8 @@ impl Drop for FramePool {
 pub enum Chroma {
     /// 4:4:4: chroma at full resolution (the `image` crate's encoder).
     Full,
-    /// 4:2:0: chroma averaged over 2×2 pixels (libjpeg's and most cameras' default; here the
-    /// `jpeg-encoder` crate's), upsampled again by the decoder.
+    /// 4:2:0: chroma averaged over 2×2 pixels (libjpeg's and most cameras' default; here
+    /// through the `jpeg-encoder` crate), upsampled again by the decoder.
     Half,
 }
 
@@ -1121,6 +1121,9 @@ fn jpeg_round_trip(
         Chroma::Half if bpp == 3 && w <= usize::from(u16::MAX) && h <= usize::from(u16::MAX) => {
             let mut encoder = jpeg_encoder::Encoder::new(&mut *encoded, quality);
             encoder.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_2_0);
+            // Each 2×2 block's mean, as libjpeg (Pillow, OpenCV) takes it; the crate's default
+            // takes its top-left pixel.
+            encoder.set_chroma_subsampling_method(jpeg_encoder::ChromaSubsamplingMethod::Average);
             encoder.encode(&packed, w as u16, h as u16, jpeg_encoder::ColorType::Rgb).is_ok()
         }
         _ => {
