@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Frames from another JPEG encoder: records each scene without its own JPEG (PNG frames), then
-# re-encodes every frame with Pillow (libjpeg) at QUALITY into .jpg files, once with full chroma (4:4:4) and once
-# with chroma at half resolution (4:2:0, what most cameras, PIL, OpenCV and video streams send),
-# and replays the PNG, 4:4:4 and 4:2:0 datasets through the graph. Prints, per dataset, the
-# statuses, the largest and RMS verticality error and the median σ of the ok pairs.
+# re-encodes every frame with Pillow (libjpeg) at QUALITY into .jpg files, once with full chroma
+# (4:4:4) and once with chroma at half resolution (4:2:0, what most cameras, PIL, OpenCV and video
+# streams send; the camera node flags those from their headers), and replays the PNG, 4:4:4 and
+# 4:2:0 datasets through the graph. Prints, per dataset, the statuses, the largest and RMS
+# verticality error and the median σ of the ok pairs.
 # Needs python3 with Pillow. Usage: tools/bench-jpeg.sh QUALITY SCENE.toml...
 set -euo pipefail
 quality="${1:?usage: tools/bench-jpeg.sh QUALITY SCENE.toml...}"
