@@ -19,6 +19,22 @@ fn replay(sb: &Sandbox, ds: &std::path::Path) -> (std::process::ExitStatus, Stri
     (status, err)
 }
 
+/// `plumb eval`'s largest verticality error on the first `frames` frames of `scene` (the same
+/// renderer and noise seeds as `plumb sim record`).
+fn eval_max_deg(sb: &Sandbox, scene: &str, frames: &str, extra: &[&str]) -> f64 {
+    let out = sb
+        .command()
+        .arg("eval")
+        .arg(repo().join("scenes").join(scene))
+        .args(["--frames", frames, "--json"])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eval[0]["plumb"]["max_abs_verticality_deg"].as_f64().unwrap()
+}
+
 #[test]
 fn replay_measures_every_pair_and_matches_eval() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -35,16 +51,7 @@ fn replay_measures_every_pair_and_matches_eval() {
     assert_eq!(summary["frames"]["left"]["dropped"], 0);
 
     // The same frames through `plumb eval` (same renderer, same noise seeds) give the same figures.
-    let out = sb
-        .command()
-        .arg("eval")
-        .arg(repo().join("scenes/full_gripper.toml"))
-        .args(["--frames", "15", "--json"])
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let eval_max = eval[0]["plumb"]["max_abs_verticality_deg"].as_f64().unwrap();
+    let eval_max = eval_max_deg(&sb, "full_gripper.toml", "15", &[]);
     assert!((eval_max - max_v).abs() < 1e-9, "replay {max_v} vs eval {eval_max}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
 }
@@ -70,16 +77,7 @@ fn a_4_2_0_recording_is_its_jpeg_files_flagged_and_measured_as_eval_measures_it(
     let max_v = read_summary(&sb.out())["error"]["verticality_deg"]["max_abs"].as_f64().unwrap();
     // The camera node flagged the files' chroma as eval flags the simulator's: the same figures
     // (unflagged, the extractor weighs the hue in full and the figures differ).
-    let out = sb
-        .command()
-        .arg("eval")
-        .arg(repo().join("scenes/hard_cluttered_420.toml"))
-        .args(["--frames", "6", "--json", "--no-baseline"])
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let eval_max = eval[0]["plumb"]["max_abs_verticality_deg"].as_f64().unwrap();
+    let eval_max = eval_max_deg(&sb, "hard_cluttered_420.toml", "6", &["--no-baseline"]);
     assert!((eval_max - max_v).abs() < 1e-9, "replay {max_v} vs eval {eval_max}");
     assert!(max_v <= 0.01, "max verticality error {max_v}");
     assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
