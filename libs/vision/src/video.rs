@@ -273,3 +273,34 @@ impl Writer {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+    use super::*;
+
+    /// A colour video of a few frames in `codec`, opened again: whether its chroma is subsampled.
+    fn written_and_read(codec: Codec) -> bool {
+        let (w, h) = (64u32, 48u32);
+        let path =
+            std::env::temp_dir().join(format!("plumb-chroma-{}-{codec:?}.{}", std::process::id(), codec.extension()));
+        let mut writer = Writer::create(&path, codec, 10.0, (w, h), true).unwrap();
+        let frame: Vec<u8> = (0..w * h).flat_map(|i| [(i % 251) as u8, 90, (i % 7 * 30) as u8]).collect();
+        for _ in 0..4 {
+            writer.write(&frame).unwrap();
+        }
+        writer.finish().unwrap();
+        let stream = Stream::open(&path.display().to_string(), (w, h), false).unwrap();
+        let subsampled = stream.chroma_subsampled();
+        let _ = std::fs::remove_file(&path);
+        subsampled
+    }
+
+    #[test]
+    fn a_streams_chroma_sampling_comes_from_its_decoder() {
+        // H.264 and Motion JPEG through FFmpeg carry 4:2:0; FFV1 from RGB keeps every pixel's colour.
+        assert!(written_and_read(Codec::H264));
+        assert!(written_and_read(Codec::Mjpeg(90)));
+        assert!(!written_and_read(Codec::Ffv1));
+    }
+}
