@@ -1090,7 +1090,7 @@ impl Drop for FramePool {
 
 /// How a JPEG carries colour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Chroma {
+enum Chroma {
     /// 4:4:4: chroma at full resolution (the `image` crate's encoder).
     Full,
     /// 4:2:0: chroma averaged over 2×2 pixels (libjpeg's and most cameras' default; here

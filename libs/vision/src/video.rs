@@ -29,6 +29,21 @@ macro_rules! bail {
 const OPEN_TIMEOUT_MS: i32 = 10_000;
 const READ_TIMEOUT_MS: i32 = 1000;
 
+/// Whether an open capture's decoder codes colour at a lower resolution than luma, from its
+/// pixel format (FFmpeg's tag for it: `I420`, `Y42B`, `NV12`, …; FFV1 from RGB and 4:4:4 streams
+/// give none of these). When the backend does not say, a stream is taken as subsampled: H.264,
+/// H.265 and Motion JPEG streams almost always are.
+fn decoder_subsamples_chroma(cap: &videoio::VideoCapture) -> bool {
+    let tag = cap.get(videoio::CAP_PROP_CODEC_PIXEL_FORMAT).unwrap_or(0.0);
+    if !(tag.is_finite() && tag > 0.0) {
+        return true;
+    }
+    let code = (tag as u32).to_le_bytes();
+    const SUBSAMPLED: [&[u8; 4]; 10] =
+        [b"I420", b"IYUV", b"YV12", b"NV12", b"NV21", b"J420", b"Y42B", b"J422", b"YUY2", b"UYVY"];
+    SUBSAMPLED.iter().any(|t| **t == code)
+}
+
 /// An open video file or stream, with the frame last read.
 pub struct Stream {
     cap: videoio::VideoCapture,
@@ -39,6 +54,8 @@ pub struct Stream {
     /// The last frame's presentation time, and the stream's nominal frame period.
     last_pts_ns: Option<i64>,
     period_ns: i64,
+    /// Whether the decoder reports chroma at a lower resolution than luma (read once, at open).
+    chroma_subsampled: bool,
 }
 
 impl Stream {
@@ -59,7 +76,9 @@ impl Stream {
         }
         let fps = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
         let period_ns = if fps.is_finite() && fps > 0.0 { (1e9 / fps).round() as i64 } else { 1 };
-        let mut s = Self { cap, frame: Mat::default(), pending: None, size, last_pts_ns: None, period_ns };
+        let chroma_subsampled = decoder_subsamples_chroma(&cap);
+        let mut s =
+            Self { cap, frame: Mat::default(), pending: None, size, last_pts_ns: None, period_ns, chroma_subsampled };
         match s.read()? {
             // The second frame's time is the first's: the stream's times start from there.
             Some(_) if live => s.last_pts_ns = None,
@@ -100,19 +119,10 @@ impl Stream {
         }
     }
 
-    /// Whether the stream codes its colour at a lower resolution than its luma, from the
-    /// decoder's pixel format (FFmpeg's tag for it: `I420`, `Y42B`, `NV12`, …; FFV1 from RGB
-    /// and 4:4:4 streams give none of these). When the backend does not say, a stream is taken
-    /// as subsampled: H.264, H.265 and Motion JPEG streams almost always are.
+    /// Whether the stream codes its colour at a lower resolution than its luma (see
+    /// [`decoder_subsamples_chroma`]).
     pub fn chroma_subsampled(&self) -> bool {
-        let tag = self.cap.get(videoio::CAP_PROP_CODEC_PIXEL_FORMAT).unwrap_or(0.0);
-        if !(tag.is_finite() && tag > 0.0) {
-            return true;
-        }
-        let code = (tag as u32).to_le_bytes();
-        const SUBSAMPLED: [&[u8; 4]; 10] =
-            [b"I420", b"IYUV", b"YV12", b"NV12", b"NV21", b"J420", b"Y42B", b"J422", b"YUY2", b"UYVY"];
-        SUBSAMPLED.iter().any(|t| **t == code)
+        self.chroma_subsampled
     }
 
     /// Whether the last frame's colours are all grey (a grey video decodes as equal B, G, R).
