@@ -42,6 +42,21 @@ pub struct EdgeParams {
     /// dark side, and across a change of hue those bends partly cancel in the plain colour
     /// difference, which the luma alone does not (BENCHMARKS.md, "4:2:0").
     pub subsampled_chroma_weight: f32,
+    /// Which flank is the background beside the pile (sky, sea): its level is taken as flat.
+    pub background: Background,
+}
+
+/// The flank of an edge that lies off the pile. The pile's own flank is shaded (a cylinder
+/// darkens fast towards its limb), so its level is a line; the background is flat over a
+/// flank's few pixels, and a line there lets a wire or spray at the flank's far end tilt the
+/// level under the window (a dip of δ at its last pixel lifts the line there by ½δ).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Background {
+    /// Not known: both flanks are lines.
+    #[default]
+    Unknown,
+    Left,
+    Right,
 }
 
 impl Default for EdgeParams {
@@ -57,6 +72,7 @@ impl Default for EdgeParams {
             gamma: 1.0,
             chroma_weight: 1.0,
             subsampled_chroma_weight: 0.25,
+            background: Background::Unknown,
         }
     }
 }
@@ -122,8 +138,15 @@ pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32,
     if hi >= row.len() || p.flank < 2 {
         return None;
     }
-    let (ca, sa) = flank_line(&row[lo..lo + p.flank], lo as f32);
-    let (cb, sb) = flank_line(&row[i + hw + 1..=hi], (i + hw + 1) as f32);
+    let level = |values: &[f32], first_x: f32, flat: bool| {
+        if flat {
+            (values.iter().sum::<f32>() / values.len() as f32, 0.0)
+        } else {
+            flank_line(values, first_x)
+        }
+    };
+    let (ca, sa) = level(&row[lo..lo + p.flank], lo as f32, p.background == Background::Left);
+    let (cb, sb) = level(&row[i + hw + 1..=hi], (i + hw + 1) as f32, p.background == Background::Right);
     let residual = flank_residual(&row[lo..lo + p.flank], lo as f32, (ca, sa)).max(flank_residual(
         &row[i + hw + 1..=hi],
         (i + hw + 1) as f32,
@@ -425,6 +448,31 @@ mod tests {
         edge_points_near(&coarse, 3..4, |_| 30.0, &p, &mut EdgeScratch::default(), &mut out);
         assert_eq!(out[0], luma);
         assert!(out[0].chroma_share < plain.chroma_share && plain.chroma_share > 0.0, "{out:?} {plain:?}");
+    }
+
+    #[test]
+    fn a_wire_at_the_far_end_of_the_background_flank_does_not_move_the_edge() {
+        // A pile (shaded: its level falls towards the limb) left of a sky at 200, its right limb
+        // at 40.3, and a dark wire's blurred shoulder in the last two pixels of the sky's flank.
+        let p = EdgeParams::default();
+        let (hw, fl) = (p.half_window, p.flank);
+        let e = 40.3;
+        let mut row = row_with_edge(100, e, 60.0, 200.0, 0.0);
+        for (x, value) in row.iter_mut().enumerate().take(40) {
+            *value = 60.0 + 2.0 * (x as f32 - 40.0);
+        }
+        let far = 40 + hw + fl;
+        row[far - 1] -= 12.0;
+        row[far] -= 30.0;
+        let locate = |background| subpixel_edge(&row, 40, &EdgeParams { background, ..p }).map(|(u, ..)| u);
+        let (line, flat) = (locate(Background::Unknown).unwrap(), locate(Background::Right).unwrap());
+        // A line through the sky's flank tilts down to the wire and lifts the sky's level under
+        // the window; a flat sky moves the edge by a sixth of that.
+        assert!((line - e).abs() > 0.2, "line flanks: {line}");
+        assert!((flat - e).abs() < 0.1, "flat background: {flat}");
+        // The shaded pile's side still needs its line: taken flat, the edge moves.
+        let wrong = locate(Background::Left).unwrap();
+        assert!((wrong - e).abs() > (flat - e).abs(), "{wrong} vs {flat}");
     }
 
     #[test]

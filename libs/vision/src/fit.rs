@@ -5,13 +5,19 @@
 //! neighbouring points (heteroscedasticity- and autocorrelation-consistent), plus a floor for
 //! what residuals cannot show (a bias along the edge from the tone curve or the blur).
 
-use crate::edges::{edge_points_near, EdgeParams, EdgePoint, EdgeScratch};
+use crate::edges::{edge_points_near, Background, EdgeParams, EdgePoint, EdgeScratch};
 use crate::image::ImageView;
 use crate::search::{find_pile, Roi, SearchParams};
 use nalgebra::{Matrix3, Vector3};
 use plumb_model::camera::CameraModel;
 use plumb_model::plane::{axis_plane_from_tangents, ImageLine};
 use plumb_model::{Mat3, Vec3};
+
+/// Edge parameters for the pile's left and right edges: the background lies left of the one,
+/// right of the other.
+fn per_side(p: EdgeParams) -> (EdgeParams, EdgeParams) {
+    (EdgeParams { background: Background::Left, ..p }, EdgeParams { background: Background::Right, ..p })
+}
 
 /// Why a frame gave no axis plane.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -618,8 +624,9 @@ impl Extractor {
         // The vote's lines are good to a few px: look wide once, then fit the paths.
         let wide = EdgeParams { search_px: 12, row_step: 8, ..self.params.edges };
         let rows = roi.v0..roi.v1;
-        edge_points_near(img, rows.clone(), |v| l.u_at(v), &wide, &mut self.s.edges, &mut self.s.left);
-        edge_points_near(img, rows, |v| r.u_at(v), &wide, &mut self.s.edges, &mut self.s.right);
+        let (wide_l, wide_r) = per_side(wide);
+        edge_points_near(img, rows.clone(), |v| l.u_at(v), &wide_l, &mut self.s.edges, &mut self.s.left);
+        edge_points_near(img, rows, |v| r.u_at(v), &wide_r, &mut self.s.edges, &mut self.s.right);
         // A window that covers the blur: three widths each side of the edge, flanks beyond.
         let mut widths: Vec<f32> = self.s.left.iter().chain(self.s.right.iter()).map(|e| e.width_px).collect();
         if !widths.is_empty() {
@@ -657,8 +664,9 @@ impl Extractor {
             None => 0..img.height(),
         };
         let s = &mut self.s;
-        edge_points_near(img, rows.clone(), |v| paths.0.u_at(v), &edges, &mut s.edges, &mut s.left);
-        edge_points_near(img, rows, |v| paths.1.u_at(v), &edges, &mut s.edges, &mut s.right);
+        let (edges_l, edges_r) = per_side(edges);
+        edge_points_near(img, rows.clone(), |v| paths.0.u_at(v), &edges_l, &mut s.edges, &mut s.left);
+        edge_points_near(img, rows, |v| paths.1.u_at(v), &edges_r, &mut s.edges, &mut s.right);
         let need = p.min_points;
         if s.left.len() < need || s.right.len() < need {
             return Err(ExtractError::EdgesNotFound { left: s.left.len(), right: s.right.len(), need });
