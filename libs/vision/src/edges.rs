@@ -91,6 +91,9 @@ pub struct EdgePoint {
     /// The share of the (weighted) colour difference that is hue, not luma: 0 for a grey
     /// frame or a step of brightness alone, 1 for a change of hue at the same luma.
     pub chroma_share: f32,
+    /// The larger RMS residual of the two flanks about their levels, in the step's levels: the
+    /// noise, texture, or another thing's edge beside this one.
+    pub flank_residual: f32,
 }
 
 /// Buffers for edge location, reused from row to row.
@@ -377,6 +380,7 @@ pub fn edge_points_near(
             levels: [luma(&left[..nc]), luma(&right[..nc])],
             width_px,
             chroma_share,
+            flank_residual: residual,
         });
     }
 }

@@ -377,59 +377,101 @@ fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offs
 /// An edge's line, straight over its whole length: the two halves of its points, fitted on
 /// their own, must agree on the slope (within 4σ of their difference, or `min_bend_px` over a
 /// quarter of the edge: biases along a blurred or compressed edge bend it by a few tenths of a
-/// pixel, smoothly). Where they do not, something else's edge runs along the pile's over part of
-/// its height (a wire hanging beside the limb, dark like the pile, or a sleeve's edge nearly in
-/// line): the end of the edge that is further off its line is dropped, an eighth at a time, down
-/// to five eighths of the points. `Err` with how far the edge bends when it stays bent.
+/// pixel, smoothly), and no quarter's mean residual may pass `max_quarter_px`. Where they do
+/// not, something else's edge runs along the pile's over part of its height (a wire hanging
+/// beside the limb, dark like the pile, or a sleeve's edge nearly in line): an eighth of the
+/// points is dropped at the end of the half that one line explains clearly worse (where a
+/// sleeve over the top meets the pile), else at the end further off the whole's line, down to
+/// five eighths of the points. `Err` with how far the edge bends when it stays bent.
 fn straight_line(
     pts: &[Sample],
     keep: &mut Vec<bool>,
     p: &ExtractParams,
-    (max_offset_px, min_bend_px): (f64, f64),
+    limits: BendLimits,
 ) -> Result<Option<LineFit>, f64> {
-    let mut lo = 0usize;
-    let mut hi = pts.len();
+    let (mut lo, mut hi) = (0usize, pts.len());
     let eighth = pts.len() / 8;
     let mut sub_keep = Vec::new();
-    for _trim in 0..=3 {
+    for trim in 0..=3 {
         let part = &pts[lo..hi];
-        let Some(fit) = robust_line(part, &mut sub_keep, p, max_offset_px) else { return Ok(None) };
+        let Some(fit) = robust_line(part, &mut sub_keep, p, limits.max_offset_px) else { return Ok(None) };
+        let bend = bend_of(part, p, &limits, &fit);
+        if bend.score <= 1.0 {
+            keep.clear();
+            keep.resize(pts.len(), false);
+            keep[lo..hi].copy_from_slice(&sub_keep);
+            return Ok(Some(fit));
+        }
+        if eighth < 4 || trim == 3 {
+            return Err(bend.bend_px);
+        }
+        // Drop the eighth at the end of the half that one line explains clearly worse (all its
+        // points, outliers too): the other thing's edge runs along that end and meets the
+        // pile's in that half. Failing a clear answer (a smooth bow), the end further off the
+        // whole's line.
         let half = part.len() / 2;
-        let (mut ka, mut kb) = (Vec::new(), Vec::new());
-        let halves = (
-            robust_line(&part[..half], &mut ka, p, max_offset_px),
-            robust_line(&part[half..], &mut kb, p, max_offset_px),
-        );
-        let (Some(a), Some(b)) = halves else {
-            // Too few points in a half to tell: take the whole.
-            keep.clear();
-            keep.resize(pts.len(), false);
-            keep[lo..hi].copy_from_slice(&sub_keep);
-            return Ok(Some(fit));
+        let spread = |q: &[Sample]| {
+            robust_line(q, &mut Vec::new(), p, limits.max_offset_px).map(|f| {
+                let ss: f64 = q.iter().map(|s| s.w * (s.u - f.u_at(s.v)).powi(2)).sum();
+                (ss / q.iter().map(|s| s.w).sum::<f64>().max(1e-300)).sqrt()
+            })
         };
-        let dk = a.k - b.k;
-        let sigma = (a.var_k + b.var_k).sqrt();
-        let quarter = 0.25 * (fit.span.1 - fit.span.0).abs();
-        let bend_px = dk.abs() * quarter;
-        if dk.abs() <= 4.0 * sigma || bend_px < min_bend_px {
-            keep.clear();
-            keep.resize(pts.len(), false);
-            keep[lo..hi].copy_from_slice(&sub_keep);
-            return Ok(Some(fit));
-        }
-        if eighth < 4 || _trim == 3 {
-            return Err(bend_px);
-        }
-        // Drop the eighth at the end that is further off the whole's line.
-        let off =
-            |q: &[Sample]| q.iter().map(|s| (s.u - fit.u_at(s.v)).abs() * s.w).sum::<f64>() / q.len().max(1) as f64;
-        if off(&part[..eighth]) > off(&part[part.len() - eighth..]) {
+        let drop_first = match (spread(&part[..half]), spread(&part[half..])) {
+            (Some(first), Some(last)) if first > 1.5 * last || last > 1.5 * first => first > last,
+            _ => {
+                let off = |q: &[Sample]| {
+                    q.iter().map(|s| (s.u - fit.u_at(s.v)).abs() * s.w).sum::<f64>() / q.len().max(1) as f64
+                };
+                off(&part[..eighth]) > off(&part[part.len() - eighth..])
+            }
+        };
+        if drop_first {
             lo += eighth;
         } else {
             hi -= eighth;
         }
     }
     Ok(None)
+}
+
+/// How far an edge may stray from straight before it is taken for two things' edges.
+#[derive(Debug, Clone, Copy)]
+struct BendLimits {
+    /// A stretch's offset that may be fitted (`robust_line`).
+    max_offset_px: f64,
+    /// The halves' slopes may differ by 4σ, or by this over a quarter of the edge.
+    min_bend_px: f64,
+    /// A quarter's mean residual beyond this (or beyond what its noise allows) bends the edge.
+    max_quarter_px: f64,
+}
+
+/// How bent an edge is.
+struct Bend {
+    /// The worse of the two tests against its limit: above 1, bent. The halves' slopes apart
+    /// (in 4σ, when also beyond `min_bend_px`), and the worst quarter's mean residual.
+    score: f64,
+    /// The halves' slopes apart over a quarter of the edge, or the worst quarter's residual, px.
+    bend_px: f64,
+}
+
+/// The halves of `part` fitted on their own against the whole's `fit`, and its quarters'
+/// residuals. Too few points in a half to tell: the halves pass.
+fn bend_of(part: &[Sample], p: &ExtractParams, limits: &BendLimits, fit: &LineFit) -> Bend {
+    let half = part.len() / 2;
+    let quarter_limit = limits.max_quarter_px.max(fit.bend.1);
+    let quarters = Bend { score: fit.bend.0 / quarter_limit.max(1e-9), bend_px: fit.bend.0 };
+    let line = |q: &[Sample]| robust_line(q, &mut Vec::new(), p, limits.max_offset_px);
+    let Some((a, b)) = line(&part[..half]).zip(line(&part[half..])) else { return quarters };
+    let dk = (a.k - b.k).abs();
+    let bend_px = dk * 0.25 * (fit.span.1 - fit.span.0).abs();
+    let t = dk / (a.var_k + b.var_k).sqrt().max(1e-300);
+    // Bent only when beyond both the noise (4σ) and `min_bend_px`.
+    let score = (t / 4.0).min(bend_px / limits.min_bend_px.max(1e-9));
+    if score >= quarters.score {
+        Bend { score, bend_px }
+    } else {
+        quarters
+    }
 }
 
 /// One robust fit; its line, and each stretch's offset with its t-statistic.
@@ -705,7 +747,11 @@ impl Extractor {
                 s.pts.push(Sample { u, v, w, stretch });
             }
             // A tone curve's bias grows with the blur: at most about ½·σ per unit of log contrast.
-            let limits = ((2.0 * edge_width_px).max(4.0), (0.3 + 0.3 * edge_width_px).max(0.6));
+            let limits = BendLimits {
+                max_offset_px: (2.0 * edge_width_px).max(4.0),
+                min_bend_px: (0.3 + 0.3 * edge_width_px).max(0.6),
+                max_quarter_px: p.max_bend_px + 0.25 * edge_width_px,
+            };
             fits[side] = match straight_line(&s.pts, &mut s.keep, &p, limits) {
                 Ok(fit) => fit,
                 Err(offset_px) => {
@@ -825,4 +871,37 @@ impl Extractor {
 /// One frame without tracking state (tests and tools).
 pub fn extract_axis(img: &ImageView, cam: &CameraModel, p: &ExtractParams) -> Result<AxisFit, ExtractError> {
     Extractor::new(ExtractParams { track: false, ..*p }).extract(img, cam)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sleeve_over_the_top_third_is_trimmed_off_and_the_piles_line_kept() {
+        // The pile's edge on u = 100 + 0.001·v over rows 0–1000; over the top 37% a sleeve's
+        // edge 3.6 px further out stands in for it, as k3's does (a sleeve's edge with a
+        // transition of a few rows where the points fall between the two).
+        let mut seed = 7u64;
+        let mut noise = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.8
+        };
+        let pile = |v: f64| 100.0 + 0.001 * v;
+        let pts: Vec<Sample> = (0..500)
+            .map(|i| {
+                let v = 2.0 * i as f64;
+                let sleeve = (3.6 * ((385.0 - v) / 15.0)).clamp(0.0, 3.6);
+                Sample { u: pile(v) - sleeve + noise(), v, w: 1.0, stretch: 0 }
+            })
+            .collect();
+        let p = ExtractParams::default();
+        let limits = BendLimits { max_offset_px: 4.0, min_bend_px: 0.6, max_quarter_px: 0.8 };
+        let mut keep = Vec::new();
+        let fit = straight_line(&pts, &mut keep, &p, limits).expect("straight after trimming").expect("a line");
+        assert!((fit.k - 0.001).abs() < 2e-4, "slope {}", fit.k);
+        assert!((fit.u_at(700.0) - pile(700.0)).abs() < 0.05, "{} vs {}", fit.u_at(700.0), pile(700.0));
+        // None of the sleeve's points is kept.
+        assert!(pts.iter().zip(&keep).all(|(q, k)| !k || q.v > 370.0));
+    }
 }

@@ -139,8 +139,9 @@ fn dump_edges(
     (lines, truth): (Option<[plumb_model::plane::ImageLine; 2]>, Option<[Vec3; 2]>),
 ) -> Result<()> {
     use std::fmt::Write as _;
-    let mut csv =
-        String::from("side,u,v,u_undist,v_undist,step,level_left,level_right,width_px,residual_px,true_residual_px\n");
+    let mut csv = String::from(
+        "side,u,v,u_undist,v_undist,step,level_left,level_right,width_px,residual_px,true_residual_px,flank_residual\n",
+    );
     for (side, points) in ex.edge_points().iter().enumerate() {
         for e in points.iter() {
             let Some((x, y)) = cam.intrinsics.undistort_pixel(e.u, e.v) else { continue };
@@ -155,8 +156,8 @@ fn dump_edges(
             let t = truth.map_or(f64::NAN, |l| x + (l[side].y * y + l[side].z) / l[side].x);
             writeln!(
                 csv,
-                "{side},{:.4},{:.1},{x:.4},{y:.4},{:.2},{:.2},{:.2},{:.3},{r:.4},{t:.4}",
-                e.u, e.v, e.step, e.levels[0], e.levels[1], e.width_px
+                "{side},{:.4},{:.1},{x:.4},{y:.4},{:.2},{:.2},{:.2},{:.3},{r:.4},{t:.4},{:.2}",
+                e.u, e.v, e.step, e.levels[0], e.levels[1], e.width_px, e.flank_residual
             )?;
         }
     }
