@@ -410,14 +410,13 @@ fn straight_line(
         // pile's in that half. Failing a clear answer (a smooth bow), the end further off the
         // whole's line.
         let half = part.len() / 2;
-        let spread = |q: &[Sample]| {
-            robust_line(q, &mut Vec::new(), p, limits.max_offset_px).map(|f| {
-                let ss: f64 = q.iter().map(|s| s.w * (s.u - f.u_at(s.v)).powi(2)).sum();
-                (ss / q.iter().map(|s| s.w).sum::<f64>().max(1e-300)).sqrt()
-            })
+        let spread = |q: &[Sample], f: &LineFit| {
+            let ss: f64 = q.iter().map(|s| s.w * (s.u - f.u_at(s.v)).powi(2)).sum();
+            (ss / q.iter().map(|s| s.w).sum::<f64>().max(1e-300)).sqrt()
         };
-        let drop_first = match (spread(&part[..half]), spread(&part[half..])) {
-            (Some(first), Some(last)) if first > 1.5 * last || last > 1.5 * first => first > last,
+        let spreads = bend.halves.as_ref().map(|(a, b)| (spread(&part[..half], a), spread(&part[half..], b)));
+        let drop_first = match spreads {
+            Some((first, last)) if first > 1.5 * last || last > 1.5 * first => first > last,
             _ => {
                 let off = |q: &[Sample]| {
                     q.iter().map(|s| (s.u - fit.u_at(s.v)).abs() * s.w).sum::<f64>() / q.len().max(1) as f64
@@ -452,6 +451,8 @@ struct Bend {
     score: f64,
     /// The halves' slopes apart over a quarter of the edge, or the worst quarter's residual, px.
     bend_px: f64,
+    /// The halves' own fits (first, last), when each had the points for one.
+    halves: Option<(LineFit, LineFit)>,
 }
 
 /// The halves of `part` fitted on their own against the whole's `fit`, and its quarters'
@@ -459,7 +460,7 @@ struct Bend {
 fn bend_of(part: &[Sample], p: &ExtractParams, limits: &BendLimits, fit: &LineFit) -> Bend {
     let half = part.len() / 2;
     let quarter_limit = limits.max_quarter_px.max(fit.bend.1);
-    let quarters = Bend { score: fit.bend.0 / quarter_limit.max(1e-9), bend_px: fit.bend.0 };
+    let quarters = Bend { score: fit.bend.0 / quarter_limit.max(1e-9), bend_px: fit.bend.0, halves: None };
     let line = |q: &[Sample]| robust_line(q, &mut Vec::new(), p, limits.max_offset_px);
     let Some((a, b)) = line(&part[..half]).zip(line(&part[half..])) else { return quarters };
     let dk = (a.k - b.k).abs();
@@ -467,10 +468,11 @@ fn bend_of(part: &[Sample], p: &ExtractParams, limits: &BendLimits, fit: &LineFi
     let t = dk / (a.var_k + b.var_k).sqrt().max(1e-300);
     // Bent only when beyond both the noise (4σ) and `min_bend_px`.
     let score = (t / 4.0).min(bend_px / limits.min_bend_px.max(1e-9));
+    let halves = Some((a, b));
     if score >= quarters.score {
-        Bend { score, bend_px }
+        Bend { score, bend_px, halves }
     } else {
-        quarters
+        Bend { halves, ..quarters }
     }
 }
 
