@@ -257,7 +257,12 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
             }
             let (l, r) = if a.u_mid < b.u_mid { (a, b) } else { (b, a) };
             let width = r.u_mid - l.u_mid;
-            if width < p.min_width_px.max(4.0 * bin_px) || (l.k - r.k).abs() > 0.1 {
+            // A pile's limbs converge on its axis's vanishing point, which lies outside the
+            // view: a close pile seen from high up (a wide silhouette) converges fast, a far one
+            // barely. Lines that would meet within the region's height of its middle are not
+            // one pile's limbs.
+            let max_dk = (width / (roi.v1 - roi.v0) as f64).max(0.1);
+            if width < p.min_width_px.max(4.0 * bin_px) || (l.k - r.k).abs() > max_dk {
                 continue;
             }
             let rows: Vec<usize> = (0..row_peaks.len()).filter(|&k| support[i][k] && support[j][k]).collect();
@@ -360,6 +365,22 @@ mod tests {
         let view = ImageView::gray(&img, w, h, w).unwrap();
         let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
         assert!((l.u_at(600.0) - 140.0).abs() < 3.0 && (r.u_at(600.0) - 260.0).abs() < 3.0, "{l:?} {r:?}");
+    }
+
+    #[test]
+    fn a_close_pile_seen_from_high_up_converges_and_is_still_a_pile() {
+        // The limbs of a pile half the frame wide, seen from above, meet far below the frame:
+        // slopes +0.09 and −0.09 (the seventh held-out set's p5).
+        let (w, h) = (1000, 800);
+        let mut img = vec![45u8; w * h];
+        for v in 0..h {
+            let row = &mut img[v * w..(v + 1) * w];
+            let (l, r) = (250 + v * 9 / 100, 750 - v * 9 / 100);
+            row[l..r].fill(120);
+        }
+        let view = ImageView::gray(&img, w, h, w).unwrap();
+        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
+        assert!((l.u_at(400.0) - 286.0).abs() < 3.0 && (r.u_at(400.0) - 714.0).abs() < 3.0, "{l:?} {r:?}");
     }
 
     #[test]
