@@ -33,6 +33,27 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("extract/tracked/{name}"), |b| {
             b.iter(|| black_box(tracked.extract(&view, &cam).unwrap()))
         });
+        // As in the graph: the frame was just written by another process and no cache holds
+        // it (64 MiB read in between evicts it from any L3 this host has).
+        let mut cold = vec![0u8; img.len()];
+        let mut evict = vec![1u8; 64 << 20];
+        c.bench_function(&format!("extract/tracked_cold/{name}"), |b| {
+            b.iter_custom(|iters| {
+                let mut busy = std::time::Duration::ZERO;
+                for _ in 0..iters {
+                    cold.copy_from_slice(&img);
+                    evict.iter_mut().step_by(64).for_each(|x| *x = x.wrapping_add(1));
+                    if std::env::var_os("PLUMB_BENCH_SLEEP").is_some() {
+                        std::thread::sleep(std::time::Duration::from_millis(25));
+                    }
+                    let start = std::time::Instant::now();
+                    let view = ImageView::gray(&cold, w, h, w).unwrap();
+                    black_box(tracked.extract(&view, &cam).unwrap());
+                    busy += start.elapsed();
+                }
+                busy
+            })
+        });
         let mut full = Extractor::new(ExtractParams { track: false, ..ExtractParams::default() });
         c.bench_function(&format!("extract/full_search/{name}"), |b| {
             b.iter(|| black_box(full.extract(&view, &cam).unwrap()))

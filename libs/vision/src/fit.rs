@@ -286,15 +286,6 @@ struct Solution {
 }
 
 impl Solution {
-    fn design(&self, q: &Sample) -> Vector {
-        let mut x = Vector::zeros();
-        x[0] = 1.0;
-        x[1] = q.v - self.v0;
-        if q.stretch > 0 && q.stretch < STRETCHES {
-            x[1 + q.stretch] = 1.0;
-        }
-        x
-    }
     fn residual(&self, q: &Sample) -> f64 {
         let offset = if q.stretch > 0 && q.stretch < STRETCHES { self.coef[1 + q.stretch] } else { 0.0 };
         q.u - self.coef[0] - self.coef[1] * (q.v - self.v0) - offset
@@ -524,17 +515,41 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
     let res: Vec<f64> = inl.iter().map(|q| sol.residual(q)).collect();
     // The sandwich (XᵀWX)⁻¹ · S · (XᵀWX)⁻¹, S from batch means: the sums of wᵢ·xᵢ·rᵢ over 16
     // blocks of neighbours, so correlation within a block counts in full.
+    // A point's design row has three non-zero entries (1, v − v0, its stretch's indicator), so
+    // the plain sums Σ (wr)²·xxᵀ are kept per stretch (Σ(wr)², Σ(wr)²·x, Σ(wr)²·x²) and the
+    // matrix is put together from them: a few flops a point, not a 7×7 outer product.
     let block = inl.len().div_ceil(16).max(1);
-    let (mut meat, mut diag) = (Mat::zeros(), Mat::zeros());
+    let mut meat = Mat::zeros();
+    let mut plain = [[0.0f64; 3]; STRETCHES];
+    let indicator = |q: &Sample| if q.stretch > 0 && q.stretch < STRETCHES { q.stretch } else { 0 };
     for (qs, rs) in inl.chunks(block).zip(res.chunks(block)) {
         let mut sum = Vector::zeros();
         for (q, r) in qs.iter().zip(rs) {
-            let x = sol.design(q) * (q.w * *r);
-            sum += x;
-            diag += x * x.transpose();
+            let (a, x, j) = (q.w * *r, q.v - sol.v0, indicator(q));
+            sum[0] += a;
+            sum[1] += a * x;
+            if j > 0 {
+                sum[1 + j] += a;
+            }
+            let t = &mut plain[j];
+            t[0] += a * a;
+            t[1] += a * a * x;
+            t[2] += a * a * x * x;
         }
         meat += sum * sum.transpose();
     }
+    let mut diag = Mat::zeros();
+    for (j, t) in plain.iter().enumerate() {
+        diag[(0, 0)] += t[0];
+        diag[(0, 1)] += t[1];
+        diag[(1, 1)] += t[2];
+        if j > 0 {
+            diag[(0, 1 + j)] = t[0];
+            diag[(1, 1 + j)] = t[1];
+            diag[(1 + j, 1 + j)] = t[0];
+        }
+    }
+    diag.fill_lower_triangle_with_upper_triangle();
     // Never below the plain (independent) variance.
     let cov = sol.inv * meat * sol.inv;
     let independent = sol.inv * diag * sol.inv;

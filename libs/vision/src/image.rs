@@ -209,8 +209,10 @@ impl<'a> ImageView<'a> {
             let mut sums = [0u32; 128];
             if n <= sums.len() {
                 for r in rows {
+                    // Wrapping, so the sum vectorises (the release profile keeps overflow
+                    // checks); it cannot wrap: a u32 holds 16 million rows of 255.
                     for (acc, &x) in sums[..n].iter_mut().zip(&self.bytes(r)[lo..lo + n]) {
-                        *acc += u32::from(x);
+                        *acc = acc.wrapping_add(u32::from(x));
                     }
                 }
                 out.extend(sums[..n].iter().map(|s| *s as f32 / k));
