@@ -66,7 +66,10 @@ pub struct SearchParams {
 
 impl Default for SearchParams {
     fn default() -> Self {
-        Self { row_step: 16, per_row: 8, min_step: 8, max_slope: 0.2, min_width_px: 24.0 }
+        // 0.3: a limb of a pile off the centre of a wide lens pitched down leans by its
+        // distance from the centre over the vertical's vanishing point's (900 px of 2600 at
+        // f 1500 px and 30° down: 0.35), and a heeled vessel rolls the camera on top of it.
+        Self { row_step: 16, per_row: 8, min_step: 8, max_slope: 0.3, min_width_px: 24.0 }
     }
 }
 
@@ -381,6 +384,21 @@ mod tests {
         let view = ImageView::gray(&img, w, h, w).unwrap();
         let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
         assert!((l.u_at(400.0) - 286.0).abs() < 3.0 && (r.u_at(400.0) - 714.0).abs() < 3.0, "{l:?} {r:?}");
+    }
+
+    #[test]
+    fn a_pile_leaning_steeply_in_the_image_is_found() {
+        // Off the centre of a wide lens looking down: both limbs lean by 0.25 (14° in the image).
+        let (w, h) = (900, 800);
+        let mut img = vec![60u8; w * h];
+        for v in 0..h {
+            let row = &mut img[v * w..(v + 1) * w];
+            let l = 200 + v / 4;
+            row[l..l + 300].fill(170);
+        }
+        let view = ImageView::gray(&img, w, h, w).unwrap();
+        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
+        assert!((l.u_at(400.0) - 300.0).abs() < 3.0 && (r.u_at(400.0) - 600.0).abs() < 3.0, "{l:?} {r:?}");
     }
 
     #[test]
