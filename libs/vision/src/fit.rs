@@ -798,11 +798,6 @@ impl Extractor {
         if rms > p.max_rms_px {
             return Err(ExtractError::PoorFit { rms_px: rms, limit_px: p.max_rms_px });
         }
-        for (fit, side) in [(&fl, "left"), (&fr, "right")] {
-            if fit.bend.0 > (p.max_bend_px + 0.25 * edge_width_px).max(fit.bend.1) {
-                return Err(ExtractError::Bends { side, offset_px: fit.bend.0 });
-            }
-        }
         // Both edges must be seen over the same rows: one pile, not a pile's edge and something
         // beside it.
         let coverage = {
