@@ -1,5 +1,6 @@
 //! Axis extraction of one 2048×4096 8-bit frame: tracked (the steady state), full search (start-up
-//! and loss), and the Canny + HoughLinesP baseline, on scenes of the catalogue.
+//! and loss), and the Canny + HoughLinesP baseline, on the default pipeline's scene and on scenes
+//! of the catalogue.
 //!
 //! Run single-core: `taskset -c 0 cargo bench -p plumb-vision --bench extract`.
 
@@ -12,9 +13,18 @@ use plumb_vision::{ExtractParams, Extractor, ImageView};
 use std::hint::black_box;
 use std::path::PathBuf;
 
+/// A catalogue scene, or (`pipeline`) the default pipeline's own `[scene]`: the frames that the
+/// camera-rate run measures (a textured sea, whose steps make the fits take three rounds where
+/// full_clean's take one).
 fn frame(scene: &str) -> (Scene, Vec<u8>) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(format!("{scene}.toml"));
-    let s = Scene::from_file(&path).unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let s = if scene == "pipeline" {
+        let text = std::fs::read_to_string(root.join("pipeline.toml")).unwrap();
+        let table: toml::Table = toml::from_str(&text).unwrap();
+        Scene::of_pipeline(table.get("scene").and_then(|t| t.as_table())).unwrap()
+    } else {
+        Scene::from_file(&root.join("scenes").join(format!("{scene}.toml"))).unwrap()
+    };
     let cam = s.cameras[0].model;
     let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
     let mut img = vec![0u8; w * h];
@@ -23,7 +33,7 @@ fn frame(scene: &str) -> (Scene, Vec<u8>) {
 }
 
 fn bench(c: &mut Criterion) {
-    for name in ["full_clean", "full_sea_glare", "full_gripper"] {
+    for name in ["pipeline", "full_clean", "full_sea_glare", "full_gripper"] {
         let (scene, img) = frame(name);
         let cam = scene.cameras[0].model;
         let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);

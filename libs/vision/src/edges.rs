@@ -244,12 +244,73 @@ pub fn edge_points_near(
     out: &mut Vec<EdgePoint>,
 ) {
     out.clear();
+    push_edge_points(img, rows, &predict, p, s, out);
+}
+
+/// Sampled rows of a band that both edges read before the next band.
+const BAND_ROWS: usize = 64;
+/// How many sampled rows ahead the frame's rows are fetched: a few hundred ns of work each,
+/// against a memory latency of 100–200 ns.
+const AHEAD_ROWS: usize = 3;
+/// Pixels fetched beyond an edge's window each side, for an edge that leans or bows.
+const PREFETCH_SLACK: usize = 8;
+
+/// A silhouette's two edges, as [`edge_points_near`] finds each, in one sweep down the frame:
+/// band by band of rows, the left edge's points of a band, then the right's. The same points,
+/// but each band's rows are fetched once, and their pages mapped once, for both edges: a frame
+/// that another process has just written is in no cache, and its 4 KiB pages (two or three
+/// rows each) are more than the TLB holds, so two sweeps pay every miss twice.
+#[allow(clippy::too_many_arguments)] // the two edges' predictions, parameters and outputs
+pub fn edge_points_both(
+    img: &ImageView,
+    rows: std::ops::Range<usize>,
+    predict: [&dyn Fn(f64) -> f64; 2],
+    p: [&EdgeParams; 2],
+    s: &mut EdgeScratch,
+    left: &mut Vec<EdgePoint>,
+    right: &mut Vec<EdgePoint>,
+) {
+    left.clear();
+    right.clear();
+    let band = BAND_ROWS * p[0].row_step.max(1);
+    let same_rows = p[0].row_step.max(1) == p[1].row_step.max(1);
+    if !same_rows {
+        push_edge_points(img, rows.clone(), predict[0], p[0], s, left);
+        push_edge_points(img, rows, predict[1], p[1], s, right);
+        return;
+    }
+    let mut start = rows.start;
+    while start < rows.end {
+        let end = (start + band).min(rows.end);
+        push_edge_points(img, start..end, predict[0], p[0], s, left);
+        push_edge_points(img, start..end, predict[1], p[1], s, right);
+        start = end;
+    }
+}
+
+/// The points of [`edge_points_near`], appended to `out`.
+fn push_edge_points(
+    img: &ImageView,
+    rows: std::ops::Range<usize>,
+    predict: &dyn Fn(f64) -> f64,
+    p: &EdgeParams,
+    s: &mut EdgeScratch,
+    out: &mut Vec<EdgePoint>,
+) {
     let reach = p.search_px + p.half_window + p.flank + 1;
     let half = p.row_average / 2;
     let (w, nc) = (img.width(), img.channels());
     let (hw, fl) = (p.half_window, p.flank);
     let chroma_weight = if img.coarse_chroma() { p.subsampled_chroma_weight } else { p.chroma_weight };
-    for v in rows.step_by(p.row_step.max(1)) {
+    let step = p.row_step.max(1);
+    if let Some(c) = Some(predict(rows.start as f64)).filter(|c| c.is_finite() && *c >= 0.0) {
+        // The rows of the first few samples, which the hints below come too late for.
+        let lo = (c as usize).saturating_sub(reach + PREFETCH_SLACK);
+        for r in rows.start.saturating_sub(half)..(rows.start + AHEAD_ROWS * step + half).min(rows.end) {
+            img.prefetch(r, lo, 2 * (reach + PREFETCH_SLACK) + 1);
+        }
+    }
+    for v in rows.clone().step_by(step) {
         if v >= img.height() {
             break;
         }
@@ -263,6 +324,13 @@ pub fn edge_points_near(
             continue;
         }
         let (lo, n) = (lo as usize, (hi - lo + 1) as usize);
+        // The rows that the row `AHEAD` samples on adds to its average, fetched now: by the
+        // time it is reached they are in cache (the edge barely moves over a few rows, and a
+        // window of slack covers it).
+        let ahead = v + AHEAD_ROWS * step + half;
+        for r in ahead + 1 - step.min(ahead + 1)..=ahead {
+            img.prefetch(r, lo.saturating_sub(PREFETCH_SLACK), n + 2 * PREFETCH_SLACK);
+        }
         let (r0, r1) = (v.saturating_sub(half), (v + half).min(img.height() - 1));
         img.mean_rows(r0, r1, lo, n, &mut s.segment);
         let seg = &s.segment;
@@ -272,13 +340,21 @@ pub fn edge_points_near(
         // The gradient only where a step is looked for (and one beyond, for its local maxima).
         s.grad.clear();
         s.grad.resize(n, 0.0);
-        for i in from.saturating_sub(1).max(1)..=(to + 1).min(n - 2) {
-            let mut g = 0.0f32;
-            for ch in 0..nc {
-                let d = seg[ch * n + i + 1] - seg[ch * n + i - 1];
-                g += d * d;
+        let span = from.saturating_sub(1).max(1)..=(to + 1).min(n - 2);
+        if nc == 1 {
+            // Grey: the difference's magnitude, with no square root to wait for.
+            for i in span {
+                s.grad[i] = (seg[i + 1] - seg[i - 1]).abs();
             }
-            s.grad[i] = g.sqrt();
+        } else {
+            for i in span {
+                let mut g = 0.0f32;
+                for ch in 0..nc {
+                    let d = seg[ch * n + i + 1] - seg[ch * n + i - 1];
+                    g += d * d;
+                }
+                s.grad[i] = g.sqrt();
+            }
         }
         let Some(i) = step_near(&s.grad, from, to, centre, p) else {
             continue;
@@ -327,8 +403,17 @@ pub fn edge_points_near(
         s.proj.clear();
         s.proj.resize(n, 0.0);
         let located = if p.gamma == 1.0 {
-            for x in a..=b {
-                s.proj[x] = (0..nc).map(|ch| d[ch] * seg[ch * n + x]).sum::<f32>() / norm;
+            // The unit colour difference, so each pixel costs a dot product, not a division
+            // (grey: the level, signed).
+            let unit = if nc == 1 { [d[0].signum(), 0.0, 0.0] } else { d.map(|x| x / norm) };
+            if nc == 1 {
+                for (dst, &y) in s.proj[a..=b].iter_mut().zip(&seg[a..=b]) {
+                    *dst = y * unit[0];
+                }
+            } else {
+                for x in a..=b {
+                    s.proj[x] = unit[0] * seg[x] + unit[1] * seg[n + x] + unit[2] * seg[2 * n + x];
+                }
             }
             subpixel_edge(&s.proj, i, p)
         } else {
@@ -477,6 +562,35 @@ mod tests {
         // The shaded pile's side still needs its line: taken flat, the edge moves.
         let wrong = locate(Background::Left).unwrap();
         assert!((wrong - e).abs() > (flat - e).abs(), "{wrong} vs {flat}");
+    }
+
+    #[test]
+    fn one_sweep_finds_the_points_that_two_do() {
+        // A dark pile between u ≈ 40 and u ≈ 90 on a bright sky, leaning, over three bands of
+        // rows and a part of one: the joint sweep must give each edge's points, in row order.
+        let (w, h) = (128usize, 300usize);
+        let (left, right) = (|v: f64| 40.0 + 0.01 * v, |v: f64| 90.0 + 0.012 * v);
+        let raw: Vec<u8> = (0..h)
+            .flat_map(|v| {
+                let (a, b) = (left(v as f64), right(v as f64));
+                (0..w).map(move |u| {
+                    let x = u as f64 + 0.5;
+                    let inside = (x - a).clamp(0.0, 1.0).min((b - x).clamp(0.0, 1.0));
+                    (200.0 - 140.0 * inside).round() as u8
+                })
+            })
+            .collect();
+        let img = ImageView::gray(&raw, w, h, w).unwrap();
+        let p = EdgeParams::default();
+        let (pl, pr) =
+            (EdgeParams { background: Background::Left, ..p }, EdgeParams { background: Background::Right, ..p });
+        let mut s = EdgeScratch::default();
+        let (mut l1, mut r1, mut l2, mut r2) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        edge_points_near(&img, 3..h, left, &pl, &mut s, &mut l1);
+        edge_points_near(&img, 3..h, right, &pr, &mut s, &mut r1);
+        edge_points_both(&img, 3..h, [&left, &right], [&pl, &pr], &mut s, &mut l2, &mut r2);
+        assert!(l1.len() > 140 && r1.len() > 140, "{} {}", l1.len(), r1.len());
+        assert_eq!((l1, r1), (l2, r2));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! neighbouring points (heteroscedasticity- and autocorrelation-consistent), plus a floor for
 //! what residuals cannot show (a bias along the edge from the tone curve or the blur).
 
-use crate::edges::{edge_points_near, Background, EdgeParams, EdgePoint, EdgeScratch};
+use crate::edges::{edge_points_both, Background, EdgeParams, EdgePoint, EdgeScratch};
 use crate::image::ImageView;
 use crate::search::{find_pile, Roi, SearchParams};
 use nalgebra::{Matrix3, Vector3};
@@ -338,10 +338,24 @@ fn solve_line(pts: &[Sample], keep: &[bool]) -> Option<Solution> {
 /// edge: under `max_offset_px`, which grows with the blur); otherwise the plain line, which is
 /// steadier. The parameter variances allow for correlated neighbours (batch means over 16
 /// blocks).
-fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offset_px: f64) -> Option<LineFit> {
+///
+/// `start` is who is kept at first (all when `None`): a part of an edge already fitted whole
+/// starts from the whole's inliers, and converges in a round or two instead of three or four.
+fn robust_line(
+    pts: &[Sample],
+    keep: &mut Vec<bool>,
+    p: &ExtractParams,
+    max_offset_px: f64,
+    start: Option<&[bool]>,
+) -> Option<LineFit> {
     let plain: Vec<Sample> = pts.iter().map(|q| Sample { stretch: 0, ..*q }).collect();
     keep.clear();
-    keep.resize(pts.len(), true);
+    match start {
+        Some(kept) if kept.len() == pts.len() && kept.iter().filter(|k| **k).count() >= 8 => {
+            keep.extend_from_slice(kept)
+        }
+        _ => keep.resize(pts.len(), true),
+    }
     let (fit, _) = robust_line_with(&plain, keep, p)?;
     if pts.iter().all(|q| q.stretch == 0) {
         return Some(fit);
@@ -385,8 +399,8 @@ fn straight_line(
     let mut sub_keep = Vec::new();
     for trim in 0..=3 {
         let part = &pts[lo..hi];
-        let Some(fit) = robust_line(part, &mut sub_keep, p, limits.max_offset_px) else { return Ok(None) };
-        let bend = bend_of(part, p, &limits, &fit);
+        let Some(fit) = robust_line(part, &mut sub_keep, p, limits.max_offset_px, None) else { return Ok(None) };
+        let bend = bend_of(part, &sub_keep, p, &limits, &fit);
         if bend.score <= 1.0 {
             keep.clear();
             keep.resize(pts.len(), false);
@@ -448,12 +462,13 @@ struct Bend {
 
 /// The halves of `part` fitted on their own against the whole's `fit`, and its quarters'
 /// residuals. Too few points in a half to tell: the halves pass.
-fn bend_of(part: &[Sample], p: &ExtractParams, limits: &BendLimits, fit: &LineFit) -> Bend {
+fn bend_of(part: &[Sample], kept: &[bool], p: &ExtractParams, limits: &BendLimits, fit: &LineFit) -> Bend {
     let half = part.len() / 2;
     let quarter_limit = limits.max_quarter_px.max(fit.bend.1);
     let quarters = Bend { score: fit.bend.0 / quarter_limit.max(1e-9), bend_px: fit.bend.0, halves: None };
-    let line = |q: &[Sample]| robust_line(q, &mut Vec::new(), p, limits.max_offset_px);
-    let Some((a, b)) = line(&part[..half]).zip(line(&part[half..])) else { return quarters };
+    let line = |q: &[Sample], k: Option<&[bool]>| robust_line(q, &mut Vec::new(), p, limits.max_offset_px, k);
+    let (first, last) = (kept.get(..half), kept.get(half..));
+    let Some((a, b)) = line(&part[..half], first).zip(line(&part[half..], last)) else { return quarters };
     let dk = (a.k - b.k).abs();
     let bend_px = dk * 0.25 * (fit.span.1 - fit.span.0).abs();
     let t = dk / (a.var_k + b.var_k).sqrt().max(1e-300);
@@ -474,17 +489,25 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
         keep.resize(pts.len(), true);
     }
     let mut fit = None;
+    let root_w: Vec<f64> = pts.iter().map(|q| q.w.sqrt()).collect();
+    // Every point's standardised residual |√w·r|, once a round: the kept ones give the spread,
+    // all of them who is kept next.
+    let mut scaled: Vec<f64> = Vec::with_capacity(pts.len());
     let mut abs_res: Vec<f64> = Vec::with_capacity(pts.len());
     for _round in 0..6 {
         let sol = solve_line(pts, keep)?;
-        // One pass for the kept points' standardised residuals (√w·r), one to update who is kept.
+        scaled.clear();
         abs_res.clear();
         let (mut ss, mut sw) = (0.0, 0.0);
-        for (q, _) in pts.iter().zip(keep.iter()).filter(|(_, k)| **k) {
+        for ((q, rw), kept) in pts.iter().zip(&root_w).zip(keep.iter()) {
             let r = sol.residual(q);
-            ss += q.w * r * r;
-            sw += q.w;
-            abs_res.push(r.abs() * q.w.sqrt());
+            let a = r.abs() * rw;
+            scaled.push(a);
+            if *kept {
+                ss += q.w * r * r;
+                sw += q.w;
+                abs_res.push(a);
+            }
         }
         let n = abs_res.len();
         let rms = (ss / sw.max(1e-300)).sqrt();
@@ -496,14 +519,17 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
             (1.4826 * abs_res[mid]).min(rms)
         };
         let limit = (p.reject_sigma * sigma).max(p.reject_floor_px);
-        let mut changed = false;
-        for (q, kp) in pts.iter().zip(keep.iter_mut()) {
-            let inside = sol.residual(q).abs() * q.w.sqrt() <= limit;
-            changed |= inside != *kp;
+        let mut flips = 0usize;
+        for (a, kp) in scaled.iter().zip(keep.iter_mut()) {
+            let inside = *a <= limit;
+            flips += usize::from(inside != *kp);
             *kp = inside;
         }
         fit = Some((sol, n, rms));
-        if !changed {
+        // Converged when at most one point in 500 changes sides: those lie at the limit, where
+        // in or out moves the line by a thousandth of their residual, and the rounds that would
+        // settle them cost as much as the first ones (a profile: three rounds a fit on average).
+        if flips * 500 <= pts.len() {
             break;
         }
     }
@@ -684,8 +710,16 @@ impl Extractor {
         let wide = EdgeParams { search_px: 12, row_step: 8, ..self.params.edges };
         let rows = roi.v0..roi.v1;
         let (wide_l, wide_r) = per_side(wide);
-        edge_points_near(img, rows.clone(), |v| l.u_at(v), &wide_l, &mut self.s.edges, &mut self.s.left);
-        edge_points_near(img, rows, |v| r.u_at(v), &wide_r, &mut self.s.edges, &mut self.s.right);
+        let predict: [&dyn Fn(f64) -> f64; 2] = [&|v| l.u_at(v), &|v| r.u_at(v)];
+        edge_points_both(
+            img,
+            rows,
+            predict,
+            [&wide_l, &wide_r],
+            &mut self.s.edges,
+            &mut self.s.left,
+            &mut self.s.right,
+        );
         // A window that covers the blur: three widths each side of the edge, flanks beyond.
         let mut widths: Vec<f32> = self.s.left.iter().chain(self.s.right.iter()).map(|e| e.width_px).collect();
         if !widths.is_empty() {
@@ -724,8 +758,8 @@ impl Extractor {
         };
         let s = &mut self.s;
         let (edges_l, edges_r) = per_side(edges);
-        edge_points_near(img, rows.clone(), |v| paths.0.u_at(v), &edges_l, &mut s.edges, &mut s.left);
-        edge_points_near(img, rows, |v| paths.1.u_at(v), &edges_r, &mut s.edges, &mut s.right);
+        let predict: [&dyn Fn(f64) -> f64; 2] = [&|v| paths.0.u_at(v), &|v| paths.1.u_at(v)];
+        edge_points_both(img, rows, predict, [&edges_l, &edges_r], &mut s.edges, &mut s.left, &mut s.right);
         let need = p.min_points;
         if s.left.len() < need || s.right.len() < need {
             return Err(ExtractError::EdgesNotFound { left: s.left.len(), right: s.right.len(), need });
@@ -755,9 +789,10 @@ impl Extractor {
                 .iter()
                 .map(|e| if side == 0 { (e.levels[0], e.levels[1]) } else { (e.levels[1], e.levels[0]) })
                 .collect();
-            let min_change = (0.15 * median(edges.iter().map(|e| e.step).collect()) as f32).max(12.0);
+            let median_step = median(edges.iter().map(|e| e.step).collect());
+            let min_change = (0.15 * median_step as f32).max(12.0);
             let cut = stretches(&levels, min_change);
-            let typical = median(edges.iter().map(|e| e.step).collect()).max(1e-3);
+            let typical = median_step.max(1e-3);
             for (e, stretch) in edges.iter().zip(cut) {
                 let (u, v) = cam.intrinsics.undistort_pixel(e.u, e.v).ok_or(ExtractError::Undistort)?;
                 let w = (f64::from(e.step) / typical).powi(2).clamp(0.1, 3.0);

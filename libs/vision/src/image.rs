@@ -96,6 +96,23 @@ impl<'a> ImageView<'a> {
         self.layout.channels()
     }
 
+    /// Hints that pixels `lo..lo + n` of row `v` are read soon, so that the cache fetches them
+    /// while the rows before are worked on: a frame that another process has just written is
+    /// in no cache, and rows a stride apart are a pattern the hardware prefetcher does not
+    /// follow. Rows and pixels outside the frame are ignored.
+    pub fn prefetch(&self, v: usize, lo: usize, n: usize) {
+        if v >= self.height || lo >= self.width {
+            return;
+        }
+        let bpp = self.layout.bytes_per_pixel();
+        let row = self.bytes(v);
+        let (start, end) = (lo * bpp, ((lo + n) * bpp).min(row.len()));
+        // One hint per cache line, and one for the last byte (the span may end in the next).
+        for at in (start..end).step_by(64).chain(std::iter::once(end.saturating_sub(1))) {
+            prefetch_line(&row[at]);
+        }
+    }
+
     /// The bytes of row `v` (`v < height`).
     fn bytes(&self, v: usize) -> &'a [u8] {
         let start = v * self.stride;
@@ -250,6 +267,22 @@ impl<'a> ImageView<'a> {
         }
         out
     }
+}
+
+/// Asks the cache for the line holding `byte` (x86-64: `prefetcht0`; elsewhere nothing).
+#[inline]
+fn prefetch_line(byte: &u8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `prefetcht0` is a hint: it reads nothing into a register and cannot fault, and
+    // the pointer comes from a live reference besides. The intrinsic is `unsafe` only because it
+    // is a `target_feature` function (SSE, which every x86-64 has).
+    #[allow(unsafe_code)]
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(byte).cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = byte;
 }
 
 #[cfg(test)]
