@@ -81,6 +81,8 @@ struct NodeToml {
     exec: Option<PathBuf>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     restart: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cpus: Option<Vec<usize>>,
     #[serde(flatten)]
     params: toml::Table,
 }
@@ -110,6 +112,8 @@ pub struct NodeSpec {
     pub exec: Option<PathBuf>,
     /// Whether the launcher restarts it (`restart = "always" | "on-failure" | "never"`).
     pub restart: Restart,
+    /// The CPUs its stage runs on (`cpus = [0]`; empty: any). See [`crate::affinity`].
+    pub cpus: Vec<usize>,
     /// The node's own keys, parsed by its kind's contract ([`NodeSpec::params`]).
     pub params: toml::Table,
 }
@@ -299,12 +303,17 @@ impl PipelineConfig {
                     )))
                 }
             };
+            let cpus = n.cpus.unwrap_or_default();
+            if let Some(c) = cpus.iter().find(|c| **c >= crate::affinity::MAX_CPUS) {
+                return Err(invalid(format!("node {}: cpus = [{c}]: CPUs are numbered from 0", n.name)));
+            }
             nodes.push(NodeSpec {
                 name: n.name,
                 kind: n.kind,
                 camera: n.camera,
                 exec: n.exec,
                 restart,
+                cpus,
                 params: n.params,
             });
         }

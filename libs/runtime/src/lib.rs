@@ -4,6 +4,7 @@
 //!
 //! Node crates build on this; it knows nothing of the nodes' algorithms.
 
+pub mod affinity;
 pub mod clock;
 pub mod config;
 pub mod contract;

@@ -186,6 +186,18 @@ fn spawn(
     }
     cmd.env(PREFIX_ENV, prefix).stdin(Stdio::null()).stdout(Stdio::inherit()).stderr(Stdio::piped()).process_group(0);
     let mut child = cmd.spawn().with_context(|| format!("starting node {}", spec.name))?;
+    // A built-in node pins its own stage thread; an exec node's whole process is pinned here.
+    if exec && !spec.cpus.is_empty() {
+        let pid = rustix::process::Pid::from_child(&child);
+        match plumb_runtime::affinity::pin_process(pid, &spec.cpus) {
+            Ok(pinned) => {
+                if let Some(warning) = pinned.warning() {
+                    eprintln!("plumb: node {}: {warning}", spec.name);
+                }
+            }
+            Err(e) => eprintln!("plumb: node {}: {e}; it runs on any CPU", spec.name),
+        }
+    }
     let tail = Arc::new(Mutex::new(VecDeque::new()));
     let forwarder = child.stderr.take().map(|stderr| {
         let (tail, name) = (tail.clone(), spec.name.clone());

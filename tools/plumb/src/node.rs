@@ -32,6 +32,14 @@ pub fn run(kind: &str, pipeline: &Path, name: &str, out: &Path) -> Result<ExitCo
         });
     }
     let _status = plumb_runtime::status::Reporter::start(&cfg, name);
+    // The stage's own thread, after the logging and status threads have started elsewhere.
+    let pinned =
+        plumb_runtime::affinity::pin_current_thread(&spec.cpus).map_err(|e| anyhow::anyhow!("node {name}: {e}"))?;
+    if let Some(warning) = pinned.warning() {
+        tracing::warn!(node = %name, "{warning}");
+    } else if !pinned.on.is_empty() {
+        tracing::info!(node = %name, "stage pinned to CPUs {:?}", pinned.on);
+    }
     let result = contract.run(NodeContext { cfg: &cfg, spec, out, viz: &viz });
     viz.finish();
     result.with_context(|| format!("node {name}"))?;
