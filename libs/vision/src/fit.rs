@@ -122,6 +122,7 @@ impl Path {
         keep.clear();
         keep.resize(points.len(), true);
         let mut path = None;
+        let (mut residuals, mut kept_abs) = (Vec::with_capacity(points.len()), Vec::with_capacity(points.len()));
         for _ in 0..4 {
             let kept = points.iter().zip(keep.iter()).filter(|(_, k)| **k);
             let n = kept.clone().count();
@@ -138,23 +139,17 @@ impl Path {
             }
             let c = a.try_inverse()? * b;
             let p = Self { c: [c[0], c[1] / 1000.0, c[2] / 1e6], v0 };
-            let rms = (points
-                .iter()
-                .zip(keep.iter())
-                .filter(|(_, k)| **k)
-                .map(|(q, _)| (q.u - p.u_at(q.v)).powi(2))
-                .sum::<f64>()
-                / n as f64)
-                .sqrt();
-            let limit = (3.0
-                * robust_sigma(
-                    points.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(q, _)| q.u - p.u_at(q.v)),
-                    rms,
-                ))
-            .max(floor_px);
+            // Every point's residual once a round: the kept ones give the spread, all of them
+            // who is kept next.
+            residuals.clear();
+            residuals.extend(points.iter().map(|q| q.u - p.u_at(q.v)));
+            kept_abs.clear();
+            kept_abs.extend(residuals.iter().zip(keep.iter()).filter(|(_, k)| **k).map(|(r, _)| r.abs()));
+            let rms = (kept_abs.iter().map(|r| r * r).sum::<f64>() / n as f64).sqrt();
+            let limit = (3.0 * robust_sigma(&mut kept_abs, rms)).max(floor_px);
             let mut changed = false;
-            for (q, k) in points.iter().zip(keep.iter_mut()) {
-                let inside = (q.u - p.u_at(q.v)).abs() <= limit;
+            for (r, k) in residuals.iter().zip(keep.iter_mut()) {
+                let inside = r.abs() <= limit;
                 changed |= inside != *k;
                 *k = inside;
             }
@@ -169,14 +164,14 @@ impl Path {
 
 /// The spread of residuals that outliers do not inflate: 1.4826 × the median absolute
 /// residual (σ for Gaussian residuals), never above the plain RMS.
-fn robust_sigma(residuals: impl Iterator<Item = f64>, rms: f64) -> f64 {
-    let mut r: Vec<f64> = residuals.map(f64::abs).collect();
-    if r.is_empty() {
+/// `abs_residuals` are reordered.
+fn robust_sigma(abs_residuals: &mut [f64], rms: f64) -> f64 {
+    if abs_residuals.is_empty() {
         return rms;
     }
-    let mid = r.len() / 2;
-    r.select_nth_unstable_by(mid, f64::total_cmp);
-    (1.4826 * r[mid]).min(rms)
+    let mid = abs_residuals.len() / 2;
+    abs_residuals.select_nth_unstable_by(mid, f64::total_cmp);
+    (1.4826 * abs_residuals[mid]).min(rms)
 }
 
 /// A line `u = k·(v − v0) + b0` fitted in undistorted pixels, with its parameter variances
