@@ -291,16 +291,24 @@ impl Solution {
 /// stretch indicators are orthogonal, so the normal matrix needs no per-point products).
 /// `None` when singular.
 fn solve_line(pts: &[Sample], keep: &[bool]) -> Option<Solution> {
-    // Per stretch: Σw, Σwv, Σwv², Σwu, Σwuv.
+    // Per stretch: Σw, Σwv, Σwv², Σwu, Σwuv. A stretch is a run of points in row order, so
+    // its sums are kept in registers over the run (through memory, each sum's adds would wait
+    // on the last one's store). The adds are the same, in the same order.
     let mut sums = [[0.0f64; 5]; STRETCHES];
+    let (mut run, mut t) = (0usize, sums[0]);
     for (q, _) in pts.iter().zip(keep).filter(|(_, k)| **k) {
-        let t = &mut sums[q.stretch.min(STRETCHES - 1)];
+        let j = q.stretch.min(STRETCHES - 1);
+        if j != run {
+            sums[run] = t;
+            (run, t) = (j, sums[j]);
+        }
         t[0] += q.w;
         t[1] += q.w * q.v;
         t[2] += q.w * q.v * q.v;
         t[3] += q.w * q.u;
         t[4] += q.w * q.u * q.v;
     }
+    sums[run] = t;
     let total = |i: usize| sums.iter().map(|t| t[i]).sum::<f64>();
     let n = total(0);
     if keep.iter().filter(|k| **k).count() < 4 || n <= 0.0 {
