@@ -130,13 +130,23 @@ impl Path {
                 return None;
             }
             let v0 = kept.clone().map(|(p, _)| p.v).sum::<f64>() / n as f64;
-            let (mut a, mut b) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
+            // The normal equations from the moments of d = (v − v0)/1000: Σdᵏ (k ≤ 4) and Σu·dᵏ
+            // (k ≤ 2), the same products summed in the same order as Σ x·xᵀ with x = (1, d, d²).
+            let (mut m, mut mu) = ([0.0f64; 5], [0.0f64; 3]);
             for (p, _) in kept {
                 let d = (p.v - v0) / 1000.0;
-                let x = Vector3::new(1.0, d, d * d);
-                a += x * x.transpose();
-                b += x * p.u;
+                let d2 = d * d;
+                m[0] += 1.0;
+                m[1] += d;
+                m[2] += d2;
+                m[3] += d * d2;
+                m[4] += d2 * d2;
+                mu[0] += p.u;
+                mu[1] += d * p.u;
+                mu[2] += d2 * p.u;
             }
+            let a = Matrix3::new(m[0], m[1], m[2], m[1], m[2], m[3], m[2], m[3], m[4]);
+            let b = Vector3::new(mu[0], mu[1], mu[2]);
             let c = a.try_inverse()? * b;
             let p = Self { c: [c[0], c[1] / 1000.0, c[2] / 1e6], v0 };
             // Every point's residual once a round: the kept ones give the spread, all of them

@@ -107,9 +107,17 @@ impl<'a> ImageView<'a> {
         let bpp = self.layout.bytes_per_pixel();
         let row = self.bytes(v);
         let (start, end) = (lo * bpp, ((lo + n) * bpp).min(row.len()));
-        // One hint per cache line, and one for the last byte (the span may end in the next).
-        for at in (start..end).step_by(64).chain(std::iter::once(end.saturating_sub(1))) {
+        // One hint per cache line: the span's first byte, every 64th, and its last when that
+        // lies on a line of its own (a grey edge's span is one line or two).
+        if start >= end {
+            return;
+        }
+        for at in (start..end).step_by(64) {
             prefetch_line(&row[at]);
+        }
+        let line = |at: usize| (row[at..].as_ptr() as usize) / 64;
+        if line(end - 1) != line(start + (end - 1 - start) / 64 * 64) {
+            prefetch_line(&row[end - 1]);
         }
     }
 
@@ -222,17 +230,13 @@ impl<'a> ImageView<'a> {
         if self.layout == Layout::Gray {
             // The hot path of grey frames: integer sums, one conversion.
             let rows = r0..=r1.min(self.height - 1);
-            let k = rows.clone().count().max(1) as f32;
-            let mut sums = [0u32; 128];
-            if n <= sums.len() {
-                for r in rows {
-                    // Wrapping, so the sum vectorises (the release profile keeps overflow
-                    // checks); it cannot wrap: a u32 holds 16 million rows of 255.
-                    for (acc, &x) in sums[..n].iter_mut().zip(&self.bytes(r)[lo..lo + n]) {
-                        *acc = acc.wrapping_add(u32::from(x));
-                    }
-                }
-                out.extend(sums[..n].iter().map(|s| *s as f32 / k));
+            // A tracked edge's window is 37–59 px: a 64-sum array to zero, not 128.
+            if n <= 64 {
+                self.grey_means::<64>(rows, lo, n, out);
+                return;
+            }
+            if n <= 128 {
+                self.grey_means::<128>(rows, lo, n, out);
                 return;
             }
         }
@@ -242,6 +246,26 @@ impl<'a> ImageView<'a> {
         }
         let k = (r1.min(self.height - 1) + 1 - r0) as f32;
         out.iter_mut().for_each(|x| *x /= k.max(1.0));
+    }
+
+    /// The means over `rows` of a grey frame's pixels `lo..lo + n` (`n ≤ N`), into `out`.
+    fn grey_means<const N: usize>(
+        &self,
+        rows: std::ops::RangeInclusive<usize>,
+        lo: usize,
+        n: usize,
+        out: &mut Vec<f32>,
+    ) {
+        let k = rows.clone().count().max(1) as f32;
+        let mut sums = [0u32; N];
+        for r in rows {
+            // Wrapping, so the sum vectorises (the release profile keeps overflow checks); it
+            // cannot wrap: a u32 holds 16 million rows of 255.
+            for (acc, &x) in sums[..n].iter_mut().zip(&self.bytes(r)[lo..lo + n]) {
+                *acc = acc.wrapping_add(u32::from(x));
+            }
+        }
+        out.extend(sums[..n].iter().map(|s| *s as f32 / k));
     }
 
     /// Luma (Rec. 601) of row `v` over its width, into `out`: what a grey tool sees.
