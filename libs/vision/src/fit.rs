@@ -351,24 +351,10 @@ fn solve_line(pts: &[Sample], keep: &[bool]) -> Option<Solution> {
 /// edge: under `max_offset_px`, which grows with the blur); otherwise the plain line, which is
 /// steadier. The parameter variances allow for correlated neighbours (batch means over 16
 /// blocks).
-///
-/// `start` is who is kept at first (all when `None`): a part of an edge already fitted whole
-/// starts from the whole's inliers, and converges in a round or two instead of three or four.
-fn robust_line(
-    pts: &[Sample],
-    keep: &mut Vec<bool>,
-    p: &ExtractParams,
-    max_offset_px: f64,
-    start: Option<&[bool]>,
-) -> Option<LineFit> {
+fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offset_px: f64) -> Option<LineFit> {
     let plain: Vec<Sample> = pts.iter().map(|q| Sample { stretch: 0, ..*q }).collect();
     keep.clear();
-    match start {
-        Some(kept) if kept.len() == pts.len() && kept.iter().filter(|k| **k).count() >= 8 => {
-            keep.extend_from_slice(kept)
-        }
-        _ => keep.resize(pts.len(), true),
-    }
+    keep.resize(pts.len(), true);
     let (fit, _) = robust_line_with(&plain, keep, p)?;
     if pts.iter().all(|q| q.stretch == 0) {
         return Some(fit);
@@ -412,8 +398,8 @@ fn straight_line(
     let mut sub_keep = Vec::new();
     for trim in 0..=3 {
         let part = &pts[lo..hi];
-        let Some(fit) = robust_line(part, &mut sub_keep, p, limits.max_offset_px, None) else { return Ok(None) };
-        let bend = bend_of(part, &sub_keep, p, &limits, &fit);
+        let Some(fit) = robust_line(part, &mut sub_keep, p, limits.max_offset_px) else { return Ok(None) };
+        let bend = bend_of(part, p, &limits, &fit);
         if bend.score <= 1.0 {
             keep.clear();
             keep.resize(pts.len(), false);
@@ -475,13 +461,12 @@ struct Bend {
 
 /// The halves of `part` fitted on their own against the whole's `fit`, and its quarters'
 /// residuals. Too few points in a half to tell: the halves pass.
-fn bend_of(part: &[Sample], kept: &[bool], p: &ExtractParams, limits: &BendLimits, fit: &LineFit) -> Bend {
+fn bend_of(part: &[Sample], p: &ExtractParams, limits: &BendLimits, fit: &LineFit) -> Bend {
     let half = part.len() / 2;
     let quarter_limit = limits.max_quarter_px.max(fit.bend.1);
     let quarters = Bend { score: fit.bend.0 / quarter_limit.max(1e-9), bend_px: fit.bend.0, halves: None };
-    let line = |q: &[Sample], k: Option<&[bool]>| robust_line(q, &mut Vec::new(), p, limits.max_offset_px, k);
-    let (first, last) = (kept.get(..half), kept.get(half..));
-    let Some((a, b)) = line(&part[..half], first).zip(line(&part[half..], last)) else { return quarters };
+    let line = |q: &[Sample]| robust_line(q, &mut Vec::new(), p, limits.max_offset_px);
+    let Some((a, b)) = line(&part[..half]).zip(line(&part[half..])) else { return quarters };
     let dk = (a.k - b.k).abs();
     let bend_px = dk * 0.25 * (fit.span.1 - fit.span.0).abs();
     let t = dk / (a.var_k + b.var_k).sqrt().max(1e-300);
