@@ -302,122 +302,102 @@ pub fn find_pile(img: &ImageView, roi: Roi, p: &SearchParams) -> Option<(RoughLi
 mod tests {
     use super::*;
 
+    /// The pile that a full search finds in a `w`×`h` grey frame of level `background`, each
+    /// row `v` drawn by `draw(v, row)`.
+    fn pile_in(w: usize, h: usize, background: u8, draw: impl Fn(usize, &mut [u8])) -> (RoughLine, RoughLine) {
+        let mut img = vec![background; w * h];
+        for (v, row) in img.chunks_exact_mut(w).enumerate() {
+            draw(v, row);
+        }
+        let view = ImageView::gray(&img, w, h, w).unwrap();
+        find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap()
+    }
+
+    /// Both limbs within 3 px of `(left, right)` at row `v`.
+    fn assert_limbs((l, r): &(RoughLine, RoughLine), v: f64, (left, right): (f64, f64)) {
+        assert!((l.u_at(v) - left).abs() < 3.0 && (r.u_at(v) - right).abs() < 3.0, "{l:?} {r:?}");
+    }
+
     #[test]
     fn wires_are_not_pile_edges() {
-        let (w, h) = (500, 800);
-        let mut img = vec![200u8; w * h];
-        for v in 0..h {
-            let row = &mut img[v * w..(v + 1) * w];
+        let pile = pile_in(500, 800, 200, |v, row| {
             row[150..350].fill(120); // the pile, over 3/4 of the height
             if v < 200 {
                 row[150..350].fill(200);
             }
             row[60..66].fill(30); // two dark wires the whole height, wider apart than the pile
             row[420..424].fill(40);
-        }
-        let view = ImageView::gray(&img, w, h, w).unwrap();
-        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
-        assert!((l.u_at(600.0) - 150.0).abs() < 3.0 && (r.u_at(600.0) - 350.0).abs() < 3.0, "{l:?} {r:?}");
+        });
+        assert_limbs(&pile, 600.0, (150.0, 350.0));
     }
 
     #[test]
     fn a_bright_wire_just_outside_a_limb_is_not_the_limb() {
-        let (w, h) = (500, 800);
-        let mut img = vec![30u8; w * h];
-        for v in 0..h {
-            let row = &mut img[v * w..(v + 1) * w];
+        let pile = pile_in(500, 800, 30, |_, row| {
             row[150..350].fill(190); // a floodlit pile on a dark night
             row[137..139].fill(150); // a lit wire 12 px left of its left limb, the whole height
-        }
-        let view = ImageView::gray(&img, w, h, w).unwrap();
-        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
-        assert!((l.u_at(400.0) - 150.0).abs() < 3.0 && (r.u_at(400.0) - 350.0).abs() < 3.0, "{l:?} {r:?}");
+        });
+        assert_limbs(&pile, 400.0, (150.0, 350.0));
     }
 
     #[test]
     fn a_shaded_limb_that_crosses_the_floors_level_is_still_a_silhouette() {
         // A lab: a dark wall over the top third, a bright floor below; the lit tube's shading
         // falls from 175 at its middle to 105 at its limbs, through the floor's level.
-        let (w, h) = (600, 900);
-        let mut img = vec![0u8; w * h];
-        for v in 0..h {
-            let row = &mut img[v * w..(v + 1) * w];
+        let pile = pile_in(600, 900, 0, |v, row| {
             row.fill(if v < 300 { 78 } else { 145 });
             for (u, px) in row.iter_mut().enumerate().take(425).skip(175) {
                 let x = (u as f64 + 0.5 - 300.0) / 125.0;
                 *px = (105.0 + 70.0 * (1.0 - x * x).max(0.0).sqrt()) as u8;
             }
-        }
-        let view = ImageView::gray(&img, w, h, w).unwrap();
-        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
-        assert!((l.u_at(600.0) - 175.0).abs() < 3.0 && (r.u_at(600.0) - 425.0).abs() < 3.0, "{l:?} {r:?}");
+        });
+        assert_limbs(&pile, 600.0, (175.0, 425.0));
     }
 
     #[test]
     fn the_pile_under_a_wider_sleeve_is_the_pile() {
-        let (w, h) = (400, 800);
-        let mut img = vec![60u8; w * h];
-        for v in 0..h {
-            let row = &mut img[v * w..(v + 1) * w];
+        let pile = pile_in(400, 800, 60, |v, row| {
             if v < 500 {
                 row[100..300].fill(200); // the sleeve, over the top, taller than the pile's part
             } else {
                 row[140..260].fill(170); // the pile below it
             }
-        }
-        let view = ImageView::gray(&img, w, h, w).unwrap();
-        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
-        assert!((l.u_at(600.0) - 140.0).abs() < 3.0 && (r.u_at(600.0) - 260.0).abs() < 3.0, "{l:?} {r:?}");
+        });
+        assert_limbs(&pile, 600.0, (140.0, 260.0));
     }
 
     #[test]
     fn a_close_pile_seen_from_high_up_converges_and_is_still_a_pile() {
         // The limbs of a pile half the frame wide, seen from above, meet far below the frame:
         // slopes +0.09 and −0.09 (the seventh held-out set's p5).
-        let (w, h) = (1000, 800);
-        let mut img = vec![45u8; w * h];
-        for v in 0..h {
-            let row = &mut img[v * w..(v + 1) * w];
+        let pile = pile_in(1000, 800, 45, |v, row| {
             let (l, r) = (250 + v * 9 / 100, 750 - v * 9 / 100);
             row[l..r].fill(120);
-        }
-        let view = ImageView::gray(&img, w, h, w).unwrap();
-        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
-        assert!((l.u_at(400.0) - 286.0).abs() < 3.0 && (r.u_at(400.0) - 714.0).abs() < 3.0, "{l:?} {r:?}");
+        });
+        assert_limbs(&pile, 400.0, (286.0, 714.0));
     }
 
     #[test]
     fn a_pile_leaning_steeply_in_the_image_is_found() {
         // Off the centre of a wide lens looking down: both limbs lean by 0.25 (14° in the image).
-        let (w, h) = (900, 800);
-        let mut img = vec![60u8; w * h];
-        for v in 0..h {
-            let row = &mut img[v * w..(v + 1) * w];
+        let pile = pile_in(900, 800, 60, |v, row| {
             let l = 200 + v / 4;
             row[l..l + 300].fill(170);
-        }
-        let view = ImageView::gray(&img, w, h, w).unwrap();
-        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
-        assert!((l.u_at(400.0) - 300.0).abs() < 3.0 && (r.u_at(400.0) - 600.0).abs() < 3.0, "{l:?} {r:?}");
+        });
+        assert_limbs(&pile, 400.0, (300.0, 600.0));
     }
 
     #[test]
     fn finds_two_long_edges_among_short_ones() {
-        let (w, h) = (400, 800);
-        let mut img = vec![100u8; w * h];
-        for v in 0..h {
-            let row = &mut img[v * w..(v + 1) * w];
+        let pile = pile_in(400, 800, 100, |v, row| {
             let (l, r) = (120 + v / 40, 260 + v / 40);
             row[l..r].fill(180);
             // A short bright bar elsewhere (an occluder's edge).
             if (300..360).contains(&v) {
                 row[40..60].fill(30);
             }
-        }
-        let view = ImageView::gray(&img, w, h, w).unwrap();
-        let (l, r) = find_pile(&view, Roi::full(&view), &SearchParams::default()).unwrap();
-        assert!((l.u_at(400.0) - 130.0).abs() < 3.0, "{l:?}");
-        assert!((r.u_at(400.0) - 270.0).abs() < 3.0, "{r:?}");
-        assert!((l.k - 0.025).abs() < 0.011);
+        });
+        assert_limbs(&pile, 400.0, (130.0, 270.0));
+        assert!((pile.0.k - 0.025).abs() < 0.011);
     }
 }
