@@ -128,6 +128,25 @@ fn plan_reproduces_figure_10() {
     assert!(!bad.status.success());
 }
 
+/// `plumb plan | head -1`: a reader that has gone ends the output, not the command (Rust
+/// ignores SIGPIPE, so `println!` panicked on the closed pipe).
+#[test]
+fn a_reader_that_goes_away_ends_the_output_not_the_command() {
+    let sb = Sandbox::new("pipe");
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = sb
+        .command()
+        .args(["plan", "--step-deg", "5"])
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {err}", out.status);
+    assert!(!err.contains("panicked"), "{err}");
+}
+
 #[test]
 fn calib_extrinsics_from_the_papers_left_targets() {
     let sb = Sandbox::new("calib");

@@ -16,6 +16,7 @@ pub mod output;
 pub mod ports;
 pub mod rig;
 pub mod status;
+pub mod stdout;
 pub mod viz;
 
 pub use config::{NodeSpec, PipelineConfig, Qos};

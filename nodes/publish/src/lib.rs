@@ -247,7 +247,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             let camera = camera_names.get(m.status_camera as usize).map(String::as_str);
             let band = tolerance_band::name(m.tolerance).unwrap_or("-");
             let alarm = if m.flags & measurement_flags::ALARM != 0 { "  ALARM" } else { "" };
-            println!(
+            plumb_runtime::outln!(
                 "verticality {:>8.4}°  inclination {:>7.4}°  azimuth {:>6.1}°  σ {:.4}°  {:>4.1} Hz  {}  {band}{alarm}",
                 m.verticality_deg,
                 m.inclination_deg,
@@ -272,7 +272,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
     }
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
-    println!("{}", summary.human());
+    plumb_runtime::outln!("{}", summary.human());
     // The run is over for this node: the final counts are in summary.json.
     let _ = std::fs::remove_file(&state_path);
     tracing::info!(node = %spec.name, "wrote {} and {}", jsonl_path.display(), path.display());

@@ -260,16 +260,24 @@ fn intrinsics(
             "skipped": skipped.iter().map(|(n, why)| serde_json::json!({ "file": n, "why": why })).collect::<Vec<_>>(),
             "warnings": warnings,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        plumb_runtime::outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         for ((name, _), e) in found.iter().zip(&fit.view_rms_px) {
-            println!("view {name}: {e:.4} px RMS");
+            plumb_runtime::outln!("view {name}: {e:.4} px RMS");
         }
-        println!(
+        plumb_runtime::outln!(
             "fx {:.3} fy {:.3} cx {:.3} cy {:.3} dist [{:.5}, {:.5}, {:.6}, {:.6}, {:.5}]",
-            k.fx, k.fy, k.cx, k.cy, k.dist[0], k.dist[1], k.dist[2], k.dist[3], k.dist[4]
+            k.fx,
+            k.fy,
+            k.cx,
+            k.cy,
+            k.dist[0],
+            k.dist[1],
+            k.dist[2],
+            k.dist[3],
+            k.dist[4]
         );
-        println!(
+        plumb_runtime::outln!(
             "RMS {:.4} px over {} views ({} skipped, {} rejected); corners cover {:.0}% of the image",
             fit.rms_px,
             found.len(),
@@ -280,7 +288,7 @@ fn intrinsics(
         for w in &warnings {
             eprintln!("warning: {w}");
         }
-        println!("wrote {}", out.display());
+        plumb_runtime::outln!("wrote {}", out.display());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -430,7 +438,7 @@ fn rig(left: &Path, right: &Path, attitude: Option<&Path>, out: &Path) -> Result
     // What is written must be a rig plumb accepts: check it with the rig reader.
     plumb_runtime::Rig::from_toml_str(&text, &out.display().to_string())?;
     std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
-    println!("wrote {} (cameras left = {}, right = {})", out.display(), left.display(), right.display());
+    plumb_runtime::outln!("wrote {} (cameras left = {}, right = {})", out.display(), left.display(), right.display());
     Ok(ExitCode::SUCCESS)
 }
 
@@ -484,16 +492,16 @@ pub fn run(cmd: CalibCommand) -> Result<ExitCode> {
             "residuals_px": targets.iter().zip(&fit.residuals_px).map(|((id, _, _), r)| serde_json::json!({ "id": id, "px": r })).collect::<Vec<_>>(),
             "warnings": warnings,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        plumb_runtime::outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         for ((id, _, _), r) in targets.iter().zip(&fit.residuals_px) {
-            println!("target {id:>6}: {r:.3} px");
+            plumb_runtime::outln!("target {id:>6}: {r:.3} px");
         }
         for w in &warnings {
             eprintln!("warning: {w}");
         }
-        println!("orientation 1σ {sigma_deg:.4}° (sigma_rotation_deg, from the residuals)");
-        println!("wrote {} ({name})", out.display());
+        plumb_runtime::outln!("orientation 1σ {sigma_deg:.4}° (sigma_rotation_deg, from the residuals)");
+        plumb_runtime::outln!("wrote {} ({name})", out.display());
     }
     Ok(ExitCode::SUCCESS)
 }

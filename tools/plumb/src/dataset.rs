@@ -167,7 +167,7 @@ pub fn record(
         Some(_) => std::fs::write(dataset.join("attitude.log"), lines)?,
     }
     write_truth(dataset, &scene.axis_global)?;
-    println!(
+    plumb_runtime::outln!(
         "recorded {frames} frame pairs at {rate_hz} Hz and attitude at {attitude_hz} Hz into {}",
         dataset.display()
     );
@@ -235,7 +235,7 @@ pub fn encode_video(dataset: &Path, out: &Path, codec: plumb_vision::video::Code
         if let Some(w) = writer {
             w.finish()?;
         }
-        println!("{}: {} frames of {camera} at {fps:.3} Hz ({codec:?})", path.display(), mine.len());
+        plumb_runtime::outln!("{}: {} frames of {camera} at {fps:.3} Hz ({codec:?})", path.display(), mine.len());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -356,9 +356,9 @@ pub fn run(
                 row
             })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        plumb_runtime::outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!(
+        plumb_runtime::outln!(
             "{:<26} {:<9} {:>9} {:>12} {:>11} {:>11} {:>12} {:>9} {:>10} {:>9}",
             "scene",
             "method",
@@ -377,7 +377,7 @@ pub fn run(
             for (method, s) in methods {
                 let within =
                     if s.sigmas.is_empty() { "-".to_string() } else { format!("{:.0}%", 100.0 * s.within_share()) };
-                println!(
+                plumb_runtime::outln!(
                     "{:<26} {:<9} {:>9} {:>12.5} {:>11.5} {:>11.5} {:>12.5} {:>9} {:>10.5} {:>9.1}",
                     name,
                     method,
@@ -392,7 +392,7 @@ pub fn run(
                 );
             }
             if ours.ok < ours.total {
-                println!("{:<26}   statuses: {}", "", ours.statuses());
+                plumb_runtime::outln!("{:<26}   statuses: {}", "", ours.statuses());
             }
         }
     }

@@ -421,7 +421,7 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
         .create::<ipc::Service>()
         .map_err(|e| anyhow!("creating the launcher's iceoryx2 node: {e:?}"))?;
 
-    println!(
+    plumb_runtime::outln!(
         "plumb: running {} ({} nodes, prefix {}) → {}{}",
         cfg_path.display(),
         cfg.nodes.len(),
@@ -486,7 +486,7 @@ pub fn run(pipeline: Option<PathBuf>, seconds: Option<f64>, out: Option<PathBuf>
         }
     }
     if failed.is_empty() {
-        println!("plumb: all {} nodes stopped cleanly; outputs in {}", children.len(), out.display());
+        plumb_runtime::outln!("plumb: all {} nodes stopped cleanly; outputs in {}", children.len(), out.display());
         Ok(ExitCode::SUCCESS)
     } else {
         for f in &failed {
@@ -504,7 +504,7 @@ fn record_restarts(cfg: &PipelineConfig, out: &Path, restarts: &HashMap<String, 
     let restarted: Vec<String> =
         counts.iter().filter(|(_, c)| c.as_u64() != Some(0)).map(|(n, c)| format!("{n} ×{c}")).collect();
     if !restarted.is_empty() {
-        println!("plumb: started again during the run: {}", restarted.join(", "));
+        plumb_runtime::outln!("plumb: started again during the run: {}", restarted.join(", "));
     }
     let path = out.join("summary.json");
     let Ok(text) = std::fs::read_to_string(&path) else { return };
@@ -590,7 +590,7 @@ fn start_and_watch(
     loop {
         // iceoryx2's wait returns an error on SIGINT/SIGTERM: the user asked us to stop.
         if node.wait(Duration::from_millis(50)).is_err() {
-            println!("plumb: stopping (signal)");
+            plumb_runtime::outln!("plumb: stopping (signal)");
             return None;
         }
         if let Some((i, why)) = watch.hung(children) {
@@ -626,7 +626,7 @@ fn start_and_watch(
             }
             // The sinks finish a finite run by themselves, after the end of the stream.
             if c.sink && children.iter().filter(|c| c.sink).all(|c| c.status.is_some_and(|s| s.success())) {
-                println!("plumb: the stream ended; {} finished", c.name);
+                plumb_runtime::outln!("plumb: the stream ended; {} finished", c.name);
                 return None;
             }
         }

@@ -70,7 +70,7 @@ pub fn run(a: PlanArgs) -> Result<ExitCode> {
         }
         chart.save(path)?;
         if !a.json {
-            println!("plot: {}", path.display());
+            plumb_runtime::outln!("plot: {}", path.display());
         }
     }
     if a.json {
@@ -78,32 +78,32 @@ pub fn run(a: PlanArgs) -> Result<ExitCode> {
             .iter()
             .map(|(t, l, d, w)| json!({ "axis_angle_deg": t, "spacing_m": l, "distance_m": d, "verticality_error_deg": w, "within_target": a.target_deg.map(|g| *w <= g) }))
             .collect();
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        plumb_runtime::outln!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(ExitCode::SUCCESS);
     }
-    println!("S = {} m from the baseline to the pile, ω0 = {}° at 90°", a.distance_m, a.omega0_deg);
+    plumb_runtime::outln!("S = {} m from the baseline to the pile, ω0 = {}° at 90°", a.distance_m, a.omega0_deg);
     if let Some(g) = a.target_deg {
         let within: Vec<&(f64, f64, f64, f64)> = rows.iter().filter(|r| r.3 <= g).collect();
         let span = |f: fn(&(f64, f64, f64, f64)) -> f64| {
             within.iter().map(|r| f(r)).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
         };
         if within.is_empty() {
-            println!("no angle in the range keeps ω ≤ {g}°: the extraction error ω0 must come down");
+            plumb_runtime::outln!("no angle in the range keeps ω ≤ {g}°: the extraction error ω0 must come down");
         } else {
             let ((t0, t1), (l0, l1), (d0, d1)) = (span(|r| r.0), span(|r| r.1), span(|r| r.2));
-            println!(
+            plumb_runtime::outln!(
                 "θ from {t0:.1}° to {t1:.1}° keeps ω ≤ {g}°: cameras {l0:.2}–{l1:.2} m apart, {d0:.2}–{d1:.2} m from the pile"
             );
         }
     }
-    println!("{:>10} {:>12} {:>12} {:>12}", "θ (°)", "L (m)", "D (m)", "ω (°)");
+    plumb_runtime::outln!("{:>10} {:>12} {:>12} {:>12}", "θ (°)", "L (m)", "D (m)", "ω (°)");
     for (t, l, d, w) in &rows {
         let mark = match a.target_deg {
             Some(g) if *w <= g => "  ok",
             Some(_) => "  over target",
             None => "",
         };
-        println!("{t:>10.1} {l:>12.2} {d:>12.2} {w:>12.4}{mark}");
+        plumb_runtime::outln!("{t:>10.1} {l:>12.2} {d:>12.2} {w:>12.4}{mark}");
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -146,15 +146,15 @@ pub fn run(dir: &Path, json_out: bool) -> Result<ExitCode> {
     let plot = dir.join("latency_cdf.png");
     cdf_chart(&latencies).save(&plot)?;
     if json_out {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        plumb_runtime::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("{}: {} measurements", dir.display(), lines - bad);
-        println!("{}", latency_table(&table));
+        plumb_runtime::outln!("{}: {} measurements", dir.display(), lines - bad);
+        plumb_runtime::outln!("{}", latency_table(&table));
         let d: Vec<String> = drops.iter().map(|(k, v)| format!("{k} {v}")).collect();
-        println!("drops: {}", if d.is_empty() { "none recorded".into() } else { d.join(", ") });
+        plumb_runtime::outln!("drops: {}", if d.is_empty() { "none recorded".into() } else { d.join(", ") });
         if !rerun.is_empty() {
             let idl: Vec<&str> = ids.iter().map(|s| s.as_str()).collect();
-            println!("rerun: {} files, recording id {}", rerun.len(), idl.join(", "));
+            plumb_runtime::outln!("rerun: {} files, recording id {}", rerun.len(), idl.join(", "));
             for r in &rerun {
                 let short: Vec<String> = r
                     .archetypes
@@ -163,7 +163,7 @@ pub fn run(dir: &Path, json_out: bool) -> Result<ExitCode> {
                         a.trim_start_matches("rerun.archetypes.").trim_start_matches("rerun.blueprint.").to_string()
                     })
                     .collect();
-                println!(
+                plumb_runtime::outln!(
                     "  {:<22} {:>6} rows  {}",
                     Path::new(&r.file).file_name().map_or_else(String::new, |f| f.to_string_lossy().into_owned()),
                     r.rows,
@@ -171,7 +171,11 @@ pub fn run(dir: &Path, json_out: bool) -> Result<ExitCode> {
                 );
             }
         }
-        println!("wrote the table into {} (report) and the CDF into {}", summary_path.display(), plot.display());
+        plumb_runtime::outln!(
+            "wrote the table into {} (report) and the CDF into {}",
+            summary_path.display(),
+            plot.display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -130,7 +130,7 @@ fn serve_gige(dataset: &Path, camera: &str, address: &str, fps: Option<f64>, sec
     let size = size.unwrap_or_default();
     let _camera = plumb_camera::fake_gige::FakeGige::start(address, &format!("PLUMB-{camera}"), size, fps, pixels)
         .with_context(|| format!("serving camera {camera} at {address}"))?;
-    println!(
+    plumb_runtime::outln!(
         "serving {} frames of camera {camera} ({}×{} Mono8) at {fps} fps as a GigE Vision camera at {address}",
         mine.len(),
         size.0,
@@ -259,7 +259,7 @@ pub fn run(cmd: SimCommand) -> Result<ExitCode> {
                 }
             };
             write_chessboards(&dir, &k, board, square_mm, views, noise)?;
-            println!("wrote {views} views and truth.toml to {}", dir.display());
+            plumb_runtime::outln!("wrote {views} views and truth.toml to {}", dir.display());
             Ok(ExitCode::SUCCESS)
         }
         SimCommand::Calib { dir, scene, views, targets, dictionary, survey_noise_mm, pixel_noise_px } => {
@@ -268,7 +268,7 @@ pub fn run(cmd: SimCommand) -> Result<ExitCode> {
                 bail!("--targets must be ≥ 4 and --views ≥ 1");
             }
             write_campaign(&dir, &s, (views, targets), &dictionary, (survey_noise_mm, pixel_noise_px))?;
-            println!(
+            plumb_runtime::outln!(
                 "wrote {}: survey.csv, truth.toml and per camera chessboard/, targets.png, targets.csv",
                 dir.display()
             );
@@ -301,7 +301,7 @@ pub fn run(cmd: SimCommand) -> Result<ExitCode> {
                 full
             };
             shown.save(&out).with_context(|| format!("writing {}", out.display()))?;
-            println!(
+            plumb_runtime::outln!(
                 "{} ({camera}): {}×{} → {}{}",
                 scene.display(),
                 w,

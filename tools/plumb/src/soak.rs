@@ -235,7 +235,7 @@ pub fn run(args: SoakArgs) -> Result<ExitCode> {
         .spawn()
         .context("starting plumb run")?;
     let launcher = child.id();
-    println!(
+    plumb_runtime::outln!(
         "plumb soak: {} at {} fps for {seconds} s, a sample every {} s → {} (the run's log: {})",
         pipeline.display(),
         args.fps,
@@ -306,7 +306,7 @@ pub fn run(args: SoakArgs) -> Result<ExitCode> {
         if t_s - last_print >= 60.0 || args.every >= 60.0 {
             let rss: u64 = procs.iter().map(|p| p.rss_kib).sum();
             let fds: u64 = procs.iter().map(|p| p.fds).sum();
-            println!(
+            plumb_runtime::outln!(
                 "t {t_s:>6.0} s  {:>7} measurements  {:>5.1} Hz  ok {:>5.1}%  frame_to_out p50 {:>6.2} ms p99 {:>6.2} ms  RSS {:>7.1} MiB  fds {fds}  shm {shm_segments} ({:.1} MiB)",
                 sample.measurements,
                 sample.rate_hz,
@@ -321,12 +321,12 @@ pub fn run(args: SoakArgs) -> Result<ExitCode> {
         history.push((sample, procs));
     };
     let verdict = growth(&history, seconds);
-    println!("{}", verdict.table);
+    plumb_runtime::outln!("{}", verdict.table);
     let summary = std::fs::read_to_string(run_out.join("summary.json")).ok();
     if let Some(s) = summary.as_deref().and_then(|t| serde_json::from_str::<serde_json::Value>(t).ok()) {
         let ms =
             |q: &str| s["latency_us"]["frame_to_out"][q].as_f64().map_or("-".into(), |us| format!("{:.2}", us / 1e3));
-        println!(
+        plumb_runtime::outln!(
             "the run: {} measurements, {} ok; frame_to_out p50 {} ms, p99 {} ms",
             s["measurements"],
             s["by_status"]["ok"],

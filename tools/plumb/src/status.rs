@@ -62,7 +62,7 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
     })
     .map_err(|e| anyhow!("listing iceoryx2 nodes: {e:?}"))?;
     if !nodes.iter().any(|n| n.alive) {
-        println!("no run is going under iceoryx2 prefix {:?} ({})", cfg.iceoryx_prefix, path.display());
+        plumb_runtime::outln!("no run is going under iceoryx2 prefix {:?} ({})", cfg.iceoryx_prefix, path.display());
         return Ok(ExitCode::FAILURE);
     }
     let mut services: BTreeMap<String, (&'static str, usize)> = BTreeMap::new();
@@ -132,7 +132,7 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
             .filter(|(_, (p, _))| *p == "publish-subscribe")
             .map(|(name, (_, attached))| json!({ "name": name, "nodes": attached, "rate_hz": rates.get(name) }))
             .collect();
-        println!(
+        plumb_runtime::outln!(
             "{}",
             serde_json::to_string_pretty(
                 &json!({ "prefix": cfg.iceoryx_prefix, "nodes": nodes_json, "services": services_json })
@@ -140,15 +140,20 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
         );
         return Ok(ExitCode::SUCCESS);
     }
-    println!("run under iceoryx2 prefix {:?}", cfg.iceoryx_prefix);
-    println!(
+    plumb_runtime::outln!("run under iceoryx2 prefix {:?}", cfg.iceoryx_prefix);
+    plumb_runtime::outln!(
         "{:<20} {:>8} {:>6} {:>9} {:>7} {:>8}  last error",
-        "node", "pid", "state", "rate Hz", "errors", "restarts"
+        "node",
+        "pid",
+        "state",
+        "rate Hz",
+        "errors",
+        "restarts"
     );
     for n in &graph {
         let st = latest.get(&n.name);
         let rate = st.and_then(node_rate);
-        println!(
+        plumb_runtime::outln!(
             "{:<20} {:>8} {:>6} {:>9} {:>7} {:>8}  {}",
             n.name,
             n.pid,
@@ -159,10 +164,13 @@ pub fn run(pipeline: Option<PathBuf>, listen_s: f64, json_out: bool) -> Result<E
             st.map(|s| text_of(&s.last_error)).filter(|e| !e.is_empty()).unwrap_or_else(|| "-".into())
         );
     }
-    println!("\n{:<28} {:>6} {:>9}", "service", "nodes", "rate Hz");
+    plumb_runtime::outln!("\n{:<28} {:>6} {:>9}", "service", "nodes", "rate Hz");
     for (name, (pattern, attached)) in &services {
         if *pattern == "publish-subscribe" {
-            println!("{name:<28} {attached:>6} {:>9}", rates.get(name).map_or("-".into(), |r| format!("{r:.1}")));
+            plumb_runtime::outln!(
+                "{name:<28} {attached:>6} {:>9}",
+                rates.get(name).map_or("-".into(), |r| format!("{r:.1}"))
+            );
         }
     }
     Ok(ExitCode::SUCCESS)

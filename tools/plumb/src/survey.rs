@@ -140,14 +140,14 @@ pub fn run(cmd: SurveyCommand) -> Result<ExitCode> {
         out["point_on_axis_mm"] = json!([through.x, through.y, through.z]);
         out["sections"] = json!(sections);
         out["skipped_sections"] = json!(skipped);
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        plumb_runtime::outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         for s in &sections {
             if s["axis_point"] == json!(true) {
                 let c = &s["centre_mm"];
                 let (x, y, z) = (c[0].as_f64(), c[1].as_f64(), c[2].as_f64());
                 let f = |v: Option<f64>| v.unwrap_or(f64::NAN);
-                println!(
+                plumb_runtime::outln!(
                     "axis point {:>6}: ({:.1}, {:.1}, {:.1}) mm",
                     s["section"].as_str().unwrap_or("?"),
                     f(x),
@@ -156,7 +156,7 @@ pub fn run(cmd: SurveyCommand) -> Result<ExitCode> {
                 );
                 continue;
             }
-            println!(
+            plumb_runtime::outln!(
                 "section {:>6}: centre ({:.1}, {:.1}, {:.1}) mm, radius {:.1} mm, fit RMS {:.2} mm, {} points, {:.2} mm off the axis",
                 s["section"].as_str().unwrap_or("?"),
                 s["centre_mm"][0].as_f64().unwrap_or(f64::NAN),
@@ -168,7 +168,7 @@ pub fn run(cmd: SurveyCommand) -> Result<ExitCode> {
                 s["off_axis_mm"].as_f64().unwrap_or(f64::NAN)
             );
         }
-        println!(
+        plumb_runtime::outln!(
             "axis ({:.6}, {:.6}, {:.6}): verticality {:.3}°, roll {:.3}°, pitch {:.3}°, inclination {:.3}°, azimuth {:.1}°",
             direction.x, direction.y, direction.z, angles.verticality_deg, angles.roll_deg, angles.pitch_deg, angles.inclination_deg, angles.azimuth_deg
         );
