@@ -369,8 +369,8 @@ mod tests {
         assert_eq!(toml::to_string(&again).unwrap(), written);
         // Every node and its own keys, the QoS and the scene survive.
         assert_eq!(again.node.len(), first.node.len());
-        let axis = again.node.iter().find(|n| n.name == "axis-left").unwrap();
-        assert_eq!(axis.params.get("row_step").and_then(toml::Value::as_integer), Some(2));
+        let fusion = again.node.iter().find(|n| n.name == "fusion").unwrap();
+        assert_eq!(fusion.params.get("pair_tolerance_ms").and_then(toml::Value::as_float), Some(20.0));
         assert_eq!(again.services, first.services);
         assert_eq!(again.scene, first.scene);
         assert_eq!(again.rerun, first.rerun);

@@ -9,7 +9,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use plumb_sim::{Renderer, Scene};
 use plumb_vision::baseline::baseline_plane;
-use plumb_vision::{ExtractParams, Extractor, ImageView};
+use plumb_vision::{EdgeParams, ExtractParams, Extractor, ImageView};
 use std::hint::black_box;
 use std::path::PathBuf;
 
@@ -38,7 +38,12 @@ fn bench(c: &mut Criterion) {
         let cam = scene.cameras[0].model;
         let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
         let view = ImageView::gray(&img, w, h, w).unwrap();
-        let mut tracked = Extractor::new(ExtractParams::default());
+        // As the axis node sets it up by default: the row step from the frame's height.
+        let params = ExtractParams {
+            edges: EdgeParams { row_step: EdgeParams::row_step_for(cam.intrinsics.height), ..EdgeParams::default() },
+            ..ExtractParams::default()
+        };
+        let mut tracked = Extractor::new(params);
         tracked.extract(&view, &cam).unwrap();
         c.bench_function(&format!("extract/tracked/{name}"), |b| {
             b.iter(|| black_box(tracked.extract(&view, &cam).unwrap()))
@@ -64,7 +69,7 @@ fn bench(c: &mut Criterion) {
                 busy
             })
         });
-        let mut full = Extractor::new(ExtractParams { track: false, ..ExtractParams::default() });
+        let mut full = Extractor::new(ExtractParams { track: false, ..params });
         c.bench_function(&format!("extract/full_search/{name}"), |b| {
             b.iter(|| black_box(full.extract(&view, &cam).unwrap()))
         });

@@ -9,7 +9,9 @@ use crate::tone::ToneCurve;
 /// How edges are located along rows.
 #[derive(Debug, Clone, Copy)]
 pub struct EdgeParams {
-    /// Use every `row_step`-th row.
+    /// Locate an edge in every `row_step`-th row (each point averages `row_average` rows
+    /// around its own). The default, 2, suits any frame; [`EdgeParams::row_step_for`] picks it
+    /// from the frame's height.
     pub row_step: usize,
     /// Smallest grey-level step across an edge that counts.
     pub min_contrast: f32,
@@ -57,6 +59,26 @@ pub enum Background {
     Unknown,
     Left,
     Right,
+}
+
+impl EdgeParams {
+    /// The row step for frames `height_px` rows tall: 4 from 3000 rows up, else 2.
+    ///
+    /// Why: a point averages 5 rows, so 4 rows apart the points still cover every row, once,
+    /// and 2 apart every row counts two or three times. What the closer points add is to the
+    /// robust fits: a wire, a ring or a JPEG block that spoils a point takes 2 rows out, not 4.
+    /// On 1000–2600-row frames of small piles that matters: at 4, five held-out scenes lost
+    /// 0.002–0.009° (h7 0.016 → 0.022°, g8 0.006 → 0.015°). From 3000 rows up a pile's edge has
+    /// ~1000 points at 4 and nothing moved beyond the frames' own noise (28 scenes of 3000–5472
+    /// rows, the largest change 0.0008°), while the extraction takes half the time
+    /// (BENCHMARKS.md, "The row step").
+    pub fn row_step_for(height_px: u32) -> usize {
+        if height_px >= 3000 {
+            4
+        } else {
+            2
+        }
+    }
 }
 
 impl Default for EdgeParams {

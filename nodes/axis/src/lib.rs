@@ -18,8 +18,10 @@ use serde::Deserialize;
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Params {
-    #[serde(default = "default_row_step")]
-    row_step: usize,
+    /// Every how many rows an edge is located; default: `EdgeParams::row_step_for` the
+    /// camera's height (4 from 3000 rows, else 2).
+    #[serde(default)]
+    row_step: Option<usize>,
     #[serde(default = "default_min_contrast")]
     min_contrast: f32,
     #[serde(default = "default_min_points")]
@@ -60,9 +62,6 @@ fn default_track() -> bool {
     true
 }
 
-fn default_row_step() -> usize {
-    2
-}
 fn default_min_contrast() -> f32 {
     8.0
 }
@@ -98,7 +97,10 @@ pub fn check_header(h: &FrameHeader, len: usize, width: u32, height: u32) -> Res
 impl Params {
     /// The checked parameters' region of interest.
     fn check(&self) -> Result<Option<Roi>, String> {
-        if self.min_points < 8 || self.row_step == 0 || !(self.min_contrast.is_finite() && self.min_contrast > 0.0) {
+        if self.min_points < 8
+            || self.row_step == Some(0)
+            || !(self.min_contrast.is_finite() && self.min_contrast > 0.0)
+        {
             return Err("min_points must be ≥ 8, row_step ≥ 1 and min_contrast > 0".into());
         }
         if !(self.gamma.is_finite() && (0.2..=5.0).contains(&self.gamma)) {
@@ -174,7 +176,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     let roi = params.check().map_err(|e| anyhow!(e))?;
     let mut extractor = Extractor::new(ExtractParams {
         edges: EdgeParams {
-            row_step: params.row_step.max(1),
+            row_step: params.row_step.unwrap_or_else(|| EdgeParams::row_step_for(cam.intrinsics.height)).max(1),
             min_contrast: params.min_contrast,
             gamma: params.gamma,
             chroma_weight: params.chroma_weight,

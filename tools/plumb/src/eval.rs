@@ -209,11 +209,16 @@ fn eval_scene(
     let output = scene.optics.output;
     let bpp = output.bytes_per_pixel();
     let mut renderers: Vec<Renderer> = cams.iter().map(|_| Renderer::new()).collect();
-    let extract = ExtractParams {
-        edges: EdgeParams { gamma: tone.gamma(scene), ..EdgeParams::default() },
+    // Each camera's extractor as the axis node sets it up by default.
+    let extract = |height_px: u32| ExtractParams {
+        edges: EdgeParams {
+            gamma: tone.gamma(scene),
+            row_step: EdgeParams::row_step_for(height_px),
+            ..EdgeParams::default()
+        },
         ..ExtractParams::default()
     };
-    let mut extractors: Vec<Extractor> = cams.iter().map(|_| Extractor::new(extract)).collect();
+    let mut extractors: Vec<Extractor> = cams.iter().map(|c| Extractor::new(extract(c.intrinsics.height))).collect();
     let mut bufs: Vec<Vec<u8>> =
         cams.iter().map(|c| vec![0u8; (c.intrinsics.width * c.intrinsics.height) as usize * bpp]).collect();
     let per_pair = Stats { cameras: cams.len(), ..Stats::default() };
