@@ -15,6 +15,7 @@ Needs numpy and Pillow (`pip install numpy pillow`); not used by the build or th
 """
 
 import argparse
+import io
 import json
 import math
 import os
@@ -67,10 +68,6 @@ CASES = {
                                    sun_az=200.0, sun_el=35.0, ambient=0.35, blur=0.9, jpeg=85,
                                    wire=dict(offset=(0.0, 4243.0), d=50.0,
                                              tilt=(1.0, 225.0))),
-    # The same wire with the pile leaning a quarter turn away, so that a tilt of the right
-    # camera's plane goes into the verticality rather than the lean's direction.
-    "slanted_wire_near_limb_110": None,
-    "slanted_wire_control": None,
     # Another rig: different lenses, heights and rolls left and right, a vessel turned 120°
     # with a list, a steep pile.
     "uneven_rig": dict(size=(2048, 1536), f=3000.0, f_right=3900.0, pile_d=7000.0, top=26000.0, incl=2.4,
@@ -84,8 +81,9 @@ CASES = {
 }
 
 
+# The same wire with the pile leaning a quarter turn away, and the control: the same scene
+# without the wire.
 CASES["slanted_wire_near_limb_110"] = dict(CASES["slanted_wire_near_limb"], azim=110.0)
-# The control: the same scene without the wire.
 CASES["slanted_wire_control"] = {k: v for k, v in CASES["slanted_wire_near_limb"].items() if k != "wire"}
 
 
@@ -136,7 +134,13 @@ def undistort(xd, yd, k):
 
 def hit_cylinder(o, d, base, axis, radius, z_lo, z_hi):
     """Ray parameter of the first hit of an infinite cylinder (point base, unit axis), kept where
-    the hit's height z lies in [z_lo, z_hi]; inf elsewhere. Also the hit's outward normal."""
+    the hit's height z lies in [z_lo, z_hi]; inf elsewhere. Also the hit's outward normal (NaN
+    where there is no hit)."""
+    with np.errstate(invalid="ignore"):
+        return _hit_cylinder(o, d, base, axis, radius, z_lo, z_hi)
+
+
+def _hit_cylinder(o, d, base, axis, radius, z_lo, z_hi):
     w = o - base
     dp = d - np.outer(d @ axis, axis)
     wp = w - np.outer(w @ axis, axis)
@@ -348,7 +352,6 @@ def write_dataset(root, name, case, frames):
             path = os.path.join("frames", f"{n}_{i:04d}.png")
             pil = Image.fromarray(img, "RGB")
             if case.get("jpeg"):
-                import io
                 buf = io.BytesIO()
                 pil.save(buf, "JPEG", quality=case["jpeg"])  # Pillow's default: 4:2:0
                 pil = Image.open(io.BytesIO(buf.getvalue())).convert("RGB")

@@ -68,10 +68,9 @@ impl EdgeParams {
     /// and 2 apart every row counts two or three times. What the closer points add is to the
     /// robust fits: a wire, a ring or a JPEG block that spoils a point takes 2 rows out, not 4.
     /// On 1000–2600-row frames of small piles that matters: at 4, five held-out scenes lost
-    /// 0.002–0.009° (h7 0.016 → 0.022°, g8 0.006 → 0.015°). From 3000 rows up a pile's edge has
-    /// ~1000 points at 4 and nothing moved beyond the frames' own noise (28 scenes of 3000–5472
-    /// rows, the largest change 0.0008°), while the extraction takes half the time
-    /// (BENCHMARKS.md, "The row step").
+    /// 0.004–0.009° (h7 0.016 → 0.022°, g8 0.006 → 0.015°). From 3000 rows up nothing moved
+    /// beyond the frames' own noise (40 scenes of 3000–5472 rows, none worse by more than
+    /// 0.0008°), and the extraction takes half the time (BENCHMARKS.md, "sixth session").
     pub fn row_step_for(height_px: u32) -> usize {
         if height_px >= 3000 {
             4
