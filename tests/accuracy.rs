@@ -1,6 +1,9 @@
 //! The accuracy line, held in CI: `plumb eval --max-deg` on small scenes of the catalogue (the
 //! cluttered scene of issue 10 and the raw Bayer camera) passes at 0.01° with every pair ok and
-//! σ covering the errors, and fails, naming the scene, when the target is out of reach.
+//! σ covering the errors, and fails, naming the scene, when the target is out of reach. And the
+//! line that matters most: on the held-out scenes where a wrong `ok` came closest (wires and a
+//! tower beside the limbs, the smallest piles, the hardest JPEG), no ok pair is off by more
+//! than 0.02°, whether or not the pairs are ok.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed unwrap is a failed test
 
@@ -35,4 +38,47 @@ fn eval_holds_the_accuracy_line_and_fails_when_a_scene_misses_it() {
     let (status, _, err) = eval(&sb, "0.00001");
     assert_eq!(status.code(), Some(1), "{err}");
     assert!(err.contains("hard_cluttered: max |Δvert|"), "{err}");
+}
+
+#[test]
+fn no_wrong_ok_on_the_held_out_scenes_with_wires_and_towers_by_the_limbs() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("accuracy-guard");
+    // n5 and n7 are refused in every pair today (wires hugging the limbs, a tower 1.5–9 px from
+    // one): an edge locator that mends such points without a check that catches what is left
+    // made n7 `ok` at 0.03–0.09° (BENCHMARKS.md, "A wire beside a limb, taken apart"). The
+    // others are the scenes whose ok pairs come nearest 0.02°.
+    let scenes = [
+        "held_out_5/n5_5mp_bayer_bggr_wires_hugging_limbs.toml",
+        "held_out_5/n7_4mp_square_grey_q62_offcentre_tower_by_limb.toml",
+        "held_out_4/m5_2mp_far_slim_backlit_windfarm_spray_q65.toml",
+        "held_out_2/g5_yawed_night_floodlit.toml",
+        "held_out_6/o4_2mp_rgb420_q50_offcentre_orange_wires_haze_spray.toml",
+        "held_out_6/o8_2mp_grey_q50_control_twin_of_o4.toml",
+    ]
+    .map(|s| repo().join("scenes").join(s));
+    let (status, out, err) = run_to_end(
+        sb.command().arg("eval").args(scenes).args([
+            "--frames",
+            "10",
+            "--no-baseline",
+            "--json",
+            "--max-deg",
+            "0.02",
+            "--min-ok",
+            "0",
+            "--min-3sigma",
+            "0",
+        ]),
+        Duration::from_secs(600),
+    );
+    assert!(status.success(), "{err}");
+    let rows: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 6, "{out}");
+    for row in rows.as_array().unwrap() {
+        let p = &row["plumb"];
+        if p["frames_ok"].as_u64().unwrap() > 0 {
+            assert!(p["max_abs_verticality_deg"].as_f64().unwrap() <= 0.02, "{row}");
+        }
+    }
 }
