@@ -12,12 +12,17 @@ mod util;
 use std::time::Duration;
 use util::*;
 
-fn eval(sb: &Sandbox, max_deg: &str) -> (std::process::ExitStatus, String, String) {
-    let scenes = ["scenes/hard_cluttered.toml", "scenes/hard_offcentre_bayer.toml"].map(|s| repo().join(s));
+/// `plumb eval` of `scenes` (paths under `scenes/`) in JSON, without the baseline, with `args`.
+fn eval_scenes(sb: &Sandbox, scenes: &[&str], args: &[&str]) -> (std::process::ExitStatus, String, String) {
+    let scenes = scenes.iter().map(|s| repo().join("scenes").join(s));
     run_to_end(
-        sb.command().arg("eval").args(scenes).args(["--frames", "4", "--no-baseline", "--json", "--max-deg", max_deg]),
-        Duration::from_secs(300),
+        sb.command().arg("eval").args(scenes).args(["--no-baseline", "--json"]).args(args),
+        Duration::from_secs(600),
     )
+}
+
+fn eval(sb: &Sandbox, max_deg: &str) -> (std::process::ExitStatus, String, String) {
+    eval_scenes(sb, &["hard_cluttered.toml", "hard_offcentre_bayer.toml"], &["--frames", "4", "--max-deg", max_deg])
 }
 
 #[test]
@@ -55,23 +60,9 @@ fn no_wrong_ok_on_the_held_out_scenes_with_wires_and_towers_by_the_limbs() {
         "held_out_2/g5_yawed_night_floodlit.toml",
         "held_out_6/o4_2mp_rgb420_q50_offcentre_orange_wires_haze_spray.toml",
         "held_out_6/o8_2mp_grey_q50_control_twin_of_o4.toml",
-    ]
-    .map(|s| repo().join("scenes").join(s));
-    let (status, out, err) = run_to_end(
-        sb.command().arg("eval").args(scenes).args([
-            "--frames",
-            "10",
-            "--no-baseline",
-            "--json",
-            "--max-deg",
-            "0.02",
-            "--min-ok",
-            "0",
-            "--min-3sigma",
-            "0",
-        ]),
-        Duration::from_secs(600),
-    );
+    ];
+    let (status, out, err) =
+        eval_scenes(&sb, &scenes, &["--frames", "10", "--max-deg", "0.02", "--min-ok", "0", "--min-3sigma", "0"]);
     assert!(status.success(), "{err}");
     let rows: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(rows.as_array().unwrap().len(), 6, "{out}");
