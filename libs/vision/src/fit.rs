@@ -356,11 +356,16 @@ fn robust_line(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams, max_offs
     keep.clear();
     keep.resize(pts.len(), true);
     let (fit, _) = robust_line_with(&plain, keep, p)?;
-    if pts.iter().all(|q| q.stretch == 0) {
+    // Stretches counted from the first one here: part of an edge (the halves of the
+    // straightness test) may start in a later stretch, and the line's intercept is the first
+    // stretch's (with none of its points, the intercept and the offsets are one unknown).
+    let first = pts.first().map_or(0, |q| q.stretch);
+    if pts.iter().all(|q| q.stretch == first) {
         return Some(fit);
     }
+    let rebased: Vec<Sample> = pts.iter().map(|q| Sample { stretch: q.stretch.saturating_sub(first), ..*q }).collect();
     let mut trial = keep.clone();
-    let Some((cut, offsets)) = robust_line_with(pts, &mut trial, p) else { return Some(fit) };
+    let Some((cut, offsets)) = robust_line_with(&rebased, &mut trial, p) else { return Some(fit) };
     let t_max = offsets.iter().map(|(_, t)| t.abs()).fold(0.0, f64::max);
     // Near the threshold the choice between the two lines is a toss-up, and the lines'
     // difference is an uncertainty of its own (model averaging: p·(1 − p)·Δ², up to ¼·Δ² at
@@ -948,5 +953,28 @@ mod tests {
         assert!((fit.u_at(700.0) - pile(700.0)).abs() < 0.05, "{} vs {}", fit.u_at(700.0), pile(700.0));
         // None of the sleeve's points is kept.
         assert!(pts.iter().zip(&keep).all(|(q, k)| !k || q.v > 370.0));
+    }
+
+    #[test]
+    fn a_part_of_an_edge_that_starts_in_a_later_stretch_fits_its_offsets() {
+        // The lower half of an edge, as the straightness test fits it: its points lie in
+        // stretches 2 and 3 (sea, then a painted band), the band's 0.8 px off the line. The
+        // offset must be fitted, not taken for a slope.
+        let mut seed = 11u64;
+        let mut noise = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.2
+        };
+        let pts: Vec<Sample> = (0..400)
+            .map(|i| {
+                let v = 1000.0 + 2.0 * i as f64;
+                let stretch = if v < 1500.0 { 2 } else { 3 };
+                let offset = if stretch == 3 { 0.8 } else { 0.0 };
+                Sample { u: 100.0 + 0.002 * v + offset + noise(), v, w: 1.0, stretch }
+            })
+            .collect();
+        let fit = robust_line(&pts, &mut Vec::new(), &ExtractParams::default(), 4.0).expect("a line");
+        assert!((fit.k - 0.002).abs() < 1e-4, "slope {}", fit.k);
+        assert!(fit.var_k.is_finite() && fit.doubt.0.is_finite() && fit.doubt.0 < 1e-6, "{fit:?}");
     }
 }
