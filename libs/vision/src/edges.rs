@@ -1,7 +1,7 @@
 //! Silhouette edge points: along each row, the step nearest a predicted edge, located to a
 //! fraction of a pixel by the area method on the frame's colours (decoded to linear light when
 //! the camera's tone curve is known) projected onto the colour difference across the edge (grey
-//! frames: the grey level itself).
+//! frames: the grey level itself), and optionally refined by fitting a blurred step to its profile.
 
 use crate::image::ImageView;
 use crate::tone::ToneCurve;
@@ -46,6 +46,11 @@ pub struct EdgeParams {
     pub subsampled_chroma_weight: f32,
     /// Which flank is the background beside the pile (sky, sea): its level is taken as flat.
     pub background: Background,
+    /// Refine each edge's position by a least-squares fit of a blurred step to its profile
+    /// (see `refine_on_profile`). Off by default for now: on the 74 scenes it brings 10 held-out
+    /// scenes over 0.01° down to 7, but h3, h7 and g4 get worse and the extraction takes 1.7×
+    /// as long (BENCHMARKS.md, "What holds the ten scenes"). `plumb eval --profile-fit`.
+    pub profile_fit: bool,
 }
 
 /// The flank of an edge that lies off the pile. The pile's own flank is shaded (a cylinder
@@ -94,6 +99,7 @@ impl Default for EdgeParams {
             chroma_weight: 1.0,
             subsampled_chroma_weight: 0.25,
             background: Background::Unknown,
+            profile_fit: false,
         }
     }
 }
@@ -193,7 +199,77 @@ pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32,
     }
     let u = (i + hw) as f64 + 0.5 - f64::from(covered);
     // An edge found outside its window is a poor fit of the model (e.g. two steps).
-    ((u - i as f64).abs() <= hw as f64).then_some((u, step, residual))
+    if (u - i as f64).abs() > hw as f64 {
+        return None;
+    }
+    let u = if p.profile_fit { refine_on_profile(row, i, hw, [(ca, sa), (cb, sb)], u).unwrap_or(u) } else { u };
+    Some((u, step, residual))
+}
+
+/// Φ, the standard normal's distribution function (Abramowitz & Stegun 7.1.26 for erf: within
+/// 1.5·10⁻⁷).
+fn normal_cdf(z: f64) -> f64 {
+    let x = z.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * x);
+    let poly =
+        t * (0.254_829_592 + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erf = 1.0 - poly * (-x * x).exp();
+    if z >= 0.0 {
+        0.5 * (1.0 + erf)
+    } else {
+        0.5 * (1.0 - erf)
+    }
+}
+
+/// φ, the standard normal's density.
+fn normal_pdf(z: f64) -> f64 {
+    (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
+}
+
+/// The edge's position refined by least squares on its profile: a Gaussian-blurred step
+/// between the flanks' levels, averaged over each pixel, with its position and blur free,
+/// over the window and a pixel either side. `None` when the fit does not settle near the area
+/// method's `u`.
+///
+/// Why: the area method weighs every pixel of its window alike, so the noise of the pixels far
+/// out in the flat parts counts in full; the profile's fit weighs each pixel by how much the
+/// edge's position moves it. On a blurred step with pixel noise that is 30% less scatter in an
+/// edge's slope (BENCHMARKS.md, "What holds the ten scenes"). A symmetric blur still moves nothing.
+fn refine_on_profile(row: &[f32], i: usize, hw: usize, levels: [(f32, f32); 2], u_area: f64) -> Option<f64> {
+    let ((ca, sa), (cb, sb)) = (levels[0], levels[1]);
+    let (from, to) = (i.checked_sub(hw + 1)?, (i + hw + 1).min(row.len() - 1));
+    // The integral of Φ: the mean of Φ over a pixel is s·(F(z₊) − F(z₋)).
+    let big_f = |z: f64| z * normal_cdf(z) + normal_pdf(z);
+    let (mut u, mut s) = (u_area, 1.0f64);
+    for _ in 0..5 {
+        let (mut juu, mut jus, mut jss, mut ru, mut rs) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for x in from..=to {
+            let (a, b) = (f64::from(ca + sa * x as f32), f64::from(cb + sb * x as f32));
+            let d = b - a;
+            let (zp, zm) = ((x as f64 + 0.5 - u) / s, (x as f64 - 0.5 - u) / s);
+            let model = a + d * s * (big_f(zp) - big_f(zm));
+            let r = f64::from(row[x]) - model;
+            let du = d * (normal_cdf(zm) - normal_cdf(zp));
+            let ds = d * (normal_pdf(zp) - normal_pdf(zm));
+            juu += du * du;
+            jus += du * ds;
+            jss += ds * ds;
+            ru += du * r;
+            rs += ds * r;
+        }
+        let det = juu * jss - jus * jus;
+        if !(det.abs() > 1e-12) {
+            return None;
+        }
+        let step_u = (jss * ru - jus * rs) / det;
+        let step_s = (juu * rs - jus * ru) / det;
+        u += step_u.clamp(-0.5, 0.5);
+        s = (s + step_s.clamp(-0.5, 0.5)).clamp(0.3, 4.0);
+        if step_u.abs() < 1e-4 && step_s.abs() < 1e-3 {
+            break;
+        }
+    }
+    (u.is_finite() && (u - u_area).abs() <= 1.0).then_some(u)
 }
 
 /// The step to take in `grad[lo..=hi]` (a two-pixel difference magnitude): of the local maxima
@@ -520,6 +596,43 @@ mod tests {
                 assert!((u - e).abs() < 0.03, "edge {e} ({a}→{b}, slope {slope}): got {u}");
             }
         }
+    }
+
+    #[test]
+    fn the_profile_fit_finds_a_blurred_edge_and_scatters_less_under_noise() {
+        // A step from 60 to 180, Gaussian-blurred (σ 1.1 px) and averaged over each pixel.
+        let big_f = |z: f64| z * normal_cdf(z) + normal_pdf(z);
+        let blurred = |e: f64, x: usize| {
+            60.0 + 120.0 * 1.1 * (big_f((x as f64 + 0.5 - e) / 1.1) - big_f((x as f64 - 0.5 - e) / 1.1))
+        };
+        let area = EdgeParams::default();
+        let fit = EdgeParams { profile_fit: true, ..area };
+        let (mut seed, mut scatter) = (5u64, [0.0f64; 2]);
+        for k in 0..40 {
+            let e = 40.0 + k as f64 * 0.025;
+            let clean: Vec<f32> = (0..100).map(|x| blurred(e, x) as f32).collect();
+            let i = strongest_step(&clean, 34, 50, &fit).unwrap();
+            let (u, _, _) = subpixel_edge(&clean, i, &fit).unwrap();
+            assert!((u - e).abs() < 0.005, "edge {e}: got {u}");
+            // With 4 levels of noise: the fit's positions scatter less than the area method's.
+            let noisy: Vec<f32> = clean
+                .iter()
+                .map(|v| {
+                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    v + ((seed >> 33) as f32 / (1u64 << 31) as f32 - 0.5) * 4.0 * 12f32.sqrt()
+                })
+                .collect();
+            for (j, p) in [area, fit].iter().enumerate() {
+                let (u, _, _) = subpixel_edge(&noisy, i, p).unwrap();
+                scatter[j] += (u - e).powi(2);
+            }
+        }
+        assert!(
+            scatter[1] < 0.8 * scatter[0],
+            "RMS {:.4} px (fit) against {:.4} px (area)",
+            (scatter[1] / 40.0).sqrt(),
+            (scatter[0] / 40.0).sqrt()
+        );
     }
 
     #[test]

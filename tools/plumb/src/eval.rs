@@ -201,7 +201,7 @@ fn eval_scene(
     name: &str,
     frames: usize,
     (baseline, verbose): (bool, bool),
-    (dump, params, tone): (Option<&std::path::Path>, &SolveParams, Tone),
+    (dump, params, (tone, profile_fit)): (Option<&std::path::Path>, &SolveParams, (Tone, bool)),
 ) -> Result<(Stats, Stats)> {
     let truth = scene.truth();
     let cams: Vec<_> = scene.cameras.iter().map(|c| c.model).collect();
@@ -214,6 +214,7 @@ fn eval_scene(
         edges: EdgeParams {
             gamma: tone.gamma(scene),
             row_step: EdgeParams::row_step_for(height_px),
+            profile_fit,
             ..EdgeParams::default()
         },
         ..ExtractParams::default()
@@ -322,7 +323,7 @@ pub fn run(
     frames: usize,
     (json_out, verbose, baseline): (bool, bool, bool),
     targets: Targets,
-    (dump, max_sigma_deg, tone): (Option<PathBuf>, Option<f64>, Tone),
+    (dump, max_sigma_deg, edges): (Option<PathBuf>, Option<f64>, (Tone, bool)),
 ) -> Result<ExitCode> {
     let mut params = SolveParams::default();
     if let Some(s) = max_sigma_deg {
@@ -340,7 +341,7 @@ pub fn run(
             let scene = Scene::from_file(path)?;
             let name = path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().to_string());
             let (ours, base) =
-                eval_scene(&scene, &name, frames, (baseline, verbose), (dump.as_deref(), &params, tone))?;
+                eval_scene(&scene, &name, frames, (baseline, verbose), (dump.as_deref(), &params, edges))?;
             Ok((name, scene.truth(), ours, base))
         })
         .collect::<Result<Vec<_>>>()?;

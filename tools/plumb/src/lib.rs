@@ -114,6 +114,10 @@ enum Command {
         /// knows the camera's setting would.
         #[arg(long)]
         gamma: Option<String>,
+        /// Locate edges by fitting a blurred step to each profile, after the area method (off by
+        /// default; the axis node does not yet).
+        #[arg(long)]
+        profile_fit: bool,
     },
     /// The built-in simulator: preview a scene, record a dataset, render calibration views.
     Sim {
@@ -236,13 +240,14 @@ pub fn main() -> ExitCode {
             dump,
             max_sigma_deg,
             gamma,
+            profile_fit,
         } => eval::Tone::parse(gamma.as_deref()).and_then(|tone| {
             eval::run(
                 scenes,
                 frames,
                 (json, verbose, !no_baseline),
                 eval::Targets { max_deg, min_ok, min_within_3_sigma },
-                (dump, max_sigma_deg, tone),
+                (dump, max_sigma_deg, (tone, profile_fit)),
             )
         }),
     };
