@@ -237,20 +237,35 @@ fn normal_pdf(z: f64) -> f64 {
 /// edge's slope (BENCHMARKS.md, "What holds the ten scenes"). A symmetric blur still moves nothing.
 fn refine_on_profile(row: &[f32], i: usize, hw: usize, levels: [(f32, f32); 2], u_area: f64) -> Option<f64> {
     let ((ca, sa), (cb, sb)) = (levels[0], levels[1]);
-    let (from, to) = (i.checked_sub(hw + 1)?, (i + hw + 1).min(row.len() - 1));
-    // The integral of Φ: the mean of Φ over a pixel is s·(F(z₊) − F(z₋)).
-    let big_f = |z: f64| z * normal_cdf(z) + normal_pdf(z);
+    let (from, to) = (i.checked_sub(hw + 1)?, (i + hw + 1).min(row.len().saturating_sub(1)));
+    if from > to {
+        return None;
+    }
+    // Φ and φ at the pixels' borders, each computed once a round: a pixel's right border is the
+    // next one's left. The mean of Φ over a pixel is s·(F(z₊) − F(z₋)), F(z) = z·Φ(z) + φ(z).
+    const MAX_BORDERS: usize = 64;
+    let borders = to - from + 2;
+    if borders > MAX_BORDERS {
+        return None;
+    }
+    let (mut cdf, mut pdf) = ([0.0f64; MAX_BORDERS], [0.0f64; MAX_BORDERS]);
     let (mut u, mut s) = (u_area, 1.0f64);
     for _ in 0..5 {
+        for (j, (c, d)) in cdf.iter_mut().zip(pdf.iter_mut()).take(borders).enumerate() {
+            let z = ((from + j) as f64 - 0.5 - u) / s;
+            (*c, *d) = (normal_cdf(z), normal_pdf(z));
+        }
+        let z_of = |j: usize| ((from + j) as f64 - 0.5 - u) / s;
+        let big_f = |j: usize| z_of(j) * cdf[j] + pdf[j];
         let (mut juu, mut jus, mut jss, mut ru, mut rs) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for x in from..=to {
-            let (a, b) = (f64::from(ca + sa * x as f32), f64::from(cb + sb * x as f32));
+        for (j, &value) in row[from..=to].iter().enumerate() {
+            let x = (from + j) as f32;
+            let (a, b) = (f64::from(ca + sa * x), f64::from(cb + sb * x));
             let d = b - a;
-            let (zp, zm) = ((x as f64 + 0.5 - u) / s, (x as f64 - 0.5 - u) / s);
-            let model = a + d * s * (big_f(zp) - big_f(zm));
-            let r = f64::from(row[x]) - model;
-            let du = d * (normal_cdf(zm) - normal_cdf(zp));
-            let ds = d * (normal_pdf(zp) - normal_pdf(zm));
+            let model = a + d * s * (big_f(j + 1) - big_f(j));
+            let r = f64::from(value) - model;
+            let du = d * (cdf[j] - cdf[j + 1]);
+            let ds = d * (pdf[j + 1] - pdf[j]);
             juu += du * du;
             jus += du * ds;
             jss += ds * ds;
@@ -258,7 +273,7 @@ fn refine_on_profile(row: &[f32], i: usize, hw: usize, levels: [(f32, f32); 2], 
             rs += ds * r;
         }
         let det = juu * jss - jus * jus;
-        if !(det.abs() > 1e-12) {
+        if det.is_nan() || det.abs() <= 1e-12 {
             return None;
         }
         let step_u = (jss * ru - jus * rs) / det;
