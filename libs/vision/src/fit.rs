@@ -927,16 +927,20 @@ pub fn extract_axis(img: &ImageView, cam: &CameraModel, p: &ExtractParams) -> Re
 mod tests {
     use super::*;
 
+    /// Uniform noise over `width` centred on 0, from a seeded LCG (reproducible, no crate).
+    fn uniform_noise(mut seed: u64, width: f64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * width
+        }
+    }
+
     #[test]
     fn a_sleeve_over_the_top_third_is_trimmed_off_and_the_piles_line_kept() {
         // The pile's edge on u = 100 + 0.001·v over rows 0–1000; over the top 37% a sleeve's
         // edge 3.6 px further out stands in for it, as k3's does (a sleeve's edge with a
         // transition of a few rows where the points fall between the two).
-        let mut seed = 7u64;
-        let mut noise = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((seed >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.8
-        };
+        let mut noise = uniform_noise(7, 0.8);
         let pile = |v: f64| 100.0 + 0.001 * v;
         let pts: Vec<Sample> = (0..500)
             .map(|i| {
@@ -960,11 +964,7 @@ mod tests {
         // The lower half of an edge, as the straightness test fits it: its points lie in
         // stretches 2 and 3 (sea, then a painted band), the band's 0.8 px off the line. The
         // offset must be fitted, not taken for a slope.
-        let mut seed = 11u64;
-        let mut noise = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((seed >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.2
-        };
+        let mut noise = uniform_noise(11, 0.2);
         let pts: Vec<Sample> = (0..400)
             .map(|i| {
                 let v = 1000.0 + 2.0 * i as f64;
