@@ -251,11 +251,10 @@ fn refine_on_profile(row: &[f32], i: usize, hw: usize, levels: [(f32, f32); 2], 
     let (mut cdf, mut pdf) = ([0.0f64; MAX_BORDERS], [0.0f64; MAX_BORDERS]);
     let (mut u, mut s) = (u_area, 1.0f64);
     for _ in 0..5 {
-        for (j, (c, d)) in cdf.iter_mut().zip(pdf.iter_mut()).take(borders).enumerate() {
-            let z = ((from + j) as f64 - 0.5 - u) / s;
-            (*c, *d) = (normal_cdf(z), normal_pdf(z));
-        }
         let z_of = |j: usize| ((from + j) as f64 - 0.5 - u) / s;
+        for (j, (c, d)) in cdf.iter_mut().zip(pdf.iter_mut()).take(borders).enumerate() {
+            (*c, *d) = (normal_cdf(z_of(j)), normal_pdf(z_of(j)));
+        }
         let big_f = |j: usize| z_of(j) * cdf[j] + pdf[j];
         let (mut juu, mut jus, mut jss, mut ru, mut rs) = (0.0, 0.0, 0.0, 0.0, 0.0);
         for (j, &value) in row[from..=to].iter().enumerate() {
