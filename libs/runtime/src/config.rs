@@ -26,6 +26,8 @@ pub struct SceneCameras {
     pub cameras: Vec<(String, plumb_model::camera::CameraModel)>,
     /// The wire pixel format the simulator renders.
     pub pixel_format: u32,
+    /// The simulated cameras' tone curve exponent (1: linear).
+    pub gamma: f32,
 }
 
 /// Reads the cameras of a `[scene]` table. The runtime does not parse scenes (only the sources
@@ -275,6 +277,12 @@ impl PipelineConfig {
                 let attitude = crate::rig::AttitudeSetup::from_toml(raw.attitude.clone().unwrap_or_default(), &name)?;
                 Rig {
                     pixel_formats: cams.cameras.iter().map(|(n, _)| (n.clone(), cams.pixel_format)).collect(),
+                    gammas: cams
+                        .cameras
+                        .iter()
+                        .filter(|_| cams.gamma != 1.0)
+                        .map(|(n, _)| (n.clone(), cams.gamma))
+                        .collect(),
                     cameras: cams.cameras,
                     attitude,
                 }

@@ -43,6 +43,10 @@ struct CameraToml {
     /// "Mono8", "RGB8", "BayerRG8", "BayerBG8", "BayerGR8", "BayerGB8".
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pixel_format: Option<String>,
+    /// The camera's tone curve, `linear = 255·(level/255)^gamma` (optional; 1, linear, when
+    /// absent): its `Gamma` feature, about 2.2 for sRGB. The axis node models it in its edge fit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    gamma: Option<f32>,
 }
 
 /// OpenCV's `[k1, k2, p1, p2, k3]` from the 0, 4 or 5 coefficients a file may give.
@@ -217,6 +221,8 @@ pub struct Rig {
     pub attitude: AttitudeSetup,
     /// Cameras whose pixel format the rig states (`plumb_shm_types::pixel_format`), by name.
     pub pixel_formats: BTreeMap<String, u32>,
+    /// Cameras whose tone curve the rig states (`gamma`), by name; the others are linear.
+    pub gammas: BTreeMap<String, f32>,
 }
 
 impl Rig {
@@ -245,7 +251,15 @@ impl Rig {
         }
         let mut cameras = Vec::new();
         let mut pixel_formats = BTreeMap::new();
+        let mut gammas = BTreeMap::new();
         for (name, c) in raw.cameras {
+            match c.gamma {
+                Some(g) if g.is_finite() && (0.2..=5.0).contains(&g) => {
+                    gammas.insert(name.clone(), g);
+                }
+                Some(g) => return Err(invalid(format!("cameras.{name}.gamma must be in [0.2, 5], got {g}"))),
+                None => {}
+            }
             if let Some(f) = &c.pixel_format {
                 let code = plumb_shm_types::pixel_format::from_name(f).ok_or_else(|| {
                     invalid(format!(
@@ -291,7 +305,12 @@ impl Rig {
             cameras.push((name, model));
         }
         let attitude = AttitudeSetup::from_toml(raw.attitude.unwrap_or_default(), origin)?;
-        Ok(Self { cameras, attitude, pixel_formats })
+        Ok(Self { cameras, attitude, pixel_formats, gammas })
+    }
+
+    /// A camera's tone curve exponent: the rig's `gamma`, or 1 (linear) when it states none.
+    pub fn gamma(&self, name: &str) -> f32 {
+        self.gammas.get(name).copied().unwrap_or(1.0)
     }
 
     /// The index and model of a camera by name.
@@ -320,14 +339,16 @@ impl Rig {
         let cameras = self
             .cameras
             .iter()
-            .map(|(name, m)| (name.clone(), CameraToml::of(m, self.pixel_formats.get(name).copied())))
+            .map(|(name, m)| {
+                (name.clone(), CameraToml::of(m, self.pixel_formats.get(name).copied(), self.gammas.get(name).copied()))
+            })
             .collect();
         RigToml { attitude: Some(attitude), cameras }
     }
 }
 
 impl CameraToml {
-    fn of(m: &CameraModel, pixel_format: Option<u32>) -> Self {
+    fn of(m: &CameraModel, pixel_format: Option<u32>, gamma: Option<f32>) -> Self {
         let k = &m.intrinsics;
         Self {
             width: k.width,
@@ -341,6 +362,7 @@ impl CameraToml {
             t_hull_cam_mm: m.t_cam_from_hull_mm.iter().copied().collect(),
             sigma_rotation_deg: (m.rotation_sigma_rad > 0.0).then(|| m.rotation_sigma_rad.to_degrees()),
             pixel_format: pixel_format.map(|f| plumb_shm_types::pixel_format::name(f).to_string()),
+            gamma,
         }
     }
 }
@@ -348,7 +370,8 @@ impl CameraToml {
 /// One camera's `[cameras.NAME]` table as the rig file has it (the output of
 /// `calib extrinsics`), through the serde type that reads it, at full precision.
 pub fn camera_table_toml(name: &str, model: &CameraModel) -> Result<String, toml::ser::Error> {
-    let raw = RigToml { attitude: None, cameras: BTreeMap::from([(name.to_string(), CameraToml::of(model, None))]) };
+    let raw =
+        RigToml { attitude: None, cameras: BTreeMap::from([(name.to_string(), CameraToml::of(model, None, None))]) };
     toml::to_string(&raw)
 }
 
@@ -409,9 +432,15 @@ mod tests {
         full.attitude.mounting = Some(EulerDeg::new(0.1, -0.2, 90.0));
         full.cameras[0].1.rotation_sigma_rad = 0.003_f64.to_radians();
         full.pixel_formats.insert("left".into(), plumb_shm_types::pixel_format::BAYER_RG8);
+        full.gammas.insert("right".into(), 2.2);
         let back = Rig::from_toml_str(&full.to_toml().unwrap(), "back").unwrap();
         assert_eq!(back.attitude, full.attitude);
         assert_eq!(back.pixel_formats, full.pixel_formats);
+        assert_eq!((back.gamma("left"), back.gamma("right")), (1.0, 2.2));
+        // A tone curve out of range is an error that names its key.
+        let bad = full.to_toml().unwrap().replace("gamma = 2.2", "gamma = 9.0");
+        let err = Rig::from_toml_str(&bad, "bad").unwrap_err().to_string();
+        assert!(err.contains("cameras.right.gamma"), "{err}");
         for ((n, a), (m, b)) in back.cameras.iter().zip(&full.cameras) {
             assert_eq!(n, m);
             assert_eq!(a.intrinsics, b.intrinsics);

@@ -1,7 +1,7 @@
 //! Silhouette edge points: along each row, the step nearest a predicted edge, located to a
-//! fraction of a pixel by the area method on the frame's colours (decoded to linear light when
-//! the camera's tone curve is known) projected onto the colour difference across the edge (grey
-//! frames: the grey level itself), and optionally refined by fitting a blurred step to its profile.
+//! fraction of a pixel by the area method on the frame's colours projected onto the colour
+//! difference across the edge (grey frames: the grey level itself), then refined by fitting a
+//! blurred step, through the camera's tone curve, to its profile.
 
 use crate::image::ImageView;
 use crate::tone::ToneCurve;
@@ -27,8 +27,9 @@ pub struct EdgeParams {
     /// A point whose flanks are not flat (another edge, a wire, texture) is dropped: their
     /// residual RMS may be at most this share of the step.
     pub max_flank_residual: f32,
-    /// The camera's tone curve exponent (1: linear output): levels are decoded as
-    /// `255·(level/255)^gamma` before an edge is located (see [`crate::tone`]).
+    /// The camera's tone curve exponent (1: linear output), `linear = 255·(level/255)^gamma`:
+    /// the profile fit models it (see [`crate::tone`]). Without the fit, levels are decoded
+    /// before the area method.
     pub gamma: f32,
     /// How much a colour frame's hue counts against its luma, in where an edge is located and
     /// how much its point weighs, when the frame's chroma is at full resolution (1, the
@@ -46,10 +47,10 @@ pub struct EdgeParams {
     pub subsampled_chroma_weight: f32,
     /// Which flank is the background beside the pile (sky, sea): its level is taken as flat.
     pub background: Background,
-    /// Refine each edge's position by a least-squares fit of a blurred step to its profile
-    /// (see `refine_on_profile`). Off by default for now: on the 74 scenes it brings 10 held-out
-    /// scenes over 0.01° down to 7, but h3, h7 and g4 get worse and the extraction takes 1.7×
-    /// as long (BENCHMARKS.md, "What holds the ten scenes"). `plumb eval --profile-fit`.
+    /// Refine each edge's position by a least-squares fit of a blurred step to its profile,
+    /// through the tone curve `gamma` (`refine_on_profile`, `refine_through_tone`). On by
+    /// default: with each scene's tone curve it brings the held-out scenes over 0.01° from ten
+    /// to three (BENCHMARKS.md, "The profile fit through the tone curve").
     pub profile_fit: bool,
 }
 
@@ -99,7 +100,7 @@ impl Default for EdgeParams {
             chroma_weight: 1.0,
             subsampled_chroma_weight: 0.25,
             background: Background::Unknown,
-            profile_fit: false,
+            profile_fit: true,
         }
     }
 }
@@ -161,7 +162,10 @@ fn flank_residual(values: &[f32], first_x: f32, (c, s): (f32, f32)) -> f32 {
 /// its flank), each window pixel's value is a mix `a + (b − a)·t`, and the `t`s add up to the
 /// length of the window lying right of the edge. That is exact for an area-sampled edge, and a
 /// symmetric blur moves no area across it.
-pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32, f32)> {
+/// The levels left and right of a window centred on index `i` of `row`: each a line
+/// `c + s·x` fitted to its flank, or flat on the background's side. `None` when the flanks do
+/// not fit in the row.
+fn flank_levels(row: &[f32], i: usize, p: &EdgeParams) -> Option<[(f32, f32); 2]> {
     let hw = p.half_window;
     let lo = i.checked_sub(hw + p.flank)?;
     let hi = i + hw + p.flank;
@@ -175,8 +179,16 @@ pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32,
             flank_line(values, first_x)
         }
     };
-    let (ca, sa) = level(&row[lo..lo + p.flank], lo as f32, p.background == Background::Left);
-    let (cb, sb) = level(&row[i + hw + 1..=hi], (i + hw + 1) as f32, p.background == Background::Right);
+    Some([
+        level(&row[lo..lo + p.flank], lo as f32, p.background == Background::Left),
+        level(&row[i + hw + 1..=hi], (i + hw + 1) as f32, p.background == Background::Right),
+    ])
+}
+
+pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32, f32)> {
+    let hw = p.half_window;
+    let [(ca, sa), (cb, sb)] = flank_levels(row, i, p)?;
+    let (lo, hi) = (i - hw - p.flank, i + hw + p.flank);
     let residual = flank_residual(&row[lo..lo + p.flank], lo as f32, (ca, sa)).max(flank_residual(
         &row[i + hw + 1..=hi],
         (i + hw + 1) as f32,
@@ -237,20 +249,79 @@ fn normal_pdf(z: f64) -> f64 {
 /// edge's slope (BENCHMARKS.md, "What holds the ten scenes"). A symmetric blur still moves nothing.
 fn refine_on_profile(row: &[f32], i: usize, hw: usize, levels: [(f32, f32); 2], u_area: f64) -> Option<f64> {
     let ((ca, sa), (cb, sb)) = (levels[0], levels[1]);
+    fit_profile(row, i, hw, u_area, |x, cover| {
+        let x = x as f32;
+        let (a, b) = (f64::from(ca + sa * x), f64::from(cb + sb * x));
+        (a + (b - a) * cover, b - a)
+    })
+}
+
+/// A colour edge's levels for [`refine_through_tone`]: each channel's flank lines in the
+/// camera's levels, and the weights that project the channels onto the profile.
+pub(crate) struct Channels<'a> {
+    pub levels: &'a [[(f32, f32); 2]],
+    pub weights: [f32; 3],
+}
+
+/// [`refine_on_profile`] where the camera's tone curve is known: the step is blurred and
+/// averaged over each pixel in linear light, between the flanks' levels decoded, and then
+/// encoded by the curve, channel by channel, and projected. `profile` is the projected
+/// profile in the camera's levels.
+///
+/// Why not decode the profile and fit in linear light: a JPEG's ringing and a dark frame's
+/// clipped noise are symmetric in the camera's levels, so the residuals must be taken there;
+/// decoded, they no longer cancel across the edge (BENCHMARKS.md, "With the camera's tone curve
+/// known"). The model carries the curve instead, and the residuals stay where the noise is even.
+pub(crate) fn refine_through_tone(
+    profile: &[f32],
+    i: usize,
+    hw: usize,
+    ch: &Channels,
+    tone: &ToneCurve,
+    u_area: f64,
+) -> Option<f64> {
+    // Each pixel's flank levels in light, decoded once: they do not change between rounds.
+    let from = i.checked_sub(hw + 1)?;
+    let mut light = [[(0.0f64, 0.0f64); 3]; MAX_BORDERS];
+    for (j, px) in light.iter_mut().enumerate().take((2 * hw + 3).min(MAX_BORDERS)) {
+        let x = (from + j) as f32;
+        for (l, &[(ca, sa), (cb, sb)]) in px.iter_mut().zip(ch.levels) {
+            let (a, b) = (f64::from(tone.linear(ca + sa * x)), f64::from(tone.linear(cb + sb * x)));
+            *l = (a, b - a);
+        }
+    }
+    fit_profile(profile, i, hw, u_area, |x, cover| {
+        let (mut model, mut slope) = (0.0, 0.0);
+        for (&(a, d), &w) in light[x - from].iter().zip(&ch.weights).take(ch.levels.len()) {
+            let (encoded, de_dl) = tone.encoded_with_slope(a + d * cover);
+            model += f64::from(w) * encoded;
+            slope += f64::from(w) * de_dl * d;
+        }
+        (model, slope)
+    })
+}
+
+/// Pixel borders a profile's fit can hold: its window and a pixel either side, and one (a
+/// half-window up to 14 px; a wider one keeps the area method's position).
+const MAX_BORDERS: usize = 32;
+
+/// Gauss–Newton on an edge's profile for its position `u` and blur `s`, from `u_area`. The
+/// model of pixel `x` whose area is `cover` ∈ [0, 1] right of the edge (the blurred step's mean
+/// over the pixel) is `model(x, cover)`: (its value, d value / d cover).
+fn fit_profile(row: &[f32], i: usize, hw: usize, u_area: f64, model: impl Fn(usize, f64) -> (f64, f64)) -> Option<f64> {
     let (from, to) = (i.checked_sub(hw + 1)?, (i + hw + 1).min(row.len().saturating_sub(1)));
     if from > to {
         return None;
     }
     // Φ and φ at the pixels' borders, each computed once a round: a pixel's right border is the
     // next one's left. The mean of Φ over a pixel is s·(F(z₊) − F(z₋)), F(z) = z·Φ(z) + φ(z).
-    const MAX_BORDERS: usize = 64;
     let borders = to - from + 2;
     if borders > MAX_BORDERS {
         return None;
     }
     let (mut cdf, mut pdf) = ([0.0f64; MAX_BORDERS], [0.0f64; MAX_BORDERS]);
     let (mut u, mut s) = (u_area, 1.0f64);
-    for _ in 0..5 {
+    for _ in 0..3 {
         let z_of = |j: usize| ((from + j) as f64 - 0.5 - u) / s;
         for (j, (c, d)) in cdf.iter_mut().zip(pdf.iter_mut()).take(borders).enumerate() {
             (*c, *d) = (normal_cdf(z_of(j)), normal_pdf(z_of(j)));
@@ -258,11 +329,8 @@ fn refine_on_profile(row: &[f32], i: usize, hw: usize, levels: [(f32, f32); 2], 
         let big_f = |j: usize| z_of(j) * cdf[j] + pdf[j];
         let (mut juu, mut jus, mut jss, mut ru, mut rs) = (0.0, 0.0, 0.0, 0.0, 0.0);
         for (j, &value) in row[from..=to].iter().enumerate() {
-            let x = (from + j) as f32;
-            let (a, b) = (f64::from(ca + sa * x), f64::from(cb + sb * x));
-            let d = b - a;
-            let model = a + d * s * (big_f(j + 1) - big_f(j));
-            let r = f64::from(value) - model;
+            let (m, d) = model(from + j, s * (big_f(j + 1) - big_f(j)));
+            let r = f64::from(value) - m;
             let du = d * (cdf[j] - cdf[j + 1]);
             let ds = d * (pdf[j + 1] - pdf[j]);
             juu += du * du;
@@ -513,7 +581,7 @@ fn push_edge_points(
         let (a, b) = (i - hw - fl, i + hw + fl);
         s.proj.clear();
         s.proj.resize(n, 0.0);
-        let located = if p.gamma == 1.0 {
+        let located = if p.gamma == 1.0 || p.profile_fit {
             // The unit colour difference, so each pixel costs a dot product, not a division
             // (grey: the level, signed).
             let unit = if nc == 1 { [d[0].signum(), 0.0, 0.0] } else { d.map(|x| x / norm) };
@@ -526,7 +594,29 @@ fn push_edge_points(
                     s.proj[x] = unit[0] * seg[x] + unit[1] * seg[n + x] + unit[2] * seg[2 * n + x];
                 }
             }
-            subpixel_edge(&s.proj, i, p)
+            if p.gamma == 1.0 {
+                subpixel_edge(&s.proj, i, p)
+            } else {
+                // A known tone curve with the profile's fit: the area method's start in the
+                // camera's levels, then the fit with the curve in its model.
+                if s.tone.as_ref().is_none_or(|t| t.gamma() != p.gamma) {
+                    s.tone = Some(ToneCurve::new(p.gamma));
+                }
+                let Some(tone) = s.tone.as_ref() else { continue };
+                subpixel_edge(&s.proj, i, &EdgeParams { profile_fit: false, ..*p }).map(|(u, step, residual)| {
+                    let mut levels = [[(0.0f32, 0.0f32); 2]; 3];
+                    let mut all = true;
+                    for (ch, lv) in levels.iter_mut().enumerate().take(nc) {
+                        match flank_levels(&seg[ch * n..(ch + 1) * n], i, p) {
+                            Some(l) => *lv = l,
+                            None => all = false,
+                        }
+                    }
+                    let channels = Channels { levels: &levels[..nc], weights: unit };
+                    let refined = all.then(|| refine_through_tone(&s.proj, i, hw, &channels, tone, u)).flatten();
+                    (refined.unwrap_or(u), step, residual)
+                })
+            }
         } else {
             // In linear light: the colour difference and the profile from decoded levels. The
             // contrast floor was met in the camera's levels; the step reported stays in them
@@ -619,7 +709,7 @@ mod tests {
         let blurred = |e: f64, x: usize| {
             60.0 + 120.0 * 1.1 * (big_f((x as f64 + 0.5 - e) / 1.1) - big_f((x as f64 - 0.5 - e) / 1.1))
         };
-        let area = EdgeParams::default();
+        let area = EdgeParams { profile_fit: false, ..EdgeParams::default() };
         let fit = EdgeParams { profile_fit: true, ..area };
         let (mut seed, mut scatter) = (5u64, [0.0f64; 2]);
         for k in 0..40 {
@@ -665,8 +755,11 @@ mod tests {
         };
         let raw: Vec<u8> = (0..h).flat_map(|_| (0..w).flat_map(colour)).collect();
         let img = ImageView::new(&raw, w, h, 3 * w, crate::image::Layout::Rgb).unwrap();
+        // The area method: an unblurred step with another 2 px beside it, inside the window, is
+        // not the blurred step that the profile's fit models.
+        let area = EdgeParams { profile_fit: false, ..EdgeParams::default() };
         let locate = |chroma_weight: f32| {
-            let p = EdgeParams { chroma_weight, row_average: 1, row_step: 1, ..EdgeParams::default() };
+            let p = EdgeParams { chroma_weight, row_average: 1, row_step: 1, ..area };
             let mut out = Vec::new();
             edge_points_near(&img, 3..4, |_| 30.0, &p, &mut EdgeScratch::default(), &mut out);
             out[0]
@@ -680,7 +773,7 @@ mod tests {
         // A frame its source marks as carrying chroma at half resolution takes the other weight.
         let coarse = img.with_subsampled_chroma(true);
         assert!(coarse.coarse_chroma() && !img.coarse_chroma());
-        let p = EdgeParams { subsampled_chroma_weight: 0.05, row_average: 1, row_step: 1, ..EdgeParams::default() };
+        let p = EdgeParams { subsampled_chroma_weight: 0.05, row_average: 1, row_step: 1, ..area };
         let mut out = Vec::new();
         edge_points_near(&coarse, 3..4, |_| 30.0, &p, &mut EdgeScratch::default(), &mut out);
         assert_eq!(out[0], luma);
@@ -691,25 +784,28 @@ mod tests {
     fn a_wire_at_the_far_end_of_the_background_flank_does_not_move_the_edge() {
         // A pile (shaded: its level falls towards the limb) left of a sky at 200, its right limb
         // at 40.3, and a dark wire's blurred shoulder in the last two pixels of the sky's flank.
-        let p = EdgeParams::default();
-        let (hw, fl) = (p.half_window, p.flank);
         let e = 40.3;
-        let mut row = row_with_edge(100, e, 60.0, 200.0, 0.0);
-        for (x, value) in row.iter_mut().enumerate().take(40) {
-            *value = 60.0 + 2.0 * (x as f32 - 40.0);
+        for profile_fit in [false, true] {
+            let p = EdgeParams { profile_fit, ..EdgeParams::default() };
+            let (hw, fl) = (p.half_window, p.flank);
+            let mut row = row_with_edge(100, e, 60.0, 200.0, 0.0);
+            for (x, value) in row.iter_mut().enumerate().take(40) {
+                *value = 60.0 + 2.0 * (x as f32 - 40.0);
+            }
+            let far = 40 + hw + fl;
+            row[far - 1] -= 12.0;
+            row[far] -= 30.0;
+            let locate = |background| subpixel_edge(&row, 40, &EdgeParams { background, ..p }).map(|(u, ..)| u);
+            let (line, flat) = (locate(Background::Unknown).unwrap(), locate(Background::Right).unwrap());
+            // A line through the sky's flank tilts down to the wire and lifts the sky's level
+            // under the window (the area method: 0.36 px; the profile's fit, which weighs the
+            // pixels at the edge most, less); a flat sky moves the edge by a sixth of that.
+            assert!((line - e).abs() > 0.15, "fit {profile_fit}, line flanks: {line}");
+            assert!((flat - e).abs() < 0.1, "fit {profile_fit}, flat background: {flat}");
+            // The shaded pile's side still needs its line: taken flat, the edge moves.
+            let wrong = locate(Background::Left).unwrap();
+            assert!((wrong - e).abs() > (flat - e).abs(), "fit {profile_fit}: {wrong} vs {flat}");
         }
-        let far = 40 + hw + fl;
-        row[far - 1] -= 12.0;
-        row[far] -= 30.0;
-        let locate = |background| subpixel_edge(&row, 40, &EdgeParams { background, ..p }).map(|(u, ..)| u);
-        let (line, flat) = (locate(Background::Unknown).unwrap(), locate(Background::Right).unwrap());
-        // A line through the sky's flank tilts down to the wire and lifts the sky's level under
-        // the window; a flat sky moves the edge by a sixth of that.
-        assert!((line - e).abs() > 0.2, "line flanks: {line}");
-        assert!((flat - e).abs() < 0.1, "flat background: {flat}");
-        // The shaded pile's side still needs its line: taken flat, the edge moves.
-        let wrong = locate(Background::Left).unwrap();
-        assert!((wrong - e).abs() > (flat - e).abs(), "{wrong} vs {flat}");
     }
 
     #[test]

@@ -32,10 +32,10 @@ struct Params {
     /// The operator's region of interest `[u0, v0, u1, v1]`, pixels.
     #[serde(default)]
     roi: Option<[usize; 4]>,
-    /// The camera's tone curve exponent when it is known (its `Gamma` feature; about 2.2 for
-    /// sRGB output): levels are decoded as `255·(level/255)^gamma` before edges are located.
-    #[serde(default = "default_gamma")]
-    gamma: f32,
+    /// The camera's tone curve exponent (its `Gamma` feature; about 2.2 for sRGB output), over
+    /// the rig's `gamma` for the camera (absent in both: 1, linear). The edge fit models it.
+    #[serde(default)]
+    gamma: Option<f32>,
     /// How much a colour frame's hue counts against its luma in locating and weighing edges
     /// (`EdgeParams::chroma_weight`; 1 takes the plain colour difference) ...
     #[serde(default = "default_chroma_weight")]
@@ -52,10 +52,6 @@ fn default_chroma_weight() -> f32 {
 
 fn default_subsampled_chroma_weight() -> f32 {
     EdgeParams::default().subsampled_chroma_weight
-}
-
-fn default_gamma() -> f32 {
-    1.0
 }
 
 fn default_track() -> bool {
@@ -103,8 +99,8 @@ impl Params {
         {
             return Err("min_points must be ≥ 8, row_step ≥ 1 and min_contrast > 0".into());
         }
-        if !(self.gamma.is_finite() && (0.2..=5.0).contains(&self.gamma)) {
-            return Err(format!("gamma must be in [0.2, 5], got {}", self.gamma));
+        if let Some(g) = self.gamma.filter(|g| !(g.is_finite() && (0.2..=5.0).contains(g))) {
+            return Err(format!("gamma must be in [0.2, 5], got {g}"));
         }
         for (key, w) in
             [("chroma_weight", self.chroma_weight), ("subsampled_chroma_weight", self.subsampled_chroma_weight)]
@@ -178,7 +174,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
         edges: EdgeParams {
             row_step: params.row_step.unwrap_or_else(|| EdgeParams::row_step_for(cam.intrinsics.height)).max(1),
             min_contrast: params.min_contrast,
-            gamma: params.gamma,
+            gamma: params.gamma.unwrap_or_else(|| cfg.rig.gamma(camera)),
             chroma_weight: params.chroma_weight,
             subsampled_chroma_weight: params.subsampled_chroma_weight,
             ..EdgeParams::default()

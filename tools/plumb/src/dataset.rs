@@ -61,6 +61,13 @@ pub fn record(
             }
             _ => Default::default(),
         },
+        // The cameras' tone curve, as their `Gamma` feature would state it.
+        gammas: scene
+            .cameras
+            .iter()
+            .filter(|_| scene.look.gamma != 1.0)
+            .map(|c| (c.name.clone(), scene.look.gamma))
+            .collect(),
     };
     rig.attitude.signs = scene.sensor.signs;
     // What the sensor's datasheet would say, as an operator enters it: its noise and its bias.

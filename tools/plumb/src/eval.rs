@@ -166,20 +166,19 @@ fn dump_edges(
     Ok(())
 }
 
-/// The tone curve that edges are decoded by: `--gamma`.
+/// The tone curve that the edge fit models: `--gamma`.
 #[derive(Debug, Clone, Copy)]
 pub enum Tone {
-    /// This exponent for every scene (1: the camera's levels as they are).
+    /// This exponent for every scene (1: the camera's levels taken as linear).
     Known(f32),
-    /// Each scene's own.
+    /// Each scene's own, as the rig written from the scene states it (the default).
     Scene,
 }
 
 impl Tone {
     pub fn parse(arg: Option<&str>) -> Result<Self> {
         match arg {
-            None => Ok(Self::Known(1.0)),
-            Some("scene") => Ok(Self::Scene),
+            None | Some("scene") => Ok(Self::Scene),
             Some(x) => match x.parse::<f32>() {
                 Ok(g) if g.is_finite() && (0.2..=5.0).contains(&g) => Ok(Self::Known(g)),
                 _ => anyhow::bail!("--gamma must be a number in [0.2, 5] or `scene`, got {x:?}"),

@@ -109,15 +109,15 @@ enum Command {
         /// Fusion's precision gate: a σ over this is `imprecise` (default: the fusion node's).
         #[arg(long)]
         max_sigma_deg: Option<f64>,
-        /// The cameras' tone curve exponent, as the axis node's `gamma` (default 1: edges are
-        /// located in the camera's levels); `scene` takes each scene's own, as an operator who
-        /// knows the camera's setting would.
+        /// The cameras' tone curve exponent, as the rig's or the axis node's `gamma`: `scene`
+        /// (the default) takes each scene's own, as the rig that the simulator writes states it;
+        /// a number takes that for every scene (1: a rig that states none).
         #[arg(long)]
         gamma: Option<String>,
-        /// Locate edges by fitting a blurred step to each profile, after the area method (off by
-        /// default; the axis node does not yet).
+        /// Locate edges by the area method alone, without the fit of a blurred step to each
+        /// profile that follows it by default (the locator before 2026-12-22).
         #[arg(long)]
-        profile_fit: bool,
+        no_profile_fit: bool,
     },
     /// The built-in simulator: preview a scene, record a dataset, render calibration views.
     Sim {
@@ -240,14 +240,14 @@ pub fn main() -> ExitCode {
             dump,
             max_sigma_deg,
             gamma,
-            profile_fit,
+            no_profile_fit,
         } => eval::Tone::parse(gamma.as_deref()).and_then(|tone| {
             eval::run(
                 scenes,
                 frames,
                 (json, verbose, !no_baseline),
                 eval::Targets { max_deg, min_ok, min_within_3_sigma },
-                (dump, max_sigma_deg, (tone, profile_fit)),
+                (dump, max_sigma_deg, (tone, !no_profile_fit)),
             )
         }),
     };

@@ -66,6 +66,7 @@ pub fn scene_rig(table: &toml::Table) -> Result<SceneCameras, String> {
     Ok(SceneCameras {
         cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
         pixel_format: scene.optics.output.pixel_format(),
+        gamma: scene.look.gamma,
     })
 }
 

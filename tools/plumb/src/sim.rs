@@ -234,6 +234,7 @@ fn write_campaign(
         cameras: scene.cameras.iter().map(|c| (c.name.clone(), c.model)).collect(),
         attitude: Default::default(),
         pixel_formats: Default::default(),
+        gammas: Default::default(),
     };
     std::fs::write(dir.join("truth.toml"), rig.to_toml()?)
         .with_context(|| format!("writing {}/truth.toml", dir.display()))?;
