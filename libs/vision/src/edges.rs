@@ -218,24 +218,49 @@ pub fn subpixel_edge(row: &[f32], i: usize, p: &EdgeParams) -> Option<(f64, f32,
     Some((u, step, residual))
 }
 
-/// Φ, the standard normal's distribution function (Abramowitz & Stegun 7.1.26 for erf: within
-/// 1.5·10⁻⁷).
-fn normal_cdf(z: f64) -> f64 {
+/// Φ and φ, the standard normal's distribution function and density, from one exponential
+/// (Abramowitz & Stegun 7.1.26 for erf, within 1.5·10⁻⁷, carries φ's exp(−z²/2)).
+fn normal_cdf_pdf(z: f64) -> (f64, f64) {
+    const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
     let x = z.abs() / std::f64::consts::SQRT_2;
     let t = 1.0 / (1.0 + 0.327_591_1 * x);
     let poly =
         t * (0.254_829_592 + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
-    let erf = 1.0 - poly * (-x * x).exp();
-    if z >= 0.0 {
-        0.5 * (1.0 + erf)
-    } else {
-        0.5 * (1.0 - erf)
-    }
+    let e = (-0.5 * z * z).exp();
+    let erf = 1.0 - poly * e;
+    let cdf = if z >= 0.0 { 0.5 * (1.0 + erf) } else { 0.5 * (1.0 - erf) };
+    (cdf, e * INV_SQRT_2PI)
 }
 
-/// φ, the standard normal's density.
-fn normal_pdf(z: f64) -> f64 {
-    (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
+/// Entries of [`normal_table`] per unit of z, and its reach: beyond ±Z_REACH, Φ is 0 or 1 and
+/// φ is 0 to 10⁻¹⁵.
+const Z_PER_UNIT: f64 = 128.0;
+const Z_REACH: f64 = 8.0;
+
+/// Φ and φ at z = −Z_REACH + k / Z_PER_UNIT, built once.
+fn normal_table() -> &'static [(f64, f64)] {
+    static TABLE: std::sync::OnceLock<Vec<(f64, f64)>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let n = (2.0 * Z_REACH * Z_PER_UNIT) as usize;
+        (0..=n).map(|k| normal_cdf_pdf(-Z_REACH + k as f64 / Z_PER_UNIT)).collect()
+    })
+}
+
+/// Φ and φ from [`normal_table`], interpolated: within 10⁻⁵ of [`normal_cdf_pdf`], at a
+/// tenth of its cost (the profile fit evaluates them at every pixel border, every round).
+#[inline]
+fn normal_cdf_pdf_fast(table: &[(f64, f64)], z: f64) -> (f64, f64) {
+    let x = (z + Z_REACH) * Z_PER_UNIT;
+    if !(x >= 0.0) {
+        return (0.0, 0.0);
+    }
+    let i = x as usize;
+    if i + 1 >= table.len() {
+        return (1.0, 0.0);
+    }
+    let t = x - i as f64;
+    let ((c0, d0), (c1, d1)) = (table[i], table[i + 1]);
+    (c0 + t * (c1 - c0), d0 + t * (d1 - d0))
 }
 
 /// The edge's position refined by least squares on its profile: a Gaussian-blurred step
@@ -320,11 +345,12 @@ fn fit_profile(row: &[f32], i: usize, hw: usize, u_area: f64, model: impl Fn(usi
         return None;
     }
     let (mut cdf, mut pdf) = ([0.0f64; MAX_BORDERS], [0.0f64; MAX_BORDERS]);
+    let table = normal_table();
     let (mut u, mut s) = (u_area, 1.0f64);
     for _ in 0..3 {
         let z_of = |j: usize| ((from + j) as f64 - 0.5 - u) / s;
         for (j, (c, d)) in cdf.iter_mut().zip(pdf.iter_mut()).take(borders).enumerate() {
-            (*c, *d) = (normal_cdf(z_of(j)), normal_pdf(z_of(j)));
+            (*c, *d) = normal_cdf_pdf_fast(table, z_of(j));
         }
         let big_f = |j: usize| z_of(j) * cdf[j] + pdf[j];
         let (mut juu, mut jus, mut jss, mut ru, mut rs) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -703,9 +729,27 @@ mod tests {
     }
 
     #[test]
+    fn the_normal_table_is_the_normal() {
+        let table = normal_table();
+        for k in -1000..=1000 {
+            let z = k as f64 * 0.00937;
+            let ((c, d), (tc, td)) = (normal_cdf_pdf(z), normal_cdf_pdf_fast(table, z));
+            assert!((c - tc).abs() < 1e-5 && (d - td).abs() < 1e-5, "z {z}: ({c}, {d}) vs ({tc}, {td})");
+        }
+        assert!((normal_cdf_pdf(1.0).0 - 0.841_344_746).abs() < 2e-7);
+        assert!((normal_cdf_pdf(-0.5).1 - 0.352_065_327).abs() < 1e-9);
+        assert_eq!(normal_cdf_pdf_fast(table, 40.0), (1.0, 0.0));
+        assert_eq!(normal_cdf_pdf_fast(table, -40.0), (0.0, 0.0));
+        assert_eq!(normal_cdf_pdf_fast(table, f64::NAN), (0.0, 0.0));
+    }
+
+    #[test]
     fn the_profile_fit_finds_a_blurred_edge_and_scatters_less_under_noise() {
         // A step from 60 to 180, Gaussian-blurred (σ 1.1 px) and averaged over each pixel.
-        let big_f = |z: f64| z * normal_cdf(z) + normal_pdf(z);
+        let big_f = |z: f64| {
+            let (c, d) = normal_cdf_pdf(z);
+            z * c + d
+        };
         let blurred = |e: f64, x: usize| {
             60.0 + 120.0 * 1.1 * (big_f((x as f64 + 0.5 - e) / 1.1) - big_f((x as f64 - 0.5 - e) / 1.1))
         };
