@@ -251,7 +251,7 @@ fn normal_table() -> &'static [(f64, f64)] {
 #[inline]
 fn normal_cdf_pdf_fast(table: &[(f64, f64)], z: f64) -> (f64, f64) {
     let x = (z + Z_REACH) * Z_PER_UNIT;
-    if !(x >= 0.0) {
+    if x.is_nan() || x < 0.0 {
         return (0.0, 0.0);
     }
     let i = x as usize;
