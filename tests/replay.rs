@@ -84,6 +84,35 @@ fn a_4_2_0_recording_is_its_jpeg_files_flagged_and_measured_as_eval_measures_it(
 }
 
 #[test]
+fn the_recorded_rig_states_the_cameras_tone_curve_and_the_replay_fits_through_it() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("replaygamma");
+    let ds = record(&sb, "hard_bands_jpeg.toml", "0.4");
+    let rig = std::fs::read_to_string(ds.join("rig.toml")).unwrap();
+X
+    let max_of = |out: &std::path::Path| {
+        let (status, _, err) =
+            run_to_end(sb.command().arg("replay").arg(&ds).arg("--out").arg(out), Duration::from_secs(120));
+        assert!(status.success(), "replay failed: {status}\n{err}");
+        let lines = read_jsonl(&out.join("measurements.jsonl"));
+        assert_eq!(lines.len(), 4, "one line per frame pair");
+        assert!(lines.iter().all(|l| l["status"] == "ok"), "{lines:?}");
+        read_summary(out)["error"]["verticality_deg"]["max_abs"].as_f64().unwrap()
+    };
+    // The axis nodes take the rig's curve and fit through it, as `plumb eval` does by default.
+    let fitted = max_of(&sb.dir.path().join("fitted"));
+    let eval_fitted = eval_max_deg(&sb, "hard_bands_jpeg.toml", "4", &["--no-baseline"]);
+    assert!((fitted - eval_fitted).abs() < 1e-9, "replay {fitted} vs eval {eval_fitted}");
+    // A rig that states no curve: the camera taken as linear, the area method alone.
+    std::fs::write(ds.join("rig.toml"), rig.replace("gamma = 2.2\n", "")).unwrap();
+    let linear = max_of(&sb.dir.path().join("linear"));
+    let eval_linear = eval_max_deg(&sb, "hard_bands_jpeg.toml", "4", &["--no-baseline", "--gamma", "1"]);
+    assert!((linear - eval_linear).abs() < 1e-9, "replay {linear} vs eval {eval_linear}");
+    assert!((fitted - linear).abs() > 1e-4, "the tone curve moved nothing: {fitted} vs {linear}");
+    assert!(sb.leftovers().is_empty(), "shared memory left behind: {:?}", sb.leftovers());
+}
+
+#[test]
 fn a_broken_frame_is_a_flagged_line_and_nothing_else_is_lost() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sb = Sandbox::new("broken");

@@ -46,7 +46,7 @@ struct CameraToml {
     /// The camera's tone curve, `linear = 255·(level/255)^gamma` (optional; 1, linear, when
     /// absent): its `Gamma` feature, about 2.2 for sRGB. The axis node models it in its edge fit.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    gamma: Option<f32>,
+    gamma: Option<f64>,
 }
 
 /// OpenCV's `[k1, k2, p1, p2, k3]` from the 0, 4 or 5 coefficients a file may give.
@@ -255,7 +255,7 @@ impl Rig {
         for (name, c) in raw.cameras {
             match c.gamma {
                 Some(g) if g.is_finite() && (0.2..=5.0).contains(&g) => {
-                    gammas.insert(name.clone(), g);
+                    gammas.insert(name.clone(), g as f32);
                 }
                 Some(g) => return Err(invalid(format!("cameras.{name}.gamma must be in [0.2, 5], got {g}"))),
                 None => {}
@@ -362,7 +362,8 @@ impl CameraToml {
             t_hull_cam_mm: m.t_cam_from_hull_mm.iter().copied().collect(),
             sigma_rotation_deg: (m.rotation_sigma_rad > 0.0).then(|| m.rotation_sigma_rad.to_degrees()),
             pixel_format: pixel_format.map(|f| plumb_shm_types::pixel_format::name(f).to_string()),
-            gamma,
+            // The shortest decimal of the f32 (2.2, not 2.200000047683716), as a person writes it.
+            gamma: gamma.map(|g| g.to_string().parse().unwrap_or(f64::from(g))),
         }
     }
 }
@@ -438,7 +439,9 @@ mod tests {
         assert_eq!(back.pixel_formats, full.pixel_formats);
         assert_eq!((back.gamma("left"), back.gamma("right")), (1.0, 2.2));
         // A tone curve out of range is an error that names its key.
-        let bad = full.to_toml().unwrap().replace("gamma = 2.2", "gamma = 9.0");
+        let text = full.to_toml().unwrap();
+        assert!(text.contains("gamma = 2.2\n"), "{text}");
+        let bad = text.replace("gamma = 2.2", "gamma = 9.0");
         let err = Rig::from_toml_str(&bad, "bad").unwrap_err().to_string();
         assert!(err.contains("cameras.right.gamma"), "{err}");
         for ((n, a), (m, b)) in back.cameras.iter().zip(&full.cameras) {

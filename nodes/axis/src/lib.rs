@@ -44,6 +44,11 @@ struct Params {
     /// a video stream): `EdgeParams::subsampled_chroma_weight`.
     #[serde(default = "default_subsampled_chroma_weight")]
     subsampled_chroma_weight: f32,
+    /// Refine each edge point by the fit of a blurred step to its profile through the tone
+    /// curve (true), or keep the area method's position (false). Absent: on when the camera's
+    /// tone curve is not linear (`EdgeParams::profile_fit_for`).
+    #[serde(default)]
+    profile_fit: Option<bool>,
 }
 
 fn default_chroma_weight() -> f32 {
@@ -170,13 +175,15 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
     let (index, cam) = cfg.rig.camera(camera).with_context(|| format!("camera {camera} not in the rig"))?;
     let cam = *cam;
     let roi = params.check().map_err(|e| anyhow!(e))?;
+    let gamma = params.gamma.unwrap_or_else(|| cfg.rig.gamma(camera));
     let mut extractor = Extractor::new(ExtractParams {
         edges: EdgeParams {
             row_step: params.row_step.unwrap_or_else(|| EdgeParams::row_step_for(cam.intrinsics.height)).max(1),
             min_contrast: params.min_contrast,
-            gamma: params.gamma.unwrap_or_else(|| cfg.rig.gamma(camera)),
+            gamma,
             chroma_weight: params.chroma_weight,
             subsampled_chroma_weight: params.subsampled_chroma_weight,
+            profile_fit: params.profile_fit.unwrap_or_else(|| EdgeParams::profile_fit_for(gamma)),
             ..EdgeParams::default()
         },
         min_points: params.min_points,

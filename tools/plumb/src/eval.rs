@@ -200,7 +200,7 @@ fn eval_scene(
     name: &str,
     frames: usize,
     (baseline, verbose): (bool, bool),
-    (dump, params, (tone, profile_fit)): (Option<&std::path::Path>, &SolveParams, (Tone, bool)),
+    (dump, params, (tone, profile_fit)): (Option<&std::path::Path>, &SolveParams, (Tone, Option<bool>)),
 ) -> Result<(Stats, Stats)> {
     let truth = scene.truth();
     let cams: Vec<_> = scene.cameras.iter().map(|c| c.model).collect();
@@ -213,7 +213,7 @@ fn eval_scene(
         edges: EdgeParams {
             gamma: tone.gamma(scene),
             row_step: EdgeParams::row_step_for(height_px),
-            profile_fit,
+            profile_fit: profile_fit.unwrap_or_else(|| EdgeParams::profile_fit_for(tone.gamma(scene))),
             ..EdgeParams::default()
         },
         ..ExtractParams::default()
@@ -322,7 +322,7 @@ pub fn run(
     frames: usize,
     (json_out, verbose, baseline): (bool, bool, bool),
     targets: Targets,
-    (dump, max_sigma_deg, edges): (Option<PathBuf>, Option<f64>, (Tone, bool)),
+    (dump, max_sigma_deg, edges): (Option<PathBuf>, Option<f64>, (Tone, Option<bool>)),
 ) -> Result<ExitCode> {
     let mut params = SolveParams::default();
     if let Some(s) = max_sigma_deg {

@@ -114,10 +114,10 @@ enum Command {
         /// a number takes that for every scene (1: a rig that states none).
         #[arg(long)]
         gamma: Option<String>,
-        /// Locate edges by the area method alone, without the fit of a blurred step to each
-        /// profile that follows it by default (the locator before 2026-12-22).
-        #[arg(long)]
-        no_profile_fit: bool,
+        /// The fit of a blurred step to each edge profile after the area method: `on`, `off`,
+        /// or `auto` (the default, as the axis node: on when the camera's tone curve is not 1).
+        #[arg(long, default_value = "auto")]
+        profile_fit: String,
     },
     /// The built-in simulator: preview a scene, record a dataset, render calibration views.
     Sim {
@@ -240,14 +240,20 @@ pub fn main() -> ExitCode {
             dump,
             max_sigma_deg,
             gamma,
-            no_profile_fit,
+            profile_fit,
         } => eval::Tone::parse(gamma.as_deref()).and_then(|tone| {
+            let profile_fit = match profile_fit.as_str() {
+                "auto" => None,
+                "on" => Some(true),
+                "off" => Some(false),
+                other => anyhow::bail!("--profile-fit must be auto, on or off, got {other:?}"),
+            };
             eval::run(
                 scenes,
                 frames,
                 (json, verbose, !no_baseline),
                 eval::Targets { max_deg, min_ok, min_within_3_sigma },
-                (dump, max_sigma_deg, (tone, !no_profile_fit)),
+                (dump, max_sigma_deg, (tone, profile_fit)),
             )
         }),
     };
