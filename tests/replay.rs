@@ -89,7 +89,7 @@ fn the_recorded_rig_states_the_cameras_tone_curve_and_the_replay_fits_through_it
     let sb = Sandbox::new("replaygamma");
     let ds = record(&sb, "hard_bands_jpeg.toml", "0.4");
     let rig = std::fs::read_to_string(ds.join("rig.toml")).unwrap();
-X
+    assert_eq!(rig.matches("gamma = 2.2\n").count(), 2, "each camera's tone curve: {rig}");
     let max_of = |out: &std::path::Path| {
         let (status, _, err) =
             run_to_end(sb.command().arg("replay").arg(&ds).arg("--out").arg(out), Duration::from_secs(120));
