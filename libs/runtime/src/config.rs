@@ -277,12 +277,7 @@ impl PipelineConfig {
                 let attitude = crate::rig::AttitudeSetup::from_toml(raw.attitude.clone().unwrap_or_default(), &name)?;
                 Rig {
                     pixel_formats: cams.cameras.iter().map(|(n, _)| (n.clone(), cams.pixel_format)).collect(),
-                    gammas: cams
-                        .cameras
-                        .iter()
-                        .filter(|_| cams.gamma != 1.0)
-                        .map(|(n, _)| (n.clone(), cams.gamma))
-                        .collect(),
+                    gammas: cams.cameras.iter().map(|(n, _)| (n.clone(), cams.gamma)).collect(),
                     cameras: cams.cameras,
                     attitude,
                 }

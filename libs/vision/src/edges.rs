@@ -299,9 +299,9 @@ fn refine_on_profile(row: &[f32], i: usize, hw: usize, levels: [(f32, f32); 2], 
 
 /// A colour edge's levels for [`refine_through_tone`]: each channel's flank lines in the
 /// camera's levels, and the weights that project the channels onto the profile.
-pub(crate) struct Channels<'a> {
-    pub levels: &'a [[(f32, f32); 2]],
-    pub weights: [f32; 3],
+struct Channels<'a> {
+    levels: &'a [[(f32, f32); 2]],
+    weights: [f32; 3],
 }
 
 /// [`refine_on_profile`] where the camera's tone curve is known: the step is blurred and
@@ -313,7 +313,7 @@ pub(crate) struct Channels<'a> {
 /// clipped noise are symmetric in the camera's levels, so the residuals must be taken there;
 /// decoded, they no longer cancel across the edge (BENCHMARKS.md, "With the camera's tone curve
 /// known"). The model carries the curve instead, and the residuals stay where the noise is even.
-pub(crate) fn refine_through_tone(
+fn refine_through_tone(
     profile: &[f32],
     i: usize,
     hw: usize,
