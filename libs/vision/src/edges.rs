@@ -83,9 +83,7 @@ impl EdgeParams {
             2
         }
     }
-}
 
-impl EdgeParams {
     /// Whether the profile fit is worth its time for a camera whose tone curve is `gamma`: yes
     /// when the curve is not linear, no when it is.
     ///
@@ -94,9 +92,9 @@ impl EdgeParams {
     /// even; with each scene's curve it brings the held-out scenes over 0.01° from ten to three
     /// (BENCHMARKS.md, "The profile fit through the tone curve"). For a linear camera the area
     /// method is already unbiased under a symmetric blur, and the fit's gain there, 30% less
-    /// scatter per point (0.0036 → 0.0019° on hard_cluttered_420, the most), costs half as much
+    /// scatter per point (0.0036 → 0.0021° on hard_cluttered_420, the most), costs half as much
     /// time again per frame: at 30 fps on two 8 Mpx cameras, the p99 from frame to measurement
-    /// goes from 4.5–5.3 ms to 5.9–6.9 ms on this 2-core host, past the 5 ms line.
+    /// goes from 3.6–5.3 ms to 6.8–6.9 ms on this 2-core host, past the 5 ms line.
     pub fn profile_fit_for(gamma: f32) -> bool {
         gamma != 1.0
     }
