@@ -81,6 +81,17 @@ CASES = {
 }
 
 
+# Cameras mounted as found on vessels: a landscape sensor on its side, to see the tall pile
+# along its long side, and one hung upside down under a deck; then both on their sides, one a
+# degree and a half off square.
+CASES["side_and_hung"] = dict(size=(2048, 1536), f=3600.0, pile_d=5500.0, top=24000.0, incl=0.9, azim=60.0,
+                              S=30000.0, theta=90.0, cam_h=12000.0, aim_h=11000.0, cam_roll=(90.0, 180.0),
+                              paint=(0.5, 0.5, 0.52), sun_az=230.0, sun_el=35.0, ambient=0.35, blur=0.9,
+                              jpeg=85)
+CASES["both_on_their_sides"] = dict(CASES["side_and_hung"], cam_roll=(-90.0, 88.5), incl=1.3, azim=285.0,
+                                    sleeve=dict(d=7500.0, height=4000.0, paint=(0.12, 0.12, 0.13)))
+
+
 # The same wire with the pile leaning a quarter turn away, and the control: the same scene
 # without the wire.
 CASES["slanted_wire_near_limb_110"] = dict(CASES["slanted_wire_near_limb"], azim=110.0)

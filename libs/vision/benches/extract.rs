@@ -9,7 +9,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use plumb_sim::{Renderer, Scene};
 use plumb_vision::baseline::baseline_plane;
-use plumb_vision::{EdgeParams, ExtractParams, Extractor, ImageView};
+use plumb_vision::{EdgeParams, ExtractParams, Extractor, ImageView, Turn};
 use std::hint::black_box;
 use std::path::PathBuf;
 
@@ -48,6 +48,19 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("extract/tracked/{name}"), |b| {
             b.iter(|| black_box(tracked.extract(&view, &cam).unwrap()))
         });
+        if name == "pipeline" {
+            // The same camera on its side: the frame it sends is this one turned a quarter
+            // clockwise, and the extractor reads it turned back (a view, no copy).
+            let side = Turn::Quarter;
+            let side_cam = side.camera(&cam);
+            let side_img: Vec<u8> = (0..w * h).map(|i| img[(h - 1 - i % h) * w + i / h]).collect();
+            let side_view = ImageView::gray(&side_img, h, w, h).unwrap();
+            let mut on_side = Extractor::new(params);
+            on_side.extract(&side_view, &side_cam).unwrap();
+            c.bench_function(&format!("extract/tracked_on_its_side/{name}"), |b| {
+                b.iter(|| black_box(on_side.extract(&side_view, &side_cam).unwrap()))
+            });
+        }
         // As in the graph: the frame was just written by another process and no cache holds
         // it (64 MiB read in between evicts it from any L3 this host has).
         let mut cold = vec![0u8; img.len()];

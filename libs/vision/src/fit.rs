@@ -8,6 +8,7 @@
 use crate::edges::{edge_points_both, Background, EdgeParams, EdgePoint, EdgeScratch};
 use crate::image::ImageView;
 use crate::search::{find_pile, Roi, SearchParams};
+use crate::turn::Turn;
 use nalgebra::{Matrix3, Vector3};
 use plumb_model::camera::CameraModel;
 use plumb_model::plane::{axis_plane_from_tangents, ImageLine};
@@ -672,12 +673,15 @@ pub struct Extractor {
     /// The window that covers the edges' blur, found on the full search and kept while tracking.
     window: (usize, usize),
     s: Scratch,
+    /// The turn of the last frame ([`Turn`]: a camera on its side or upside down): a tracked
+    /// path is in the turned frame's pixels.
+    turn: Turn,
 }
 
 impl Extractor {
     pub fn new(params: ExtractParams) -> Self {
         let window = (params.edges.half_window, params.edges.flank);
-        Self { params, track: None, last_inliers: [0; 2], window, s: Scratch::default() }
+        Self { params, track: None, last_inliers: [0; 2], window, s: Scratch::default(), turn: Turn::Upright }
     }
 
     /// The edge points of the last frame (left, right), distorted pixels: what the fits saw.
@@ -690,8 +694,31 @@ impl Extractor {
         self.track = None;
     }
 
-    /// The axis plane of one frame of camera `cam`.
+    /// The axis plane of one frame of camera `cam`. A camera that the rig has on its side or
+    /// upside down has its frame turned upright first ([`Turn`]); the fit's edge lines and the
+    /// edge points come back in the frame's own pixels.
     pub fn extract(&mut self, img: &ImageView, cam: &CameraModel) -> Result<AxisFit, ExtractError> {
+        let turn = Turn::for_camera(cam);
+        if turn != self.turn {
+            self.track = None;
+            self.turn = turn;
+        }
+        if turn == Turn::Upright {
+            return self.extract_upright(img, cam);
+        }
+        let (w, h) = (img.width(), img.height());
+        let roi = self.params.roi;
+        self.params.roi = roi.map(|r| turn.roi(r, w, h));
+        let fit = self.extract_upright(&img.turned(turn), &turn.camera(cam));
+        self.params.roi = roi;
+        for e in self.s.left.iter_mut().chain(self.s.right.iter_mut()) {
+            (e.u, e.v) = turn.back((e.u, e.v), w, h);
+        }
+        fit.map(|f| AxisFit { edge_lines: f.edge_lines.map(|l| turn.line_back(&l, w, h)), ..f })
+    }
+
+    /// [`Self::extract`] on a frame in which the hull's up is the image's up.
+    fn extract_upright(&mut self, img: &ImageView, cam: &CameraModel) -> Result<AxisFit, ExtractError> {
         if self.params.track {
             if let Some(paths) = self.track {
                 let before = self.last_inliers;

@@ -1,6 +1,9 @@
 //! A borrowed frame in any of the layouts cameras deliver: 8-bit grey, RGB, or a Bayer mosaic
 //! (demosaiced on the fly, only where the extractor looks). Row segments come out averaged over
-//! a few rows and split into channels, so edge code is one loop over 1 or 3 channels.
+//! a few rows and split into channels, so edge code is one loop over 1 or 3 channels. A view
+//! may present its buffer turned by quarter turns (a camera on its side), with no copy.
+
+use crate::turn::Turn;
 
 /// How a frame's bytes hold its pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -40,6 +43,9 @@ pub struct ImageView<'a> {
     layout: Layout,
     /// The frame's colours came at half resolution (4:2:0 JPEG, a video stream).
     subsampled_chroma: bool,
+    /// How the view presents the buffer: turned clockwise by quarter turns (a camera on its
+    /// side or upside down, `crate::turn`); its pixels, sizes and rows are the turned frame's.
+    turn: Turn,
 }
 
 /// The weight of a 3×3 neighbour in the bilinear demosaic: centre 1, edges ½, corners ¼.
@@ -57,6 +63,7 @@ impl<'a> ImageView<'a> {
             stride,
             layout,
             subsampled_chroma: false,
+            turn: Turn::Upright,
         })
     }
 
@@ -64,6 +71,12 @@ impl<'a> ImageView<'a> {
     /// source said so: a 4:2:0 JPEG file, a decoded video stream).
     pub fn with_subsampled_chroma(self, subsampled: bool) -> Self {
         Self { subsampled_chroma: subsampled, ..self }
+    }
+
+    /// The same buffer seen turned clockwise by `turn` (on top of any turn it has): nothing is
+    /// copied; rows of the turned frame are read down the buffer's columns.
+    pub fn turned(self, turn: Turn) -> Self {
+        Self { turn: self.turn.then(turn), ..self }
     }
 
     /// Whether the frame's hue is coarser than its luma, and coded so: its source marked it
@@ -81,11 +94,11 @@ impl<'a> ImageView<'a> {
     }
 
     pub fn width(&self) -> usize {
-        self.width
+        self.turn.size(self.width, self.height).0
     }
 
     pub fn height(&self) -> usize {
-        self.height
+        self.turn.size(self.width, self.height).1
     }
 
     pub fn layout(&self) -> Layout {
@@ -101,9 +114,30 @@ impl<'a> ImageView<'a> {
     /// in no cache, and rows a stride apart are a pattern the hardware prefetcher does not
     /// follow. Rows and pixels outside the frame are ignored.
     pub fn prefetch(&self, v: usize, lo: usize, n: usize) {
-        if v >= self.height || lo >= self.width {
+        if v >= self.height() || lo >= self.width() {
             return;
         }
+        if self.turn == Turn::Upright {
+            return self.prefetch_span(v, lo, n);
+        }
+        let (w, h, bpp) = (self.width, self.height, self.layout.bytes_per_pixel());
+        let (a, b) = (self.turn.back_px(lo, v, w, h), self.turn.back_px((lo + n).min(self.width()) - 1, v, w, h));
+        if a.1 == b.1 {
+            // Half a turn: the turned row is a buffer row, reversed.
+            return self.prefetch_span(a.1, a.0.min(b.0), a.0.abs_diff(b.0) + 1);
+        }
+        // A quarter turn: the turned row runs down a column of the buffer, one line a pixel, and
+        // the next turned rows run down the next columns, on the same lines. Hinted once, from
+        // the row on the lines' first column; the rows before it were hinted with their own.
+        if (std::ptr::from_ref(&self.bytes(a.1)[a.0 * bpp]) as usize) % 64 < bpp {
+            for vb in a.1.min(b.1)..=a.1.max(b.1) {
+                prefetch_line(&self.bytes(vb)[a.0 * bpp]);
+            }
+        }
+    }
+
+    /// [`Self::prefetch`] of pixels `lo..lo + n` of the buffer's row `v` (all inside it).
+    fn prefetch_span(&self, v: usize, lo: usize, n: usize) {
         let bpp = self.layout.bytes_per_pixel();
         let row = self.bytes(v);
         let (start, end) = (lo * bpp, ((lo + n) * bpp).min(row.len()));
@@ -162,6 +196,10 @@ impl<'a> ImageView<'a> {
 
     /// Adds row `v`, columns `lo..lo + n`, into `acc` (channel-major: `acc[c·n + i]`).
     pub fn add_row(&self, v: usize, lo: usize, n: usize, acc: &mut [f32]) {
+        if self.turn != Turn::Upright {
+            self.add_turned_row(v, lo, n, acc);
+            return;
+        }
         let row = self.bytes(v);
         match self.layout {
             Layout::Gray => {
@@ -188,34 +226,14 @@ impl<'a> ImageView<'a> {
                 }
                 // Inside: each pixel's own colour, and the others from its 4 (edges) or 4
                 // (corners) or 2 (a row's or a column's) neighbours of that colour.
-                let (up, mid, down) = (self.bytes(v - 1), row, self.bytes(v + 1));
-                let px = |r: &[u8], u: usize| f32::from(r[u]);
+                let rows = [self.bytes(v - 1), row, self.bytes(v + 1)];
                 for i in 0..n {
                     let u = lo + i;
-                    if u == 0 || u + 1 >= self.width {
-                        for c in 0..3u8 {
-                            acc[c as usize * n + i] += self.bayer_at(cell, u, v, c);
-                        }
-                        continue;
-                    }
-                    let own = cell[(v % 2) * 2 + u % 2] as usize;
-                    let row_other = cell[(v % 2) * 2 + (u + 1) % 2] as usize;
-                    let col_other = cell[((v + 1) % 2) * 2 + u % 2] as usize;
-                    let cross = 0.25 * (px(up, u) + px(down, u) + px(mid, u - 1) + px(mid, u + 1));
-                    let diag = 0.25 * (px(up, u - 1) + px(up, u + 1) + px(down, u - 1) + px(down, u + 1));
-                    let horiz = 0.5 * (px(mid, u - 1) + px(mid, u + 1));
-                    let vert = 0.5 * (px(up, u) + px(down, u));
-                    let mut rgb = [0.0f32; 3];
-                    rgb[own] = px(mid, u);
-                    if own == 1 {
-                        // A green site: R and B from its row and its column.
-                        rgb[row_other] = horiz;
-                        rgb[col_other] = vert;
+                    let rgb = if u == 0 || u + 1 >= self.width {
+                        [0, 1, 2].map(|c| self.bayer_at(cell, u, v, c))
                     } else {
-                        // A red or blue site: green from the cross, the other from the corners.
-                        rgb[1] = cross;
-                        rgb[2 - own] = diag;
-                    }
+                        bayer_inside(cell, rows, u, v)
+                    };
                     acc[i] += rgb[0];
                     acc[n + i] += rgb[1];
                     acc[2 * n + i] += rgb[2];
@@ -224,12 +242,65 @@ impl<'a> ImageView<'a> {
         }
     }
 
+    /// [`Self::add_row`] of a turned view: each pixel from where the turn takes it in the
+    /// buffer. A Bayer pixel is demosaiced there, in the buffer's own rows and columns: the
+    /// bilinear demosaic treats rows and columns alike, so that is the turned mosaic's.
+    fn add_turned_row(&self, v: usize, lo: usize, n: usize, acc: &mut [f32]) {
+        let (w, h) = (self.width, self.height);
+        if n == 0 {
+            return;
+        }
+        if self.layout != Layout::Gray && !matches!(self.layout, Layout::Rgb) {
+            return self.add_turned_bayer_row(v, lo, n, acc);
+        }
+        // The row's pixels lie evenly spaced in the buffer: down a column (a stride apart) or
+        // along a row, reversed. One address and one step, not a turn per pixel.
+        let bpp = self.layout.bytes_per_pixel();
+        let at = |i: usize| {
+            let (u, vb) = self.turn.back_px(lo + i, v, w, h);
+            (vb * self.stride + u * bpp) as isize
+        };
+        let (first, step) = (at(0), if n > 1 { at(1) - at(0) } else { 0 });
+        let last = first + step * (n as isize - 1);
+        if first.min(last) < 0 || first.max(last) as usize + bpp > self.data.len() {
+            return;
+        }
+        for i in 0..n {
+            let o = (first + step * i as isize) as usize;
+            if bpp == 1 {
+                acc[i] += f32::from(self.data[o]);
+            } else {
+                for c in 0..3 {
+                    acc[c * n + i] += f32::from(self.data[o + c]);
+                }
+            }
+        }
+    }
+
+    /// [`Self::add_turned_row`] of a Bayer frame, pixel by pixel.
+    fn add_turned_bayer_row(&self, v: usize, lo: usize, n: usize, acc: &mut [f32]) {
+        let (w, h) = (self.width, self.height);
+        for i in 0..n {
+            let (u, vb) = self.turn.back_px(lo + i, v, w, h);
+            if let Layout::Bayer(cell) = self.layout {
+                let rgb = if u == 0 || u + 1 >= w || vb == 0 || vb + 1 >= h {
+                    [0, 1, 2].map(|c| self.bayer_at(cell, u, vb, c))
+                } else {
+                    bayer_inside(cell, [self.bytes(vb - 1), self.bytes(vb), self.bytes(vb + 1)], u, vb)
+                };
+                for (c, x) in rgb.into_iter().enumerate() {
+                    acc[c * n + i] += x;
+                }
+            }
+        }
+    }
+
     /// The mean of rows `r0..=r1` over columns `lo..lo + n`, channel-major, into `out`.
     pub fn mean_rows(&self, r0: usize, r1: usize, lo: usize, n: usize, out: &mut Vec<f32>) {
         out.clear();
-        if self.layout == Layout::Gray {
+        if self.layout == Layout::Gray && self.turn == Turn::Upright {
             // The hot path of grey frames: integer sums, one conversion.
-            let rows = r0..=r1.min(self.height - 1);
+            let rows = r0..=r1.min(self.height() - 1);
             // A tracked edge's window is 37–59 px: a 64-sum array to zero, not 128.
             if n <= 64 {
                 self.grey_means::<64>(rows, lo, n, out);
@@ -240,12 +311,46 @@ impl<'a> ImageView<'a> {
                 return;
             }
         }
+        let quarter = matches!(self.turn, Turn::Quarter | Turn::ThreeQuarters);
+        if quarter && matches!(self.layout, Layout::Gray | Layout::Rgb) && r0 <= r1 && n > 0 {
+            return self.turned_means(r0, r1.min(self.height() - 1), lo, n, out);
+        }
         out.resize(self.channels() * n, 0.0);
-        for r in r0..=r1.min(self.height - 1) {
+        for r in r0..=r1.min(self.height() - 1) {
             self.add_row(r, lo, n, out);
         }
-        let k = (r1.min(self.height - 1) + 1 - r0) as f32;
+        let k = (r1.min(self.height() - 1) + 1 - r0) as f32;
         out.iter_mut().for_each(|x| *x /= k.max(1.0));
+    }
+
+    /// [`Self::mean_rows`] of a grey or RGB view turned a quarter: the turned rows `r0..=r1`
+    /// are neighbouring columns of the buffer, so each turned pixel's mean is of a run of
+    /// bytes of one buffer row.
+    fn turned_means(&self, r0: usize, r1: usize, lo: usize, n: usize, out: &mut Vec<f32>) {
+        let (w, h, nc) = (self.width, self.height, self.channels());
+        out.resize(nc * n, 0.0);
+        let k = (r1 + 1 - r0) as f32;
+        // The runs are the same columns of every buffer row; the rows step by one.
+        let ((ua, first), (ub, _)) = (self.turn.back_px(lo, r0, w, h), self.turn.back_px(lo, r1, w, h));
+        let last = self.turn.back_px(lo + n - 1, r0, w, h).1;
+        let cols = ua.min(ub) * nc..(ua.max(ub) + 1) * nc;
+        for i in 0..n {
+            let vb = if last >= first { first + i } else { first - i };
+            let run = &self.bytes(vb)[cols.clone()];
+            if nc == 1 {
+                out[i] = run.iter().map(|&x| u32::from(x)).sum::<u32>() as f32 / k;
+            } else {
+                let mut sum = [0u32; 3];
+                for px in run.chunks_exact(3) {
+                    for c in 0..3 {
+                        sum[c] += u32::from(px[c]);
+                    }
+                }
+                for c in 0..3 {
+                    out[c * n + i] = sum[c] as f32 / k;
+                }
+            }
+        }
     }
 
     /// The means over `rows` of a grey frame's pixels `lo..lo + n` (`n ≤ N`), into `out`.
@@ -270,7 +375,7 @@ impl<'a> ImageView<'a> {
 
     /// Luma (Rec. 601) of row `v` over its width, into `out`: what a grey tool sees.
     pub fn luma_row(&self, v: usize, out: &mut Vec<f32>) {
-        let n = self.width;
+        let n = self.width();
         let mut acc = vec![0.0f32; self.channels() * n];
         self.add_row(v, 0, n, &mut acc);
         out.clear();
@@ -283,14 +388,36 @@ impl<'a> ImageView<'a> {
 
     /// The frame as contiguous 8-bit grey (luma), for tools that only take grey (the baseline).
     pub fn to_gray(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(self.width * self.height);
+        let mut out = Vec::with_capacity(self.width() * self.height());
         let mut row = Vec::new();
-        for v in 0..self.height {
+        for v in 0..self.height() {
             self.luma_row(v, &mut row);
             out.extend(row.iter().map(|x| (x + 0.5) as u8));
         }
         out
     }
+}
+
+/// The bilinear demosaic at (u, v) of a Bayer frame, inside it (its rows `v − 1`, `v`, `v + 1`
+/// in `rows`, and `0 < u < width − 1`): each pixel's own colour, and the others from its 4
+/// (edges) or 4 (corners) or 2 (a row's or a column's) neighbours of that colour.
+fn bayer_inside(cell: [u8; 4], [up, mid, down]: [&[u8]; 3], u: usize, v: usize) -> [f32; 3] {
+    let px = |r: &[u8], u: usize| f32::from(r[u]);
+    let own = cell[(v % 2) * 2 + u % 2] as usize;
+    let row_other = cell[(v % 2) * 2 + (u + 1) % 2] as usize;
+    let col_other = cell[((v + 1) % 2) * 2 + u % 2] as usize;
+    let mut rgb = [0.0f32; 3];
+    rgb[own] = px(mid, u);
+    if own == 1 {
+        // A green site: R and B from its row and its column.
+        rgb[row_other] = 0.5 * (px(mid, u - 1) + px(mid, u + 1));
+        rgb[col_other] = 0.5 * (px(up, u) + px(down, u));
+    } else {
+        // A red or blue site: green from the cross, the other from the corners.
+        rgb[1] = 0.25 * (px(up, u) + px(down, u) + px(mid, u - 1) + px(mid, u + 1));
+        rgb[2 - own] = 0.25 * (px(up, u - 1) + px(up, u + 1) + px(down, u - 1) + px(down, u + 1));
+    }
+    rgb
 }
 
 /// Asks the cache for the line holding `byte` (x86-64: `prefetcht0`; elsewhere nothing).

@@ -16,6 +16,7 @@ pub mod fit;
 pub mod image;
 pub mod search;
 pub mod tone;
+pub mod turn;
 pub mod video;
 pub mod workflow;
 
@@ -23,3 +24,4 @@ pub use edges::EdgeParams;
 pub use fit::{extract_axis, AxisFit, ExtractError, ExtractParams, Extractor};
 pub use image::{ImageView, Layout};
 pub use search::{Roi, SearchParams};
+pub use turn::Turn;

@@ -124,3 +124,49 @@ fn the_next_frame_is_tracked_not_searched_again() {
     assert!(second.tracked, "the second frame is tracked from the first");
     assert!((second.normal_hull - first.normal_hull).norm() < 1e-6);
 }
+
+#[test]
+fn a_camera_on_its_side_or_upside_down_measures_as_it_would_upright() {
+    use plumb_vision::{Roi, Turn};
+    // The frame a camera on its side sends is the upright one turned: worked here by hand, and
+    // the rig's camera is the same camera turned with it. The extractor must turn it back and
+    // find the same plane, and hand its lines back in the frame's own pixels.
+    let scene = scene([-0.12, 0.04, 0.0009, -0.0006, 0.0]);
+    let cam = &scene.cameras[0].model;
+    let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+    let mut img = vec![0u8; w * h];
+    assert!(render_frame(&scene, cam, 0.0, &mut img, w));
+    let roi = Roi { u0: 300, v0: 200, u1: 1900, v1: 3900 };
+    let params = ExtractParams { roi: Some(roi), ..ExtractParams::default() };
+    let upright = extract_axis(&ImageView::gray(&img, w, h, w).unwrap(), cam, &params).unwrap();
+    for turn in [Turn::Quarter, Turn::Half, Turn::ThreeQuarters] {
+        let (tw, th) = turn.size(w, h);
+        let sent: Vec<u8> = (0..tw * th)
+            .map(|i| {
+                let (tu, tv) = (i % tw, i / tw);
+                let (u, v) = match turn {
+                    Turn::Quarter => (tv, h - 1 - tu),
+                    Turn::Half => (w - 1 - tu, h - 1 - tv),
+                    _ => (w - 1 - tv, tu),
+                };
+                img[v * w + u]
+            })
+            .collect();
+        let side_cam = turn.camera(cam);
+        assert_ne!(Turn::for_camera(&side_cam), Turn::Upright);
+        let side_params = ExtractParams { roi: Some(turn.roi(roi, w, h)), ..params };
+        let side = extract_axis(&ImageView::gray(&sent, tw, th, tw).unwrap(), &side_cam, &side_params).unwrap();
+        let off = side.normal_hull.cross(&upright.normal_hull).norm();
+        assert!(off < 1e-9, "{turn:?}: plane normal {off:.1e} rad off the upright camera's");
+        assert!((side.normal_cov - upright.normal_cov).norm() < 1e-9 * upright.normal_cov.norm().max(1e-30));
+        assert_eq!(side.inliers, upright.inliers, "{turn:?}");
+        for (l_side, l_up) in side.edge_lines.iter().zip(&upright.edge_lines) {
+            for v in [0.0, 2048.0, 4095.0] {
+                let u = -(l_up.b * v + l_up.c) / l_up.a;
+                let (su, sv) = turn.forward((u, v), w, h);
+                let dist = l_side.eval(su, sv) / l_side.a.hypot(l_side.b);
+                assert!(dist.abs() < 1e-6, "{turn:?}: the upright edge's pixel is {dist} px off the turned line");
+            }
+        }
+    }
+}
