@@ -436,25 +436,30 @@ fn prefetch_line(byte: &u8) {
     let _ = byte;
 }
 
+/// Test frames: a `w × h` ramp, colour (u·10, v·10, 100) at each pixel, as RGB and as its RGGB
+/// mosaic (`[0, 1, 1, 2]`), on which the bilinear demosaic is exact inside.
+#[cfg(test)]
+pub(crate) fn ramp_frames(w: usize, h: usize) -> (Vec<u8>, Vec<u8>, [u8; 4]) {
+    let colour = |u: usize, v: usize, c: usize| [u as u8 * 10, v as u8 * 10, 100][c];
+    let rgb = (0..h).flat_map(|v| (0..w).flat_map(move |u| (0..3).map(move |c| colour(u, v, c)))).collect();
+    let cell = [0u8, 1, 1, 2];
+    let raw = (0..h).flat_map(|v| (0..w).map(move |u| colour(u, v, cell[(v % 2) * 2 + u % 2] as usize))).collect();
+    (rgb, raw, cell)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn every_layout_reads_the_same_colours() {
-        // A 4×4 image: colour (u·10, v·10, 100) at each pixel.
         let (w, h) = (4usize, 4usize);
-        let colour = |u: usize, v: usize, c: usize| [u as u8 * 10, v as u8 * 10, 100][c];
-        let rgb: Vec<u8> =
-            (0..h).flat_map(|v| (0..w).flat_map(move |u| (0..3).map(move |c| colour(u, v, c)))).collect();
+        let (rgb, raw, cell) = ramp_frames(w, h);
         let view = ImageView::new(&rgb, w, h, 3 * w, Layout::Rgb).unwrap();
         let mut out = Vec::new();
         view.mean_rows(1, 2, 1, 2, &mut out);
         assert_eq!(out, vec![10.0, 20.0, 15.0, 15.0, 100.0, 100.0]);
-        // RGGB mosaic of the same image: inside, the bilinear demosaic of a linear ramp is exact.
-        let cell = [0u8, 1, 1, 2];
-        let raw: Vec<u8> =
-            (0..h).flat_map(|v| (0..w).map(move |u| colour(u, v, cell[(v % 2) * 2 + u % 2] as usize))).collect();
+        // The mosaic of the same image: inside, the bilinear demosaic of a linear ramp is exact.
         let bayer = ImageView::new(&raw, w, h, w, Layout::Bayer(cell)).unwrap();
         bayer.mean_rows(1, 2, 1, 2, &mut out);
         assert_eq!(out, vec![10.0, 20.0, 15.0, 15.0, 100.0, 100.0]);

@@ -239,15 +239,11 @@ mod tests {
 
     #[test]
     fn a_turned_view_reads_the_turned_frames_pixels_and_demosaics_as_the_turned_mosaic() {
-        use crate::image::{ImageView, Layout};
+        use crate::image::{ramp_frames, ImageView, Layout};
         // An RGB frame and its RGGB mosaic (a ramp: inside, the bilinear demosaic is exact).
         let (w, h) = (6usize, 4usize);
+        let (rgb, raw, cell) = ramp_frames(w, h);
         let colour = |u: usize, v: usize, c: usize| [u as u8 * 10, v as u8 * 10, 100][c];
-        let rgb: Vec<u8> =
-            (0..h).flat_map(|v| (0..w).flat_map(move |u| (0..3).map(move |c| colour(u, v, c)))).collect();
-        let cell = [0u8, 1, 1, 2];
-        let raw: Vec<u8> =
-            (0..h).flat_map(|v| (0..w).map(move |u| colour(u, v, cell[(v % 2) * 2 + u % 2] as usize))).collect();
         let rgb_view = ImageView::new(&rgb, w, h, 3 * w, Layout::Rgb).unwrap();
         let raw_view = ImageView::new(&raw, w, h, w, Layout::Bayer(cell)).unwrap();
         // Where each turn puts pixel (u, v), worked by hand: a quarter clockwise takes the
