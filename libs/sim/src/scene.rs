@@ -30,7 +30,8 @@ pub struct Layout {
     pub camera_height_mm: f64,
     #[serde(default = "default_aim_height")]
     pub aim_height_mm: f64,
-    /// Roll of each camera about its optical axis (left, right), degrees.
+    /// Roll of each camera about its optical axis (left, right), degrees: within
+    /// [`MAX_ROLL_OFF_UPRIGHT_DEG`] of upright or of upside down, which the renderer draws.
     #[serde(default)]
     pub camera_roll_deg: [f64; 2],
     /// Each camera turned away from the pile (left, right): [right, down] degrees, so the pile
@@ -50,7 +51,7 @@ pub struct ExtraCamera {
     pub name: String,
     /// Its optical centre, hull frame, mm (the pile stands at (0, S) on the water line).
     pub at_hull_mm: [f64; 3],
-    /// Roll about its optical axis, degrees.
+    /// Roll about its optical axis, degrees (as `camera_roll_deg`).
     #[serde(default)]
     pub roll_deg: f64,
 }
@@ -549,6 +550,18 @@ pub struct Scene {
     pub sensor: SensorSim,
 }
 
+/// How far a camera may be rolled off upright (or off upside down) and its frames still be drawn
+/// right: the renderer draws the pile's band row by row where both limbs cross the row, so a
+/// limb that leaves the frame by its side cuts the band off there (at 30° a 2048×4096 frame of
+/// full_clean shows a truncated parallelogram).
+pub const MAX_ROLL_OFF_UPRIGHT_DEG: f64 = 20.0;
+
+/// Whether a camera rolled by `roll_deg` about its optical axis is one the renderer draws right.
+fn drawable_roll(roll_deg: f64) -> bool {
+    let r = roll_deg.rem_euclid(180.0);
+    roll_deg.is_finite() && r.min(180.0 - r) <= MAX_ROLL_OFF_UPRIGHT_DEG
+}
+
 /// A camera at `centre` (hull frame) whose optical axis points at `target`, rolled about it.
 pub fn look_at(intrinsics: Intrinsics, centre: Vec3, target: Vec3, roll_deg: f64) -> Result<CameraModel, SceneError> {
     let z = (target - centre)
@@ -679,6 +692,14 @@ impl Scene {
                     "occluder {o:?}: sizes must be positive (a ring wider than the pile, a wire clear of it, a turbine far away), shade in 0–255"
                 )));
             }
+        }
+        let rolls = t.layout.camera_roll_deg.iter().chain(t.layout.extra_camera.iter().map(|e| &e.roll_deg));
+        if let Some(r) = rolls.copied().find(|r| !drawable_roll(*r)) {
+            return Err(SceneError::Invalid(format!(
+                "a camera's roll of {r}°: the simulator draws the pile row by row, between limbs that both cross \
+                 the row, so a camera must stand within {MAX_ROLL_OFF_UPRIGHT_DEG}° of upright or of upside down \
+                 (plumb measures a camera on its side; tools/independent-render.py renders one)"
+            )));
         }
         let vessel = match t.vessel_deg {
             Some([r, p, y]) => EulerDeg::new(r, p, y),
@@ -844,4 +865,29 @@ impl Scene {
 /// A rotation about an axis by an angle, for tests and layouts.
 pub fn rotation(axis: Vec3, angle_rad: f64) -> Mat3 {
     *Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle_rad).matrix()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_rolls(rolls: &str) -> Result<Scene, SceneError> {
+        let text = format!(
+            "pile_diameter_mm = 5000.0\npile_top_mm = 25000.0\ninclination_deg = 0.5\nazimuth_deg = 30.0\n\
+             [layout]\ndistance_s_mm = 30000.0\naxis_angle_deg = 90.0\ncamera_roll_deg = {rolls}\n\
+             [camera]\nwidth = 2048\nheight = 4096\nfx = 7360.0\nfy = 7360.0\ncx = 1024.0\ncy = 2048.0\n"
+        );
+        Scene::from_toml(&toml::from_str(&text).map_err(|e| SceneError::Invalid(e.to_string()))?)
+    }
+
+    #[test]
+    fn a_camera_rolled_past_what_the_renderer_draws_is_refused_by_name() {
+        for ok in ["[0.0, 0.0]", "[15.0, -20.0]", "[180.0, -175.0]", "[200.0, 0.0]"] {
+            assert!(with_rolls(ok).is_ok(), "{ok}");
+        }
+        for bad in ["[90.0, 0.0]", "[0.0, -30.0]", "[135.0, 0.0]", "[0.0, inf]"] {
+            let err = with_rolls(bad).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(err.contains("roll") && err.contains("upright"), "{bad}: {err}");
+        }
+    }
 }
