@@ -73,3 +73,23 @@ fn no_wrong_ok_on_the_held_out_scenes_with_wires_and_towers_by_the_limbs() {
         }
     }
 }
+
+#[test]
+fn a_rolling_shutter_on_a_rolling_vessel_is_taken_out_or_flagged() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sb = Sandbox::new("accuracy-shutter");
+    // Each row 30 ms apart first to last while the vessel rolls ±2.5°: taken as a global
+    // shutter, its ok pairs were off by up to 0.02° and 0 of 10 within 3σ (BENCHMARKS.md,
+    // "A rolling shutter"). With the readout in the rig, fusion turns each row back to the
+    // frame's time, and σ takes what the first-order model leaves.
+    let (status, out, err) = eval_scenes(
+        &sb,
+        &["hard_rolling_shutter.toml"],
+        &["--frames", "10", "--max-deg", "0.02", "--min-ok", "0.9", "--min-3sigma", "0.9"],
+    );
+    assert!(status.success(), "{err}\n{out}");
+    let rows: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let p = &rows[0]["plumb"];
+    assert!(p["max_abs_verticality_deg"].as_f64().unwrap() <= 0.01, "{p}");
+    assert!(p["within_3_sigma"].as_f64().unwrap() >= 0.9, "{p}");
+}

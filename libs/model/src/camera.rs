@@ -139,6 +139,10 @@ pub struct CameraModel {
     /// 1σ of the camera's orientation in the hull frame, radians, about any axis (the rig's
     /// optional `sigma_rotation_deg`, which `calib extrinsics` fills); 0 when taken as exact.
     pub rotation_sigma_rad: f64,
+    /// A rolling shutter's readout, seconds: the first row is exposed this long before the
+    /// last, and the frame's exposure time is its middle row's (the rig's optional
+    /// `readout_ms`); 0 for a global shutter.
+    pub readout_s: f64,
 }
 
 impl CameraModel {
@@ -153,7 +157,7 @@ impl CameraModel {
         if t_cam_from_hull_mm.iter().any(|v| !v.is_finite()) {
             return Err(ModelError::BadTranslation);
         }
-        Ok(Self { intrinsics, cam_from_hull, t_cam_from_hull_mm, rotation_sigma_rad: 0.0 })
+        Ok(Self { intrinsics, cam_from_hull, t_cam_from_hull_mm, rotation_sigma_rad: 0.0, readout_s: 0.0 })
     }
 
     /// The camera's optical centre in the hull frame, mm: `−Rᵀ·t`.

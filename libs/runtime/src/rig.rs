@@ -39,6 +39,10 @@ struct CameraToml {
     /// 1σ of the orientation, degrees (optional; `calib extrinsics` writes it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     sigma_rotation_deg: Option<f64>,
+    /// A rolling shutter's readout, first row to last, ms (optional; absent: a global shutter).
+    /// The frames' `exposure_ns` is then the middle row's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    readout_ms: Option<f64>,
     /// What the camera's frames hold when their files do not say (a raw Bayer PNG looks grey):
     /// "Mono8", "RGB8", "BayerRG8", "BayerBG8", "BayerGR8", "BayerGB8".
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -302,6 +306,11 @@ impl Rig {
                 }
                 None => {}
             }
+            match c.readout_ms {
+                Some(v) if v.is_finite() && (0.0..1000.0).contains(&v) => model.readout_s = v / 1e3,
+                Some(v) => return Err(invalid(format!("cameras.{name}.readout_ms must be in [0, 1000), got {v}"))),
+                None => {}
+            }
             cameras.push((name, model));
         }
         let attitude = AttitudeSetup::from_toml(raw.attitude.unwrap_or_default(), origin)?;
@@ -361,6 +370,7 @@ impl CameraToml {
             r_hull_cam: (0..9).map(|i| m.cam_from_hull[(i / 3, i % 3)]).collect(),
             t_hull_cam_mm: m.t_cam_from_hull_mm.iter().copied().collect(),
             sigma_rotation_deg: (m.rotation_sigma_rad > 0.0).then(|| m.rotation_sigma_rad.to_degrees()),
+            readout_ms: (m.readout_s > 0.0).then_some(m.readout_s * 1e3),
             pixel_format: pixel_format.map(|f| plumb_shm_types::pixel_format::name(f).to_string()),
             // The shortest decimal of the f32 (2.2, not 2.200000047683716), as a person writes it.
             gamma: gamma.map(|g| g.to_string().parse().unwrap_or(f64::from(g))),
@@ -434,6 +444,7 @@ mod tests {
         full.cameras[0].1.rotation_sigma_rad = 0.003_f64.to_radians();
         full.pixel_formats.insert("left".into(), plumb_shm_types::pixel_format::BAYER_RG8);
         full.gammas.insert("right".into(), 2.2);
+        full.cameras[1].1.readout_s = 0.025;
         let back = Rig::from_toml_str(&full.to_toml().unwrap(), "back").unwrap();
         assert_eq!(back.attitude, full.attitude);
         assert_eq!(back.pixel_formats, full.pixel_formats);
@@ -444,11 +455,16 @@ mod tests {
         let bad = text.replace("gamma = 2.2", "gamma = 9.0");
         let err = Rig::from_toml_str(&bad, "bad").unwrap_err().to_string();
         assert!(err.contains("cameras.right.gamma"), "{err}");
+        assert!(text.contains("readout_ms = 25.0\n"), "{text}");
+        let bad = text.replace("readout_ms = 25.0", "readout_ms = -1.0");
+        let err = Rig::from_toml_str(&bad, "bad").unwrap_err().to_string();
+        assert!(err.contains("cameras.right.readout_ms"), "{err}");
         for ((n, a), (m, b)) in back.cameras.iter().zip(&full.cameras) {
             assert_eq!(n, m);
             assert_eq!(a.intrinsics, b.intrinsics);
             assert_eq!((a.cam_from_hull, a.t_cam_from_hull_mm), (b.cam_from_hull, b.t_cam_from_hull_mm));
             assert!((a.rotation_sigma_rad - b.rotation_sigma_rad).abs() < 1e-15);
+            assert!((a.readout_s - b.readout_s).abs() < 1e-15);
         }
     }
 

@@ -314,6 +314,19 @@ impl Stroke {
 /// row, linear RGB), before the optics (see [`optics`], which is linear: it is applied to the
 /// planes the output needs). Returns `false` when the camera cannot see the pile.
 pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, out: &mut [Rgb]) -> bool {
+    let h = cam.intrinsics.height as usize;
+    render_clean_rows(scene, cam, global_from_hull, out, 0..h)
+}
+
+/// [`render_clean`] of the rows `rows` only (the others are left as they are): a rolling
+/// shutter's band of rows, seen at its own time.
+fn render_clean_rows(
+    scene: &Scene,
+    cam: &CameraModel,
+    global_from_hull: &Mat3,
+    out: &mut [Rgb],
+    rows: std::ops::Range<usize>,
+) -> bool {
     let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
     if w == 0 || out.len() < w * h {
         return false;
@@ -492,7 +505,7 @@ pub fn render_clean(scene: &Scene, cam: &CameraModel, global_from_hull: &Mat3, o
             }
         }
     };
-    for (v, row) in out.chunks_mut(w).take(h).enumerate() {
+    for (v, row) in out.chunks_mut(w).take(h).enumerate().take(rows.end).skip(rows.start) {
         let vf = v as f64;
         // Background: sky above the horizon, textured sea below (pinhole rays: texture only).
         let d0 = r_gc * Vec3::new(-k.cx / k.fx, (vf - k.cy) / k.fy, 1.0);
@@ -864,31 +877,48 @@ impl Renderer {
         if stride < w * bpp || h == 0 || out.len() < stride * (h - 1) + w * bpp {
             return false;
         }
-        // The poses over the exposure (one when the vessel is still or the exposure is short).
-        let times: Vec<f64> = if scene.look.exposure_ms > 0.0 && scene.moves() {
-            let e = scene.look.exposure_ms / 1e3;
-            (0..EXPOSURE_SAMPLES).map(|i| t_s + e * ((i as f64 + 0.5) / EXPOSURE_SAMPLES as f64 - 0.5)).collect()
-        } else {
-            vec![t_s]
-        };
-        let poses: Vec<Mat3> = times.iter().map(|t| scene.vessel_at(*t).global_from_hull()).collect();
+        // The poses over the exposure (one when the vessel is still or the exposure is short),
+        // per band of rows of a rolling shutter (one band for a global shutter): band k's rows
+        // are exposed `((k + ½)/bands − ½)·readout` from the frame's time.
+        let moving = scene.moves();
+        let bands = if scene.look.readout_ms > 0.0 && moving { SHUTTER_BANDS.min(h.max(1)) } else { 1 };
+        let band_poses: Vec<Vec<Mat3>> = (0..bands)
+            .map(|b| {
+                let t = t_s + scene.look.readout_ms / 1e3 * ((b as f64 + 0.5) / bands as f64 - 0.5);
+                let times: Vec<f64> = if scene.look.exposure_ms > 0.0 && moving {
+                    let e = scene.look.exposure_ms / 1e3;
+                    (0..EXPOSURE_SAMPLES).map(|i| t + e * ((i as f64 + 0.5) / EXPOSURE_SAMPLES as f64 - 0.5)).collect()
+                } else {
+                    vec![t]
+                };
+                times.iter().map(|t| scene.vessel_at(*t).global_from_hull()).collect()
+            })
+            .collect();
         let bits: Vec<u64> =
-            poses.iter().flat_map(|p| p.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>()).collect();
+            band_poses.iter().flatten().flat_map(|p| p.as_slice().iter().map(|v| v.to_bits())).collect();
         if self.key.as_ref() != Some(&(camera, bits.clone())) || self.planes.first().is_none_or(|p| p.len() != w * h) {
             let mut light = vec![[0.0f32; 3]; w * h];
-            self.visible = render_clean(scene, cam, &poses[0], &mut light);
-            if poses.len() > 1 {
-                let mut sub = vec![[0.0f32; 3]; w * h];
-                for p in &poses[1..] {
-                    render_clean(scene, cam, p, &mut sub);
-                    for (a, b) in light.iter_mut().zip(&sub) {
-                        for k in 0..3 {
-                            a[k] += b[k];
+            let mut sub = vec![[0.0f32; 3]; w * h];
+            self.visible = false;
+            for (b, poses) in band_poses.iter().enumerate() {
+                let rows = b * h / bands..(b + 1) * h / bands;
+                for (i, p) in poses.iter().enumerate() {
+                    let target = if i == 0 { &mut light } else { &mut sub };
+                    self.visible |= render_clean_rows(scene, cam, p, target, rows.clone());
+                    if i > 0 {
+                        for (a, s) in
+                            light[rows.start * w..rows.end * w].iter_mut().zip(&sub[rows.start * w..rows.end * w])
+                        {
+                            for k in 0..3 {
+                                a[k] += s[k];
+                            }
                         }
                     }
                 }
                 let n = poses.len() as f32;
-                light.iter_mut().for_each(|a| *a = a.map(|x| x / n));
+                if n > 1.0 {
+                    light[rows.start * w..rows.end * w].iter_mut().for_each(|a| *a = a.map(|x| x / n));
+                }
             }
             // The optics are linear: a grey frame needs them on its luma only.
             self.planes = if output == Output::Gray {
@@ -953,6 +983,11 @@ impl Renderer {
         self.visible
     }
 }
+
+/// Bands of rows a rolling shutter is drawn in, each at its own time: at a 3°/s roll over a
+/// 30 ms readout, neighbouring bands differ by 0.00035°, 0.045 px at a focal length of 7360 px
+/// (each band costs a setup of the frame's geometry and textures, ~0.5 ms).
+const SHUTTER_BANDS: usize = 256;
 
 /// A still scene's frames, rendered once and then sent in turn, so that a live source keeps up
 /// with the camera rate (a frame is a copy, not a render).

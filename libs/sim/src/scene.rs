@@ -131,6 +131,9 @@ pub struct Look {
     pub spray: f32,
     /// Exposure time, ms: a moving vessel blurs the frame over it (sub-frames averaged).
     pub exposure_ms: f64,
+    /// A rolling shutter's readout, first row to last, ms (0: a global shutter): on a moving
+    /// vessel each row sees the scene at its own time, the middle row's being the frame's.
+    pub readout_ms: f64,
     /// Seed of the textures and of the noise.
     pub seed: u64,
 }
@@ -178,6 +181,7 @@ impl Default for Look {
             haze_tint: "#d8dde4".into(),
             spray: 0.0,
             exposure_ms: 0.0,
+            readout_ms: 0.0,
             seed: 1,
         }
     }
@@ -370,6 +374,9 @@ impl Look {
         }
         if !(self.exposure_ms.is_finite() && (0.0..=1000.0).contains(&self.exposure_ms)) {
             return Err(SceneError::Invalid("look.exposure_ms must be in [0, 1000]".into()));
+        }
+        if !(self.readout_ms.is_finite() && (0.0..1000.0).contains(&self.readout_ms)) {
+            return Err(SceneError::Invalid("look.readout_ms must be in [0, 1000)".into()));
         }
         let subsampled_chroma = match self.jpeg_chroma.as_str() {
             "444" => false,
@@ -733,6 +740,7 @@ impl Scene {
                 let cam_from_hull = turn.transpose() * model.cam_from_hull;
                 model = CameraModel::new(intrinsics, cam_from_hull, -(cam_from_hull * centre))?;
             }
+            model.readout_s = t.look.readout_ms / 1e3;
             cameras.push(SimCamera { name: name.to_string(), model });
         }
         for extra in &t.layout.extra_camera {
@@ -744,7 +752,8 @@ impl Scene {
                     extra.name
                 )));
             }
-            let model = look_at(t.camera, centre, aim_hull, extra.roll_deg)?;
+            let mut model = look_at(t.camera, centre, aim_hull, extra.roll_deg)?;
+            model.readout_s = t.look.readout_ms / 1e3;
             cameras.push(SimCamera { name: extra.name.clone(), model });
         }
         // In name order, as a rig file lists them: a camera's index is the same either way.

@@ -196,6 +196,9 @@ pub struct Interpolated {
     /// The variance of the attitude used, in units of one sample's variance: (1−f)² + f² for a
     /// slerp at fraction f, the fit's factor when smoothed, 1 when one sample is held.
     pub variance_factor: f64,
+    /// The hull's angular rate at the exposure, rad/s, in the hull frame (body rates), when
+    /// the samples around it tell: what a rolling shutter's rows are corrected by.
+    pub hull_rate_rad_s: Option<Vec3>,
 }
 
 impl Interpolated {
@@ -207,9 +210,20 @@ impl Interpolated {
             trace: None,
             no_heading: false,
             variance_factor: 0.0,
+            hull_rate_rad_s: None,
         }
     }
+
+    /// A known attitude and the hull's known angular rate (body rates, rad/s).
+    pub fn exact_moving(global_from_hull: Mat3, hull_rate_rad_s: Vec3) -> Self {
+        Self { hull_rate_rad_s: Some(hull_rate_rad_s), ..Self::exact(global_from_hull) }
+    }
 }
+
+/// Half-width of the window over which the hull's rate is fitted, ns: wide enough that a
+/// sensor's noise (0.006° a sample at 25 Hz: 0.2°/s between two samples) averages down to a
+/// few hundredths of a degree a second, narrow enough that a 5 s swell's rate holds over it.
+pub const RATE_HALF_WINDOW_NS: i64 = 150_000_000;
 
 /// Recent attitude samples in time order.
 #[derive(Debug)]
@@ -275,6 +289,30 @@ impl AttitudeBuffer {
         Some((q * UnitQuaternion::from_scaled_axis(c0), a_inv[(0, 0)]))
     }
 
+    /// The hull's angular rate at `t_ns` (body rates, rad/s): a least-squares line through the
+    /// rotation vectors, relative to `q`, of the samples within ±[`RATE_HALF_WINDOW_NS`] (those
+    /// that have come; one side only makes it lag by a fraction of the window). `None` with
+    /// fewer than 3 samples over at least a tenth of the window.
+    fn rate(&self, t_ns: i64, q: &UnitQuaternion<f64>) -> Option<Vec3> {
+        let w = RATE_HALF_WINDOW_NS;
+        let lo = self.samples.partition_point(|s| s.t_ns < t_ns - w);
+        let hi = self.samples.partition_point(|s| s.t_ns <= t_ns + w);
+        let window: Vec<&AttitudeSample> = self.samples.range(lo..hi).collect();
+        let span = window.last()?.t_ns - window.first()?.t_ns;
+        if window.len() < 3 || span < w / 10 {
+            return None;
+        }
+        let taus: Vec<f64> = window.iter().map(|s| (s.t_ns - t_ns) as f64 * 1e-9).collect();
+        let mean_tau = taus.iter().sum::<f64>() / taus.len() as f64;
+        let (mut stt, mut std) = (0.0, Vec3::zeros());
+        for (s, tau) in window.iter().zip(&taus) {
+            let d = (q.inverse() * rotation_of(s)).scaled_axis();
+            stt += (tau - mean_tau).powi(2);
+            std += d * (tau - mean_tau);
+        }
+        (stt > 0.0).then(|| std / stt)
+    }
+
     /// The newest sample that had arrived by `t_ns` when arrival is its stamp plus
     /// `latency_ns`: what a "latest sample" fusion (no interpolation, no latency correction)
     /// would have used, for comparison.
@@ -323,6 +361,7 @@ impl AttitudeBuffer {
             trace: Some(s.trace),
             no_heading: s.flags & attitude_flags::NO_HEADING != 0,
             variance_factor: 1.0,
+            hull_rate_rad_s: self.rate(t_ns, &rotation_of(s)),
         };
         if let (Some(s1), Some(s0)) = (self.samples.get(after), after.checked_sub(1).and_then(|i| self.samples.get(i)))
         {
@@ -357,6 +396,7 @@ impl AttitudeBuffer {
                 trace: Some(if f < 0.5 { s0.trace } else { s1.trace }),
                 no_heading,
                 variance_factor,
+                hull_rate_rad_s: self.rate(t_ns, &q),
             });
         }
         if let Some(s1) = self.samples.get(after).filter(|s| s.t_ns == t_ns) {
@@ -369,6 +409,7 @@ impl AttitudeBuffer {
                 trace: None,
                 no_heading: false,
                 variance_factor: f64::NAN,
+                hull_rate_rad_s: None,
             });
         };
         if after > 0 && waited_ns < self.wait_ns {
@@ -380,6 +421,76 @@ impl AttitudeBuffer {
             measurement_status::ATTITUDE_STALE
         };
         Some(held(nearest, status))
+    }
+}
+
+/// Takes a rolling shutter's motion out of an observation: each row of its frame was exposed
+/// `(row / (height − 1) − ½)·readout` from the frame's time, with the hull turned by
+/// `rate·that` meanwhile and the camera moved with it by `(rate × centre)·that` (the hull's
+/// origin taken as what it turns about; the origin's own heave and sway are not known), so a
+/// straight limb comes out sheared. Worked: a yaw of 0.13°/s over a 25 ms readout leans a
+/// camera's axis plane by 0.005° by the turn alone; a roll of 3°/s of a camera 15 m up, 42 m
+/// from the pile, moves it 25 mm over 30 ms, 0.034°. Two points of each edge line, at a quarter
+/// and three quarters of the height, are taken back to where the frame's time would have seen
+/// them (the limb's point at the distance of `first`'s axis), and the axis plane and the edge
+/// lines are moved by what that changes (the bisector of the tangent planes, as the extractor
+/// makes it).
+fn unroll_shutter(o: &mut AxisObservation, cam: &CameraModel, rate: &Vec3, first: &Fit) {
+    let k = cam.intrinsics;
+    let h = f64::from(k.height);
+    let hull_from_cam = cam.cam_from_hull.transpose();
+    let centre = cam.centre_in_hull_mm();
+    let ray = |u: f64, v: f64| hull_from_cam * Vec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+    let pixel = |r: &Vec3| {
+        let c = cam.cam_from_hull * r;
+        (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy)
+    };
+    let line = |l: &[f64; 3]| ImageLine { a: l[0], b: l[1], c: l[2] };
+    let u_at = |l: &ImageLine, v: f64| -(l.b * v + l.c) / l.a;
+    let mut moved = [ImageLine { a: 0.0, b: 0.0, c: 0.0 }; 2];
+    for (m, l) in moved.iter_mut().zip(&o.edge_lines) {
+        let l = line(l);
+        let ends = [0.25 * h, 0.75 * h].map(|v| {
+            let u = u_at(&l, v);
+            let row = k.distort_pixel(u, v).1;
+            let dt = (row / (h - 1.0).max(1.0) - 0.5) * cam.readout_s;
+            // Hull at the row's time → hull at the frame's: exp([ω·dt]×), and the camera's
+            // centre then lay (ω × c)·dt from where it is at the frame's time.
+            let r = (nalgebra::Rotation3::from_scaled_axis(rate * dt) * ray(u, v)).normalize();
+            let across = (r - first.axis_hull * r.dot(&first.axis_hull)).norm().max(1e-6);
+            let reach_mm = (centre - first.point).cross(&first.axis_hull).norm() / across;
+            pixel(&(r * reach_mm + rate.cross(&centre) * dt))
+        });
+        *m = ImageLine::through(ends[0], ends[1]);
+    }
+    let [l0, l1] = [line(&o.edge_lines[0]), line(&o.edge_lines[1])];
+    let finite = |l: &ImageLine| l.a.is_finite() && l.b.is_finite() && l.c.is_finite() && l.a.abs() > 1e-12;
+    if !(finite(&l0) && finite(&l1) && moved.iter().all(finite)) {
+        return;
+    }
+    let interior = |a: &ImageLine, b: &ImageLine| ray(0.5 * (u_at(a, 0.5 * h) + u_at(b, 0.5 * h)), 0.5 * h);
+    let axis_plane = |a: &ImageLine, b: &ImageLine| {
+        plumb_model::plane::axis_plane_from_tangents(
+            &cam.plane_normal_in_hull(a),
+            &cam.plane_normal_in_hull(b),
+            &interior(a, b),
+        )
+    };
+    let (Some(before), Some(after)) = (axis_plane(&l0, &l1), axis_plane(&moved[0], &moved[1])) else { return };
+    let n = Vec3::from(o.plane_normal_hull);
+    let sign = if n.dot(&before) < 0.0 { -1.0 } else { 1.0 };
+    if let Some(unrolled) = (n + sign * (after - before)).try_normalize(1e-12) {
+        // The model is of first order (a line's two points, each row's own turn); what it
+        // leaves, the limbs' bow from a turn about the optical axis, grows with the turn, so σ
+        // takes half the correction as well.
+        let doubt = 0.5 * (unrolled - n.normalize()).norm();
+        let cov = Mat3::from_row_slice(&o.plane_normal_cov)
+            + (Mat3::identity() - unrolled * unrolled.transpose()) * doubt * doubt;
+        o.plane_normal_cov.copy_from_slice(cov.transpose().as_slice());
+        o.plane_normal_hull = unrolled.into();
+        for (dst, m) in o.edge_lines.iter_mut().zip(&moved) {
+            *dst = [m.a, m.b, m.c];
+        }
     }
 }
 
@@ -620,7 +731,7 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
         m.detail = fixed_text(&detail);
     };
     let n = pair.obs.len().min(cameras.len()).min(MAX_CAMERAS);
-    let obs: Vec<AxisObservation> = pair.obs[..n].iter().map(|o| o.unwrap_or_default()).collect();
+    let mut obs: Vec<AxisObservation> = pair.obs[..n].iter().map(|o| o.unwrap_or_default()).collect();
     let mut used: Vec<usize> = (0..n).filter(|&i| pair.obs[i].is_some_and(|o| o.status == axis_status::OK)).collect();
     if used.len() < 2 {
         let lost = pair.obs.iter().position(|o| o.is_none_or(|o| o.status != axis_status::OK));
@@ -645,6 +756,18 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
     // implies against the others and the configured diameter. With three or more in use, a
     // camera is left out when it is the only one whose leaving makes the rest agree; otherwise
     // (and always with two) the disagreement is the measurement's status.
+    // A rolling shutter's rows, each turned back to the frame's time; the limbs' distances
+    // (for the cameras' own motion over the readout) from a fit of the frames as they came.
+    if let Some(rate) = att.hull_rate_rad_s.filter(|_| used.iter().any(|&i| cameras[i].readout_s > 0.0)) {
+        if let Ok(first) = fit(&used, &obs, cameras, p) {
+            for &i in &used {
+                if cameras[i].readout_s > 0.0 {
+                    unroll_shutter(&mut obs[i], &cameras[i], &rate, &first);
+                }
+            }
+        }
+    }
+    let obs = obs;
     let fit_and_check = |used: &[usize]| -> Result<(Fit, Result<(), String>), String> {
         let f = fit(used, &obs, cameras, p)?;
         let checked = agreement(used, &obs, cameras, &f, p);
@@ -915,6 +1038,23 @@ mod tests {
     }
 
     #[test]
+    fn the_hulls_rate_comes_from_the_samples_around_the_exposure() {
+        // A roll of 2°/s sampled at 50 Hz: the rate is the hull's x, 2°/s, at any exposure
+        // the samples reach (one side only near the newest); none from a single sample.
+        let mut b = AttitudeBuffer::new(100_000_000, 1_000_000_000);
+        b.add(sample(0, 0.0));
+        assert_eq!(b.at(0, 0).and_then(|i| i.hull_rate_rad_s), None);
+        for k in 1..=20 {
+            b.add(sample(k * 20_000_000, 2.0 * k as f64 * 0.02));
+        }
+        for t_ns in [200_000_000, 390_000_000] {
+            let rate = b.at(t_ns, 0).and_then(|i| i.hull_rate_rad_s).unwrap();
+            let want = Vec3::new(2.0f64.to_radians(), 0.0, 0.0);
+            assert!((rate - want).norm() < 1e-9, "{t_ns}: {rate:?}");
+        }
+    }
+
+    #[test]
     fn interpolates_on_rotations_and_flags_what_it_cannot_bracket() {
         let mut b = AttitudeBuffer::new(100, 1_000);
         assert!(b.at(0, 0).is_none(), "waits for a first sample");
@@ -1123,6 +1263,7 @@ mod tests {
             trace: None,
             no_heading: false,
             variance_factor: f64::NAN,
+            hull_rate_rad_s: None,
         };
         assert_eq!(measure(&pair_of(&obs), &cams, &none, &p).status, measurement_status::NO_ATTITUDE);
         let no_heading = Interpolated { no_heading: true, ..att };

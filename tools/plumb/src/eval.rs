@@ -275,7 +275,13 @@ fn eval_scene(
         }
         // The pipeline's own checks, in its order: the pair, the history of radii, then angles
         // only when ok.
-        let mut m = measure(&pair, &cams, &Interpolated::exact(r_sg), &params);
+        // The truth's attitude, and its rate (body rates, which a rolling shutter's rows are
+        // corrected by), from a millisecond either side.
+        let rate = {
+            let at = |dt: f64| scene.vessel_at(t_s + dt).global_from_hull();
+            plumb_fusion::solve::as_rotation(&(at(-1e-3).transpose() * at(1e-3))).scaled_axis() / 2e-3
+        };
+        let mut m = measure(&pair, &cams, &Interpolated::exact_moving(r_sg, rate), &params);
         let narrow_px = narrowest_width_px(&pair, &cams, &m);
         radii.check(&mut m, narrow_px, &params);
         null_unless_ok(&mut m);
