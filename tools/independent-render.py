@@ -8,6 +8,10 @@ specular sheen), the sRGB transfer curve (not a power), Poisson–Gaussian senso
 electrons before the curve, a Gaussian or a one-sided PSF by FFT-free separable passes, and JPEG
 through Pillow (libjpeg, 4:2:0). The frames are stored as PNG, as the dataset format asks.
 
+A case may move: a swell on roll and pitch (`motion`), each frame rendered at its own time and
+the attitude written from the same motion; with `readout_ms`, a rolling shutter, each band of 4
+rows cast at its own pose (the middle row's the frame's), stated in the rig as plumb takes it.
+
 Usage: tools/independent-render.py OUT_DIR [--case NAME ...] [--frames N]
 then:  target/release/plumb replay OUT_DIR/NAME --out OUT   (summary.json has the errors)
 
@@ -80,6 +84,16 @@ CASES = {
                       sun_az=170.0, sun_el=35.0, ambient=0.35, blur=0.9, jpeg=75),
 }
 
+
+# A vessel rolling ±2° (6 s) and pitching ±0.8° (8 s), seen by cameras 14 m up looking down,
+# through rolling shutters (30 ms, first row to last; the rig says so) and, as the control, the
+# same swell through global shutters.
+CASES["rolling_shutter_swell"] = dict(size=(1536, 2048), f=3600.0, pile_d=5500.0, top=24000.0, incl=0.7,
+                                      azim=150.0, S=28000.0, theta=90.0, cam_h=14000.0, aim_h=8000.0,
+                                      paint=(0.5, 0.5, 0.52), sun_az=230.0, sun_el=35.0, ambient=0.35,
+                                      blur=0.9, jpeg=85, motion=dict(roll=(2.0, 6.0), pitch=(0.8, 8.0)),
+                                      readout_ms=30.0)
+CASES["global_shutter_swell"] = {k: v for k, v in CASES["rolling_shutter_swell"].items() if k != "readout_ms"}
 
 # Cameras mounted as found on vessels: a landscape sensor on its side, to see the tall pile
 # along its long side, and one hung upside down under a deck; then both on their sides, one a
@@ -181,6 +195,8 @@ def render_linear(case, cam):
     r_sg = cam["r_sg"]
     origin_g = r_sg @ cam["eye"]
     rows_to_g = r_sg @ cam["R"].T  # camera → hull → global
+    # A moving vessel seen through a rolling shutter: each band of rows at its own time.
+    pose_at_row = cam.get("pose_at_row")
     incl, azim = math.radians(case["incl"]), math.radians(case["azim"])
     axis = np.array([math.sin(incl) * math.cos(azim), math.sin(incl) * math.sin(azim), math.cos(incl)])
     base = np.array([0.0, case["S"], 0.0])  # the axis crosses the water line here (global)
@@ -194,9 +210,13 @@ def render_linear(case, cam):
     sub = (np.arange(3) - 1) / 3.0
     su, sv = np.meshgrid(sub, sub)
     su, sv = su.ravel(), sv.ravel()
-    chunk = 32
+    chunk = 4 if pose_at_row else 32
     for v0 in range(0, h, chunk):
         v1 = min(h, v0 + chunk)
+        if pose_at_row:
+            r_sg = pose_at_row(0.5 * (v0 + v1 - 1))
+            origin_g = r_sg @ cam["eye"]
+            rows_to_g = r_sg @ cam["R"].T
         vv, uu = np.mgrid[v0:v1, 0:w]
         u = (uu[..., None] + su).ravel()
         v = (vv[..., None] + sv).ravel()
@@ -355,9 +375,34 @@ def write_dataset(root, name, case, frames):
     t0 = 1_800_000_000_000_000_000
     period = 100_000_000
     rng = np.random.default_rng(zlib.crc32(name.encode()))
-    lin = {n: blur(render_linear(case, c), case["blur"], case.get("tail")) for n, c in cams.items()}
+    motion = case.get("motion")
+    readout_s = case.get("readout_ms", 0.0) / 1e3
+
+    def vessel_at(t_s):
+        """The vessel's attitude at t_s: its list and heading, and a swell on roll and pitch."""
+        r, p = roll, pitch
+        if motion:
+            r += motion["roll"][0] * math.sin(2 * math.pi * t_s / motion["roll"][1])
+            p += motion["pitch"][0] * math.sin(2 * math.pi * t_s / motion["pitch"][1] + 0.7)
+        return r, p, yaw
+
+    if readout_s > 0:
+        # A rolling shutter, stated as plumb's rig takes it: row 0 exposed this long before the last.
+        text = open(os.path.join(ds, "rig.toml")).read()
+        text = text.replace("\nt_hull_cam_mm", f"\nreadout_ms = {1e3 * readout_s}\nt_hull_cam_mm")
+        open(os.path.join(ds, "rig.toml"), "w").write(text)
+
+    def linear_at(c, t_s):
+        if not motion:
+            return blur(render_linear(case, c), case["blur"], case.get("tail"))
+        pose = lambda v: global_from_hull(*vessel_at(t_s + (v / (h - 1) - 0.5) * readout_s))
+        return blur(render_linear(case, dict(c, pose_at_row=pose)), case["blur"], case.get("tail"))
+
+    lin = {n: linear_at(c, 0.0) for n, c in cams.items()}
     rows = ["t_ns,camera,file"]
     for i in range(frames):
+        if motion and i > 0:
+            lin = {n: linear_at(c, i * period / 1e9) for n, c in cams.items()}
         for n in cams:
             img = expose(lin[n], rng)
             path = os.path.join("frames", f"{n}_{i:04d}.png")
@@ -373,7 +418,8 @@ def write_dataset(root, name, case, frames):
     with open(os.path.join(ds, "attitude.csv"), "w") as f:
         f.write("t_ns,roll_deg,pitch_deg,yaw_deg\n")
         for j in range(-5, frames * 5 + 10):
-            f.write(f"{t0 + j * 20_000_000},{roll},{pitch},{yaw % 360}\n")
+            r, p, y = vessel_at(j * 0.02)
+            f.write(f"{t0 + j * 20_000_000},{r},{p},{y % 360}\n")
     incl, azim = math.radians(case["incl"]), math.radians(case["azim"])
     x, y, z = math.sin(incl) * math.cos(azim), math.sin(incl) * math.sin(azim), math.cos(incl)
     truth = {
