@@ -94,6 +94,9 @@ CASES["rolling_shutter_swell"] = dict(size=(1536, 2048), f=3600.0, pile_d=5500.0
                                       blur=0.9, jpeg=85, motion=dict(roll=(2.0, 6.0), pitch=(0.8, 8.0)),
                                       readout_ms=30.0)
 CASES["global_shutter_swell"] = {k: v for k, v in CASES["rolling_shutter_swell"].items() if k != "readout_ms"}
+# The same swell and shutter with the left camera's landscape sensor on its side: its rows, and
+# so its readout, run along the pile.
+CASES["rolling_shutter_on_its_side"] = dict(CASES["rolling_shutter_swell"], size=(2048, 1536), cam_roll=(90.0, 0.0))
 
 # Cameras mounted as found on vessels: a landscape sensor on its side, to see the tall pile
 # along its long side, and one hung upside down under a deck; then both on their sides, one a

@@ -28,6 +28,23 @@ impl ImageLine {
         Vec3::new(self.a, self.b, self.c)
     }
 
+    /// The line's point at `t` along the way it runs: at row `t` when it is nearer vertical
+    /// than horizontal (an upright camera's limb), else at column `t` (a camera on its side).
+    /// `None` for a degenerate line.
+    pub fn point_at(&self, t: f64) -> Option<(f64, f64)> {
+        let p = if self.a.abs() >= self.b.abs() {
+            (-(self.b * t + self.c) / self.a, t)
+        } else {
+            (t, -(self.a * t + self.c) / self.b)
+        };
+        (p.0.is_finite() && p.1.is_finite()).then_some(p)
+    }
+
+    /// Whether [`Self::point_at`] goes down the rows (else along the columns).
+    pub fn runs_down(&self) -> bool {
+        self.a.abs() >= self.b.abs()
+    }
+
     /// Signed value of the line equation at a pixel (its sign says the side).
     pub fn eval(&self, u: f64, v: f64) -> f64 {
         self.a * u + self.b * v + self.c

@@ -317,17 +317,8 @@ fn log_fit(
     // Points of an undistorted line, 25 along the frame's long way across it: down the rows,
     // or along the columns for a camera on its side (its pile lies across the frame).
     let [l, r] = fit.edge_lines;
-    let across = l.a.abs() + r.a.abs() >= l.b.abs() + r.b.abs();
-    let on_line = |l: &plumb_model::plane::ImageLine, t: f64| -> (f64, f64) {
-        let (along, other) = if across { (l.a, l.b) } else { (l.b, l.a) };
-        let s = if along.abs() > 1e-12 { -(other * t + l.c) / along } else { f64::NAN };
-        if across {
-            (s, t)
-        } else {
-            (t, s)
-        }
-    };
-    let extent = f64::from(if across { k.height } else { k.width });
+    let extent = f64::from(if l.runs_down() { k.height } else { k.width });
+    let nan = (f64::NAN, f64::NAN);
     let strip = |f: &dyn Fn(f64) -> (f64, f64)| -> Vec<[f32; 2]> {
         (0..=24)
             .map(|i| f(extent * f64::from(i) / 24.0))
@@ -336,11 +327,11 @@ fn log_fit(
             .map(|(u, v)| [(u / scale) as f32, (v / scale) as f32])
             .collect()
     };
-    let mid = |t: f64| {
-        let (a, b) = (on_line(&l, t), on_line(&r, t));
-        (0.5 * (a.0 + b.0), 0.5 * (a.1 + b.1))
+    let mid = |t: f64| match (l.point_at(t), r.point_at(t)) {
+        (Some(a), Some(b)) => (0.5 * (a.0 + b.0), 0.5 * (a.1 + b.1)),
+        _ => nan,
     };
-    let strips = vec![strip(&|t| on_line(&l, t)), strip(&|t| on_line(&r, t)), strip(&mid)];
+    let strips = vec![strip(&|t| l.point_at(t).unwrap_or(nan)), strip(&|t| r.point_at(t).unwrap_or(nan)), strip(&mid)];
     let (image, node, camera) = (viz.camera_entity() + "/image", viz.node().to_string(), viz.camera_entity());
     let (rms, inliers, contrast) = (fit.residual_rms_px, fit.inliers as f64, fit.contrast);
     let camera_name = camera.rsplit('/').next().unwrap_or("camera").to_string();

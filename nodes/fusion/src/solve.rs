@@ -430,8 +430,9 @@ impl AttitudeBuffer {
 /// origin taken as what it turns about; the origin's own heave and sway are not known), so a
 /// straight limb comes out sheared. Worked: a yaw of 0.13°/s over a 25 ms readout leans a
 /// camera's axis plane by 0.005° by the turn alone; a roll of 3°/s of a camera 15 m up, 42 m
-/// from the pile, moves it 25 mm over 30 ms, 0.034°. Two points of each edge line, at a quarter
-/// and three quarters of the height, are taken back to where the frame's time would have seen
+/// from the pile, moves it 25 mm over 30 ms, 0.034°. Two points of each edge line, a quarter
+/// and three quarters of the way across the frame along it (down the rows, or along the
+/// columns of a camera on its side), are taken back to where the frame's time would have seen
 /// them (the limb's point at the distance of `first`'s axis), and the axis plane and the edge
 /// lines are moved by what that changes (the bisector of the tangent planes, as the extractor
 /// makes it).
@@ -446,12 +447,13 @@ fn unroll_shutter(o: &mut AxisObservation, cam: &CameraModel, rate: &Vec3, first
         (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy)
     };
     let line = |l: &[f64; 3]| ImageLine { a: l[0], b: l[1], c: l[2] };
-    let u_at = |l: &ImageLine, v: f64| -(l.b * v + l.c) / l.a;
-    let mut moved = [ImageLine { a: 0.0, b: 0.0, c: 0.0 }; 2];
-    for (m, l) in moved.iter_mut().zip(&o.edge_lines) {
-        let l = line(l);
-        let ends = [0.25 * h, 0.75 * h].map(|v| {
-            let u = u_at(&l, v);
+    let [l0, l1] = [line(&o.edge_lines[0]), line(&o.edge_lines[1])];
+    // Along the way the limbs run: down the rows, or along the columns of a camera on its side.
+    let extent = f64::from(if l0.runs_down() { k.height } else { k.width });
+    let mut moved = [l0, l1];
+    for m in &mut moved {
+        let ends = [0.25 * extent, 0.75 * extent].map(|t| {
+            let (u, v) = m.point_at(t)?;
             let row = k.distort_pixel(u, v).1;
             let dt = (row / (h - 1.0).max(1.0) - 0.5) * cam.readout_s;
             // Hull at the row's time → hull at the frame's: exp([ω·dt]×), and the camera's
@@ -459,21 +461,21 @@ fn unroll_shutter(o: &mut AxisObservation, cam: &CameraModel, rate: &Vec3, first
             let r = (nalgebra::Rotation3::from_scaled_axis(rate * dt) * ray(u, v)).normalize();
             let across = (r - first.axis_hull * r.dot(&first.axis_hull)).norm().max(1e-6);
             let reach_mm = (centre - first.point).cross(&first.axis_hull).norm() / across;
-            pixel(&(r * reach_mm + rate.cross(&centre) * dt))
+            let p = pixel(&(r * reach_mm + rate.cross(&centre) * dt));
+            (p.0.is_finite() && p.1.is_finite()).then_some(p)
         });
-        *m = ImageLine::through(ends[0], ends[1]);
+        let [Some(a), Some(b)] = ends else { return };
+        *m = ImageLine::through(a, b);
     }
-    let [l0, l1] = [line(&o.edge_lines[0]), line(&o.edge_lines[1])];
-    let finite = |l: &ImageLine| l.a.is_finite() && l.b.is_finite() && l.c.is_finite() && l.a.abs() > 1e-12;
-    if !(finite(&l0) && finite(&l1) && moved.iter().all(finite)) {
-        return;
-    }
-    let interior = |a: &ImageLine, b: &ImageLine| ray(0.5 * (u_at(a, 0.5 * h) + u_at(b, 0.5 * h)), 0.5 * h);
+    let interior = |a: &ImageLine, b: &ImageLine| {
+        let (p, q) = (a.point_at(0.5 * extent)?, b.point_at(0.5 * extent)?);
+        Some(ray(0.5 * (p.0 + q.0), 0.5 * (p.1 + q.1)))
+    };
     let axis_plane = |a: &ImageLine, b: &ImageLine| {
         plumb_model::plane::axis_plane_from_tangents(
             &cam.plane_normal_in_hull(a),
             &cam.plane_normal_in_hull(b),
-            &interior(a, b),
+            &interior(a, b)?,
         )
     };
     let (Some(before), Some(after)) = (axis_plane(&l0, &l1), axis_plane(&moved[0], &moved[1])) else { return };
