@@ -81,7 +81,8 @@ fn a_rolling_shutter_on_a_rolling_vessel_is_taken_out_or_flagged() {
     // Each row 30 ms apart first to last while the vessel rolls ±2.5°: taken as a global
     // shutter, its ok pairs were off by up to 0.02° and 0 of 10 within 3σ (BENCHMARKS.md,
     // "A rolling shutter"). With the readout in the rig, fusion turns each row back to the
-    // frame's time, and σ takes what the first-order model leaves.
+    // frame's time, through each edge fit's response to a bow, and σ takes what that leaves.
+    // Two points a quarter and three quarters down each line, the first way, left 0.007°.
     let (status, out, err) = eval_scenes(
         &sb,
         &["hard_rolling_shutter.toml"],
@@ -90,6 +91,6 @@ fn a_rolling_shutter_on_a_rolling_vessel_is_taken_out_or_flagged() {
     assert!(status.success(), "{err}\n{out}");
     let rows: serde_json::Value = serde_json::from_str(&out).unwrap();
     let p = &rows[0]["plumb"];
-    assert!(p["max_abs_verticality_deg"].as_f64().unwrap() <= 0.01, "{p}");
+    assert!(p["max_abs_verticality_deg"].as_f64().unwrap() <= 0.003, "{p}");
     assert!(p["within_3_sigma"].as_f64().unwrap() >= 0.9, "{p}");
 }

@@ -340,6 +340,13 @@ pub struct AxisObservation {
     pub plane_normal_cov: [f64; 9],
     /// The two silhouette edges as lines `a·u + b·v + c = 0` in undistorted pixels.
     pub edge_lines: [[f64; 3]; 2],
+    /// Where each edge's fit holds: `[u₀, v₀, u₁, v₁]`, its line's points at its first and last
+    /// inliers, undistorted pixels (all 0: not known, take the whole frame).
+    pub edge_ends: [[f64; 4]; 2],
+    /// How each edge's fitted line moves when its points move across by `x²` px, x the way
+    /// along the edge from `x0` (rows, or columns of a camera on its side; undistorted pixels):
+    /// `[x0, Δ at x0, Δ per px of x]` (all 0: not known).
+    pub edge_bows: [[f64; 3]; 2],
     /// Edge points used by the two fits, together.
     pub inliers: u32,
     /// Edge points found before outlier rejection.
@@ -479,6 +486,8 @@ impl Default for AxisObservation {
             plane_normal_hull: [0.0; 3],
             plane_normal_cov: [0.0; 9],
             edge_lines: [[0.0; 3]; 2],
+            edge_ends: [[0.0; 4]; 2],
+            edge_bows: [[0.0; 3]; 2],
             inliers: 0,
             candidates: 0,
             residual_rms_px: 0.0,

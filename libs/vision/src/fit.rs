@@ -203,6 +203,10 @@ struct LineFit {
     /// Variances of `k` and `b0` from the choice between the plain and the stretched line (added
     /// to the measurement's σ, not to the fit's own checks).
     doubt: (f64, f64),
+    /// How the line moves when every inlier moves by `(v − v0)²` px across: `(Δb0, Δk)`. A
+    /// line's own moves it follows exactly; a bow (a rolling shutter's shear down a limb) it
+    /// follows by where its points lie and weigh.
+    bow: (f64, f64),
 }
 
 impl LineFit {
@@ -609,6 +613,24 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
         }
     }
     let span = (inl.first().map_or(0.0, |q| q.v), inl.last().map_or(0.0, |q| q.v));
+    let bow = {
+        let mut rhs = Vector::zeros();
+        for q in &inl {
+            let x = q.v - sol.v0;
+            let a = q.w * x * x;
+            rhs[0] += a;
+            rhs[1] += a * x;
+            let j = indicator(q);
+            if j > 0 {
+                rhs[1 + j] += a;
+            }
+        }
+        let moved = sol.inv * rhs;
+        let offset =
+            inl.iter().map(|q| q.w * if indicator(q) > 0 { moved[1 + indicator(q)] } else { 0.0 }).sum::<f64>()
+                / sw.max(1e-300);
+        (moved[0] + offset, moved[1])
+    };
     let line = LineFit {
         k: sol.coef[1],
         b0,
@@ -620,6 +642,7 @@ fn robust_line_with(pts: &[Sample], keep: &mut Vec<bool>, p: &ExtractParams) -> 
         span,
         bend,
         doubt: (0.0, 0.0),
+        bow,
     };
     Some((line, offsets))
 }
@@ -646,6 +669,13 @@ pub struct AxisFit {
     pub coverage: f64,
     /// Median width of the edges (the blur), px.
     pub edge_width_px: f64,
+    /// Where each edge's fit holds: its line's points at its first and last inliers,
+    /// undistorted pixels (a rolling shutter's correction fits its shear over these).
+    pub edge_ends: [[(f64, f64); 2]; 2],
+    /// How each edge's line moves when its points move across by `x²` px, x the way along the
+    /// edge from `x0` (rows, or columns of a camera on its side; undistorted pixels):
+    /// `[x0, Δ at x0, Δ per px of x]` (the rolling shutter's correction, in fusion).
+    pub edge_bows: [[f64; 3]; 2],
 }
 
 fn axis_normal(cam: &CameraModel, l1: &ImageLine, l2: &ImageLine, interior: &Vec3) -> Option<Vec3> {
@@ -714,7 +744,12 @@ impl Extractor {
         for e in self.s.left.iter_mut().chain(self.s.right.iter_mut()) {
             (e.u, e.v) = turn.back((e.u, e.v), w, h);
         }
-        fit.map(|f| AxisFit { edge_lines: f.edge_lines.map(|l| turn.line_back(&l, w, h)), ..f })
+        fit.map(|f| AxisFit {
+            edge_lines: f.edge_lines.map(|l| turn.line_back(&l, w, h)),
+            edge_ends: f.edge_ends.map(|ends| ends.map(|p| turn.back(p, w, h))),
+            edge_bows: f.edge_bows.map(|b| turn.bow_back(b, w, h)),
+            ..f
+        })
     }
 
     /// [`Self::extract`] on a frame in which the hull's up is the image's up.
@@ -941,6 +976,8 @@ impl Extractor {
             half_angle_rad,
             coverage,
             edge_width_px,
+            edge_ends: [&fl, &fr].map(|f| [f.span.0, f.span.1].map(|v| (f.u_at(v), v))),
+            edge_bows: [&fl, &fr].map(|f| [f.v0, f.bow.0, f.bow.1]),
         })
     }
 }
@@ -1003,5 +1040,39 @@ mod tests {
         let fit = robust_line(&pts, &mut Vec::new(), &ExtractParams::default(), 4.0).expect("a line");
         assert!((fit.k - 0.002).abs() < 1e-4, "slope {}", fit.k);
         assert!(fit.var_k.is_finite() && fit.doubt.0.is_finite() && fit.doubt.0 < 1e-6, "{fit:?}");
+    }
+
+    #[test]
+    fn a_bow_moves_the_line_as_the_fits_response_says() {
+        // An edge with a gap (a ring), weights that vary, and two stretches with an offset: the
+        // line fitted to its points bowed by c·(v − v0)² must be its own line moved by c times
+        // the response the fit reports, to the fit's rounding (least squares is linear in u).
+        let mut noise = uniform_noise(5, 0.3);
+        let pts: Vec<Sample> = (0..600)
+            .filter(|i| !(180..260).contains(i))
+            .map(|i| {
+                let v = 300.0 + 3.0 * i as f64;
+                let stretch = usize::from(v > 1400.0);
+                let w = 0.5 + (i % 7) as f64 * 0.3;
+                Sample { u: 800.0 - 0.01 * v + 0.6 * stretch as f64 + noise(), v, w, stretch }
+            })
+            .collect();
+        let p = ExtractParams::default();
+        let mut keep = Vec::new();
+        let (fit, _) = robust_line_with(&pts, &mut keep, &p).expect("a line");
+        let kept = keep.clone();
+        for c in [2e-8, -5e-8] {
+            let bowed: Vec<Sample> = pts.iter().map(|q| Sample { u: q.u + c * (q.v - fit.v0).powi(2), ..*q }).collect();
+            let mut same = kept.clone();
+            let (moved, _) = robust_line_with(&bowed, &mut same, &p).expect("a line");
+            assert_eq!(same, kept, "the bow is small: the same points are kept");
+            let at = |f: &LineFit, v: f64| f.u_at(v);
+            for v in [300.0, 1000.0, 2000.0] {
+                let predicted = at(&fit, v) + c * (fit.bow.0 + fit.bow.1 * (v - fit.v0));
+                assert!((at(&moved, v) - predicted).abs() < 1e-9, "c {c}, row {v}: {} vs {predicted}", at(&moved, v));
+            }
+            // A bow is not a shift: the response differs from the mean of (v − v0)² alone.
+            assert!(fit.bow.1.abs() > 1e-3, "{:?}", fit.bow);
+        }
     }
 }

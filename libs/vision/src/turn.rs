@@ -86,6 +86,15 @@ impl Turn {
         }
     }
 
+    /// An edge's bow response (`AxisFit::edge_bows`: `[x0, Δ at x0, Δ per px]`, x down the turned
+    /// frame's rows) in the original frame, x along the coordinate the turned rows run along
+    /// there. A bow `x²` is the same either way along; its slope turns with the direction.
+    pub fn bow_back(self, [x0, at, per_px]: [f64; 3], width: usize, height: usize) -> [f64; 3] {
+        let (p, q) = (self.back((0.0, x0), width, height), self.back((0.0, x0 + 1.0), width, height));
+        let (from, step) = if (q.0 - p.0).abs() > (q.1 - p.1).abs() { (p.0, q.0 - p.0) } else { (p.1, q.1 - p.1) };
+        [from, at, per_px * step.signum()]
+    }
+
     /// A line of the turned frame as a line of the original (`width × height`): the same
     /// points, mapped by [`Self::forward`]'s inverse.
     pub fn line_back(self, l: &ImageLine, width: usize, height: usize) -> ImageLine {

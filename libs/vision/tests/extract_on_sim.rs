@@ -168,5 +168,23 @@ fn a_camera_on_its_side_or_upside_down_measures_as_it_would_upright() {
                 assert!(dist.abs() < 1e-6, "{turn:?}: the upright edge's pixel is {dist} px off the turned line");
             }
         }
+        // Where each fit holds, and how it answers a bow (a rolling shutter's correction takes
+        // both), come back in the frame's own pixels too: the same ends, and the same move at
+        // the same points of the pile, along whichever way the frame's limbs run.
+        for i in 0..2 {
+            for (s_end, u_end) in side.edge_ends[i].iter().zip(&upright.edge_ends[i]) {
+                let (fu, fv) = turn.forward(*u_end, w, h);
+                assert!((s_end.0 - fu).abs() < 1e-6 && (s_end.1 - fv).abs() < 1e-6, "{turn:?}: end {s_end:?}");
+            }
+            let ([x0, at, per_px], [sx0, s_at, s_per_px]) = (upright.edge_bows[i], side.edge_bows[i]);
+            let l_side = side.edge_lines[i];
+            for v in [500.0, 2000.0, 3500.0] {
+                let u = -(upright.edge_lines[i].b * v + upright.edge_lines[i].c) / upright.edge_lines[i].a;
+                let (su, sv) = turn.forward((u, v), w, h);
+                let along = if l_side.runs_down() { sv } else { su };
+                let (up, sent) = (at + per_px * (v - x0), s_at + s_per_px * (along - sx0));
+                assert!((up - sent).abs() < 1e-6 * up.abs().max(1.0), "{turn:?}: bow {sent} vs {up} at row {v}");
+            }
+        }
     }
 }

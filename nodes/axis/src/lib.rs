@@ -131,6 +131,10 @@ pub fn observed(obs: &mut AxisObservation, fit: &AxisFit) {
     for (dst, l) in obs.edge_lines.iter_mut().zip(fit.edge_lines.iter()) {
         *dst = [l.a, l.b, l.c];
     }
+    for (dst, [a, b]) in obs.edge_ends.iter_mut().zip(fit.edge_ends) {
+        *dst = [a.0, a.1, b.0, b.1];
+    }
+    obs.edge_bows = fit.edge_bows;
     obs.inliers = fit.inliers as u32;
     obs.candidates = fit.candidates as u32;
     obs.residual_rms_px = fit.residual_rms_px;

@@ -424,18 +424,35 @@ impl AttitudeBuffer {
     }
 }
 
+/// Points along an edge at which a rolling shutter's shear is fitted (see [`unroll_shutter`]).
+const SHEAR_POINTS: usize = 16;
+/// The share of a rolling shutter's correction that σ takes as its doubt, with the edge fits'
+/// bows known and without them.
+const SHEAR_DOUBT: f64 = 0.15;
+const SHEAR_DOUBT_UNKNOWN_BOW: f64 = 0.5;
+
 /// Takes a rolling shutter's motion out of an observation: each row of its frame was exposed
 /// `(row / (height − 1) − ½)·readout` from the frame's time, with the hull turned by
 /// `rate·that` meanwhile and the camera moved with it by `(rate × centre)·that` (the hull's
 /// origin taken as what it turns about; the origin's own heave and sway are not known), so a
 /// straight limb comes out sheared. Worked: a yaw of 0.13°/s over a 25 ms readout leans a
 /// camera's axis plane by 0.005° by the turn alone; a roll of 3°/s of a camera 15 m up, 42 m
-/// from the pile, moves it 25 mm over 30 ms, 0.034°. Two points of each edge line, a quarter
-/// and three quarters of the way across the frame along it (down the rows, or along the
-/// columns of a camera on its side), are taken back to where the frame's time would have seen
-/// them (the limb's point at the distance of `first`'s axis), and the axis plane and the edge
-/// lines are moved by what that changes (the bisector of the tangent planes, as the extractor
-/// makes it).
+/// from the pile, moves it 25 mm over 30 ms, 0.034°.
+///
+/// Points along each edge line, over the stretch its fit holds (`edge_ends`), are taken back to
+/// where the frame's time would have seen them (the limb's point at the distance of `first`'s
+/// axis). A quadratic through them is the shear; the extractor's line, had it been given the
+/// points as the frame's time saw them, moves by the quadratic's line and by its curvature
+/// times the fit's own response to a bow (`edge_bows`). The axis plane and the edge lines are
+/// moved by what that changes (the bisector of the tangent planes, as the extractor makes it).
+///
+/// Why a quadratic and the fit's response, not two points across the frame: the shear is not
+/// linear down the frame (a limb's near rows move more than its far ones), and a line fitted to
+/// a curve leans by where its points lie and how they weigh (a ring's gap, the sea's stretch).
+/// On clean frames of k7 with a 25 ms readout, the line through two points at a quarter and
+/// three quarters of the frame left 0.0056°, a line fitted over the edges' stretch 0.0048°,
+/// the fit's response to the bow 0.0019° (0.0005° with a global shutter; BENCHMARKS.md,
+/// "Rolling shutters").
 fn unroll_shutter(o: &mut AxisObservation, cam: &CameraModel, rate: &Vec3, first: &Fit) {
     let k = cam.intrinsics;
     let h = f64::from(k.height);
@@ -446,26 +463,59 @@ fn unroll_shutter(o: &mut AxisObservation, cam: &CameraModel, rate: &Vec3, first
         let c = cam.cam_from_hull * r;
         (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy)
     };
+    // Where the frame's time would have seen the limb's point at undistorted pixel (u, v).
+    let at_frame_time = |(u, v): (f64, f64)| {
+        let row = k.distort_pixel(u, v).1;
+        let dt = (row / (h - 1.0).max(1.0) - 0.5) * cam.readout_s;
+        // Hull at the row's time → hull at the frame's: exp([ω·dt]×), and the camera's
+        // centre then lay (ω × c)·dt from where it is at the frame's time.
+        let r = (nalgebra::Rotation3::from_scaled_axis(rate * dt) * ray(u, v)).normalize();
+        let across = (r - first.axis_hull * r.dot(&first.axis_hull)).norm().max(1e-6);
+        let reach_mm = (centre - first.point).cross(&first.axis_hull).norm() / across;
+        let p = pixel(&(r * reach_mm + rate.cross(&centre) * dt));
+        (p.0.is_finite() && p.1.is_finite()).then_some(p)
+    };
     let line = |l: &[f64; 3]| ImageLine { a: l[0], b: l[1], c: l[2] };
     let [l0, l1] = [line(&o.edge_lines[0]), line(&o.edge_lines[1])];
     // Along the way the limbs run: down the rows, or along the columns of a camera on its side.
-    let extent = f64::from(if l0.runs_down() { k.height } else { k.width });
+    let down = l0.runs_down();
+    let extent = f64::from(if down { k.height } else { k.width });
     let mut moved = [l0, l1];
-    for m in &mut moved {
-        let ends = [0.25 * extent, 0.75 * extent].map(|t| {
-            let (u, v) = m.point_at(t)?;
-            let row = k.distort_pixel(u, v).1;
-            let dt = (row / (h - 1.0).max(1.0) - 0.5) * cam.readout_s;
-            // Hull at the row's time → hull at the frame's: exp([ω·dt]×), and the camera's
-            // centre then lay (ω × c)·dt from where it is at the frame's time.
-            let r = (nalgebra::Rotation3::from_scaled_axis(rate * dt) * ray(u, v)).normalize();
-            let across = (r - first.axis_hull * r.dot(&first.axis_hull)).norm().max(1e-6);
-            let reach_mm = (centre - first.point).cross(&first.axis_hull).norm() / across;
-            let p = pixel(&(r * reach_mm + rate.cross(&centre) * dt));
-            (p.0.is_finite() && p.1.is_finite()).then_some(p)
-        });
-        let [Some(a), Some(b)] = ends else { return };
-        *m = ImageLine::through(a, b);
+    for ((m, ends), bow) in moved.iter_mut().zip(&o.edge_ends).zip(&o.edge_bows) {
+        let (from, to) = match (if down { (ends[1], ends[3]) } else { (ends[0], ends[2]) }, ends == &[0.0; 4]) {
+            ((a, b), false) if a.is_finite() && b.is_finite() && (b - a).abs() >= 1.0 => (a.min(b), a.max(b)),
+            _ => (0.0, extent),
+        };
+        // The edge's points taken back, as (along, across) from the bow's origin.
+        let known_bow = bow != &[0.0; 3] && bow.iter().all(|x| x.is_finite());
+        let x0 = if known_bow { bow[0] } else { 0.5 * (from + to) };
+        let mut normal = nalgebra::Matrix3::<f64>::zeros();
+        let mut rhs = Vec3::zeros();
+        for i in 0..SHEAR_POINTS {
+            let t = from + (i as f64 + 0.5) / SHEAR_POINTS as f64 * (to - from);
+            let Some(p) = m.point_at(t).and_then(at_frame_time) else { return };
+            let (x, y) = if down { (p.1 - x0, p.0) } else { (p.0 - x0, p.1) };
+            let basis = Vec3::new(1.0, x, x * x / (to - from).powi(2));
+            normal += basis * basis.transpose();
+            rhs += basis * y;
+        }
+        // across = a + b·x + c·x²: the line the extractor would have fitted to the points as
+        // the frame's time saw them is its own line moved by the quadratic's line, and by c
+        // times its response to a bow. Without that response, the line alone.
+        let Some(coef) = normal.try_inverse().map(|inv| inv * rhs) else { return };
+        let c = coef.z / (to - from).powi(2);
+        let (at_x0, slope) = if known_bow {
+            (coef.x + c * bow[1], coef.y + c * bow[2])
+        } else {
+            let mean_sq = (to - from).powi(2) / 12.0;
+            (coef.x + c * mean_sq, coef.y)
+        };
+        let across = |t: f64| at_x0 + slope * (t - x0);
+        *m = if down {
+            ImageLine::through((across(from), from), (across(to), to))
+        } else {
+            ImageLine::through((from, across(from)), (to, across(to)))
+        };
     }
     let interior = |a: &ImageLine, b: &ImageLine| {
         let (p, q) = (a.point_at(0.5 * extent)?, b.point_at(0.5 * extent)?);
@@ -482,10 +532,11 @@ fn unroll_shutter(o: &mut AxisObservation, cam: &CameraModel, rate: &Vec3, first
     let n = Vec3::from(o.plane_normal_hull);
     let sign = if n.dot(&before) < 0.0 { -1.0 } else { 1.0 };
     if let Some(unrolled) = (n + sign * (after - before)).try_normalize(1e-12) {
-        // The model is of first order (a line's two points, each row's own turn); what it
-        // leaves, the limbs' bow from a turn about the optical axis, grows with the turn, so σ
-        // takes half the correction as well.
-        let doubt = 0.5 * (unrolled - n.normalize()).norm();
+        // What the model leaves grows with the correction: with the fits' bows known, clean
+        // frames of moving scenes were left within 7% of it (k7, lab_move, p4, p8 at 25 ms),
+        // so σ takes twice that; without them (the fits' lines alone), half of it.
+        let share = if o.edge_bows.iter().all(|b| b != &[0.0; 3]) { SHEAR_DOUBT } else { SHEAR_DOUBT_UNKNOWN_BOW };
+        let doubt = share * (unrolled - n.normalize()).norm();
         let cov = Mat3::from_row_slice(&o.plane_normal_cov)
             + (Mat3::identity() - unrolled * unrolled.transpose()) * doubt * doubt;
         o.plane_normal_cov.copy_from_slice(cov.transpose().as_slice());
