@@ -45,6 +45,12 @@ pub struct EdgeParams {
     /// dark side, and across a change of hue those bends partly cancel in the plain colour
     /// difference, which the luma alone does not (BENCHMARKS.md, "4:2:0").
     pub subsampled_chroma_weight: f32,
+    /// On such a frame, a point whose flanks differ in luma by at least this many levels is
+    /// located on its luma alone: coarse chroma's error is the same along a stretch of edge, so
+    /// no fit averages it out, where the luma's noise does average out. Only a limb told from
+    /// its background mostly by hue keeps `subsampled_chroma_weight` of its hue (measured: a
+    /// dusk IP camera's 4:2:0 q72 stream, 0.0122 → 0.0025°; BENCHMARKS.md, "Luma first").
+    pub luma_enough: f32,
     /// Which flank is the background beside the pile (sky, sea): its level is taken as flat.
     pub background: Background,
     /// Refine each edge's position by a least-squares fit of a blurred step to its profile,
@@ -113,6 +119,7 @@ impl Default for EdgeParams {
             gamma: 1.0,
             chroma_weight: 1.0,
             subsampled_chroma_weight: 0.25,
+            luma_enough: 20.0,
             background: Background::Unknown,
             profile_fit: true,
         }
@@ -595,6 +602,7 @@ fn push_edge_points(
         // point's weight (its step) compares with the plain difference's: a step carried by hue
         // counts `chroma_weight` of one carried by luma.
         let d0 = d;
+        let chroma_weight = if img.coarse_chroma() && luma(&d).abs() >= p.luma_enough { 0.0 } else { chroma_weight };
         let d = weigh_chroma(d, nc, chroma_weight);
         let chroma_share = {
             let luma_part = weigh_chroma(d, nc, 0.0);
@@ -828,14 +836,23 @@ mod tests {
         assert!((luma.u - 29.5).abs() < 0.05, "{}", luma.u);
         // A step whose colour difference is part hue weighs less.
         assert!(luma.step < plain.step);
-        // A frame its source marks as carrying chroma at half resolution takes the other weight.
+        // A frame its source marks as carrying chroma at half resolution: its flanks differ by
+        // 60 levels of luma, so the point is located on its luma alone ...
         let coarse = img.with_subsampled_chroma(true);
         assert!(coarse.coarse_chroma() && !img.coarse_chroma());
-        let p = EdgeParams { subsampled_chroma_weight: 0.05, row_average: 1, row_step: 1, ..area };
-        let mut out = Vec::new();
-        edge_points_near(&coarse, 3..4, |_| 30.0, &p, &mut EdgeScratch::default(), &mut out);
-        assert_eq!(out[0], luma);
-        assert!(out[0].chroma_share < plain.chroma_share && plain.chroma_share > 0.0, "{out:?} {plain:?}");
+        let on_coarse = |luma_enough: f32| {
+            let p = EdgeParams { subsampled_chroma_weight: 0.05, luma_enough, row_average: 1, row_step: 1, ..area };
+            let mut out = Vec::new();
+            edge_points_near(&coarse, 3..4, |_| 30.0, &p, &mut EdgeScratch::default(), &mut out);
+            out[0]
+        };
+        let luma_alone = on_coarse(20.0);
+        assert_eq!(luma_alone, locate(0.0));
+        assert!(luma_alone.chroma_share == 0.0 && plain.chroma_share > 0.0, "{luma_alone:?} {plain:?}");
+        // ... and where its luma is not enough, it keeps the subsampled weight of its hue.
+        let weak_luma = on_coarse(61.0);
+        assert_eq!(weak_luma, luma);
+        assert!(weak_luma.chroma_share > 0.0 && weak_luma.chroma_share < plain.chroma_share, "{weak_luma:?}");
     }
 
     #[test]

@@ -940,7 +940,11 @@ impl Extractor {
         let bias = p.bias_floor_px + p.bias_per_width * edge_width_px;
         let hue_bias = |points: &[EdgePoint]| {
             if img.coarse_chroma() {
-                p.coarse_chroma_bias_px * median(points.iter().map(|e| e.chroma_share).collect())
+                // The mean, not the median: a limb whose luma is strong in some rows only has
+                // its points located on luma there and on hue elsewhere, and the line carries
+                // the hue's bias in the share of its points that took it.
+                let shares = points.iter().map(|e| f64::from(e.chroma_share));
+                p.coarse_chroma_bias_px * shares.sum::<f64>() / points.len().max(1) as f64
             } else {
                 0.0
             }
