@@ -32,11 +32,8 @@ impl ImageLine {
     /// than horizontal (an upright camera's limb), else at column `t` (a camera on its side).
     /// `None` for a degenerate line.
     pub fn point_at(&self, t: f64) -> Option<(f64, f64)> {
-        let p = if self.a.abs() >= self.b.abs() {
-            (-(self.b * t + self.c) / self.a, t)
-        } else {
-            (t, -(self.a * t + self.c) / self.b)
-        };
+        let p =
+            if self.runs_down() { (-(self.b * t + self.c) / self.a, t) } else { (t, -(self.a * t + self.c) / self.b) };
         (p.0.is_finite() && p.1.is_finite()).then_some(p)
     }
 

@@ -452,7 +452,7 @@ const SHEAR_DOUBT_UNKNOWN_BOW: f64 = 0.5;
 /// On clean frames of k7 with a 25 ms readout, the line through two points at a quarter and
 /// three quarters of the frame left 0.0056°, a line fitted over the edges' stretch 0.0048°,
 /// the fit's response to the bow 0.0019° (0.0005° with a global shutter; BENCHMARKS.md,
-/// "Rolling shutters").
+/// "The shear through each fit's response to a bow").
 fn unroll_shutter(o: &mut AxisObservation, cam: &CameraModel, rate: &Vec3, first: &Fit) {
     let k = cam.intrinsics;
     let h = f64::from(k.height);
