@@ -6,6 +6,7 @@
 //! what residuals cannot show (a bias along the edge from the tone curve or the blur).
 
 use crate::edges::{edge_points_both, Background, EdgeParams, EdgePoint, EdgeScratch};
+use crate::hue::{HueSpread, Verdict as HueVerdict};
 use crate::image::ImageView;
 use crate::search::{find_pile, Roi, SearchParams};
 use crate::turn::Turn;
@@ -77,6 +78,9 @@ pub struct ExtractParams {
     /// quantised harder than luma, and its step lands a tenth of a pixel or two off, the same
     /// way along a near-vertical edge (measured on 4:2:0 JPEG: BENCHMARKS.md, "4:2:0").
     pub coarse_chroma_bias_px: f64,
+    /// Tell a colour frame's coarse hue from its pixels when its source does not say
+    /// ([`crate::hue`]: an RGB frame that went through 4:2:0 JPEG), once per stream.
+    pub detect_coarse_hue: bool,
     /// Track the pile from frame to frame (a full search only on start-up and on loss).
     pub track: bool,
     /// The operator's region of interest; the whole image when `None`.
@@ -98,6 +102,7 @@ impl Default for ExtractParams {
             bias_floor_px: 0.015,
             bias_per_width: 0.03,
             coarse_chroma_bias_px: 0.1,
+            detect_coarse_hue: true,
             track: true,
             roi: None,
         }
@@ -706,17 +711,32 @@ pub struct Extractor {
     /// The turn of the last frame ([`Turn`]: a camera on its side or upside down): a tracked
     /// path is in the turned frame's pixels.
     turn: Turn,
+    /// Whether the stream's hue is coarse, from its first frames' pixels.
+    hue: HueSpread,
 }
 
 impl Extractor {
     pub fn new(params: ExtractParams) -> Self {
         let window = (params.edges.half_window, params.edges.flank);
-        Self { params, track: None, last_inliers: [0; 2], window, s: Scratch::default(), turn: Turn::Upright }
+        Self {
+            params,
+            track: None,
+            last_inliers: [0; 2],
+            window,
+            s: Scratch::default(),
+            turn: Turn::Upright,
+            hue: HueSpread::default(),
+        }
     }
 
     /// The edge points of the last frame (left, right), distorted pixels: what the fits saw.
     pub fn edge_points(&self) -> [&[crate::edges::EdgePoint]; 2] {
         [&self.s.left, &self.s.right]
+    }
+
+    /// What the stream's pixels said of its hue ([`crate::hue`]), once they have said it.
+    pub fn hue_verdict(&self) -> Option<HueVerdict> {
+        self.hue.verdict()
     }
 
     /// Forgets the tracked pile: the next frame gets a full search.
@@ -754,6 +774,8 @@ impl Extractor {
 
     /// [`Self::extract`] on a frame in which the hull's up is the image's up.
     fn extract_upright(&mut self, img: &ImageView, cam: &CameraModel) -> Result<AxisFit, ExtractError> {
+        let coarse = img.coarse_chroma() || (self.params.detect_coarse_hue && self.hue.observe(img));
+        let img = &img.with_subsampled_chroma(coarse);
         if self.params.track {
             if let Some(paths) = self.track {
                 let before = self.last_inliers;

@@ -13,6 +13,7 @@ pub mod calib;
 pub mod chessboard;
 pub mod edges;
 pub mod fit;
+pub mod hue;
 pub mod image;
 pub mod search;
 pub mod tone;

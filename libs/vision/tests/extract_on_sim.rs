@@ -188,3 +188,40 @@ fn a_camera_on_its_side_or_upside_down_measures_as_it_would_upright() {
         }
     }
 }
+
+/// The extractor's verdict on the hue of camera `c`'s first frames of the catalogue's `scene`,
+/// rendered as its cameras would and handed over unflagged (as a PNG that went through 4:2:0
+/// on the way would be), and whether the frame still measures.
+fn hue_verdict_of(scene: &str, c: usize) -> (plumb_vision::hue::Verdict, bool) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(scene);
+    let scene = plumb_sim::Scene::from_file(&path).unwrap();
+    let cam = &scene.cameras[c].model;
+    let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+    let mut img = vec![0u8; w * h * 3];
+    let mut renderer = plumb_sim::Renderer::new();
+    let mut ex = plumb_vision::Extractor::new(ExtractParams::default());
+    let mut measured = true;
+    for f in 0..4 {
+        assert!(renderer.render(&scene, cam, c, 0.1 * f as f64, f, &mut img, w * 3));
+        let view = ImageView::new(&img, w, h, w * 3, plumb_vision::Layout::Rgb).unwrap();
+        measured &= ex.extract(&view, cam).is_ok();
+        if let Some(v) = ex.hue_verdict() {
+            return (v, measured);
+        }
+    }
+    panic!("no verdict on the hue after 4 frames");
+}
+
+#[test]
+fn a_frame_that_went_through_4_2_0_is_told_from_its_pixels_and_a_full_chroma_one_is_not() {
+    // The same cluttered scene (yellow pile, sleeve, far towers), through 4:2:0 JPEG at q75
+    // and without JPEG; and a hard 4:4:4 JPEG (q45), whose hue is quantised harder than its
+    // luma but not carried at half resolution: its right camera, whose few colour edges measure
+    // nearest the line (0.69 px² against 0.75).
+    let (coarse, ok) = hue_verdict_of("hard_cluttered_420.toml", 0);
+    assert!(coarse.coarse && coarse.median_px2 > 0.9 && ok, "{coarse:?}");
+    let (full, ok) = hue_verdict_of("hard_cluttered.toml", 0);
+    assert!(!full.coarse && full.median_px2 < 0.3 && ok, "{full:?}");
+    let (jpeg_444, ok) = hue_verdict_of("held_out/h7_shaded_limb_bands_jpeg.toml", 1);
+    assert!(!jpeg_444.coarse && ok, "{jpeg_444:?}");
+}

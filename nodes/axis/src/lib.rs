@@ -27,7 +27,7 @@ struct Params {
     #[serde(default = "default_min_points")]
     min_points: usize,
     /// Track the pile between frames (a full search on start-up and on loss).
-    #[serde(default = "default_track")]
+    #[serde(default = "default_true")]
     track: bool,
     /// The operator's region of interest `[u0, v0, u1, v1]`, pixels.
     #[serde(default)]
@@ -44,6 +44,10 @@ struct Params {
     /// a video stream): `EdgeParams::subsampled_chroma_weight`.
     #[serde(default = "default_subsampled_chroma_weight")]
     subsampled_chroma_weight: f32,
+    /// Tell an unflagged RGB stream's coarse hue from its first frames' pixels (a frame that went
+    /// through 4:2:0 JPEG and came as PNG or raw RGB), and weigh it as if flagged.
+    #[serde(default = "default_true")]
+    coarse_hue_from_pixels: bool,
     /// Refine each edge point by the fit of a blurred step to its profile through the tone
     /// curve (true), or keep the area method's position (false). Absent: on when the camera's
     /// tone curve is not linear (`EdgeParams::profile_fit_for`).
@@ -59,7 +63,7 @@ fn default_subsampled_chroma_weight() -> f32 {
     EdgeParams::default().subsampled_chroma_weight
 }
 
-fn default_track() -> bool {
+fn default_true() -> bool {
     true
 }
 
@@ -191,6 +195,7 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
             ..EdgeParams::default()
         },
         min_points: params.min_points,
+        detect_coarse_hue: params.coarse_hue_from_pixels,
         track: params.track,
         roi,
         ..ExtractParams::default()
@@ -255,7 +260,19 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, viz: &Viz) -> Result<()> {
                             layout,
                         )
                         .map(|v| v.with_subsampled_chroma(header.flags & frame_flags::CHROMA_SUBSAMPLED != 0));
-                        match view.map(|v| extractor.extract(&v, &cam)) {
+                        let told = extractor.hue_verdict().is_some();
+                        let result = view.map(|v| extractor.extract(&v, &cam));
+                        if let (false, Some(v)) = (told, extractor.hue_verdict()) {
+                            let word = if v.coarse { "coarse, weighed as subsampled" } else { "full" };
+                            tracing::info!(
+                                node = %spec.name,
+                                "hue {word} (the pixels' hue spread {:.2} px² over {} sharp edges of {})",
+                                v.median_px2,
+                                v.edges,
+                                v.seen
+                            );
+                        }
+                        match result {
                             Some(Ok(fit)) => {
                                 if viz.enabled() && viz.has_room() {
                                     log_fit(viz, &extractor, &fit, &cam, &header, (mono_ns() - start, skipped));

@@ -320,6 +320,17 @@ fn eval_scene(
             base.add(got_base, &truth, status.into());
         }
     }
+    if verbose {
+        for (c, ex) in extractors.iter().enumerate() {
+            if let Some(v) = ex.hue_verdict() {
+                let word = if v.coarse { "coarse" } else { "full" };
+                eprintln!(
+                    "{name} camera {c}: hue {word} from the pixels ({:.2} px² over {} sharp edges of {})",
+                    v.median_px2, v.edges, v.seen
+                );
+            }
+        }
+    }
     Ok((ours, base))
 }
 
