@@ -572,6 +572,10 @@ pub struct PileMeasurement {
     pub axis_point_hull_mm: [f64; 3],
     /// 1σ of the verticality, degrees.
     pub sigma_deg: f64,
+    /// 1σ of the azimuth (the lean's direction), degrees: the axis's uncertainty across its
+    /// lean over the lean itself, so it grows as the pile nears vertical (capped at 180°: any
+    /// direction).
+    pub azimuth_sigma_deg: f64,
     /// The attitude used (R_sg as Euler), degrees.
     pub attitude_deg: [f64; 3],
     /// Verticality, roll and pitch, degrees, as a "latest sample" fusion would have given them
@@ -602,6 +606,7 @@ impl Default for PileMeasurement {
             axis_hull: [0.0; 3],
             axis_point_hull_mm: [f64::NAN; 3],
             sigma_deg: 0.0,
+            azimuth_sigma_deg: 0.0,
             attitude_deg: [0.0; 3],
             latest_sample_deg: [0.0; 3],
             cameras: [CameraQuality::default(); MAX_CAMERAS],

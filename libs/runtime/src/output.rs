@@ -135,6 +135,7 @@ pub fn measurement_line(m: &PileMeasurement, cameras: &[String]) -> MeasurementL
         axis_hull: three(m.axis_hull),
         axis_point_hull_mm: three(m.axis_point_hull_mm),
         sigma_deg: finite(m.sigma_deg),
+        azimuth_sigma_deg: finite(m.azimuth_sigma_deg),
         status: measurement_status::name(m.status, camera),
         status_detail: (m.status != measurement_status::OK).then(|| text_of(&m.detail)),
         azimuth_reference: if m.flags & measurement_flags::NO_HEADING != 0 { "hull" } else { "global" }.into(),
@@ -171,6 +172,10 @@ pub struct MeasurementLine {
     pub axis_point_hull_mm: [Option<f64>; 3],
     /// 1σ of the verticality, degrees.
     pub sigma_deg: Option<f64>,
+    /// 1σ of the azimuth, degrees (180: a pile vertical within its σ leans any way). Absent
+    /// in lines written before it was.
+    #[serde(default)]
+    pub azimuth_sigma_deg: Option<f64>,
     /// `"ok"` or what failed and where (docs/STATUS.md).
     pub status: String,
     pub status_detail: Option<String>,
@@ -334,6 +339,7 @@ mod tests {
             axis_hull: [Some(0.1), Some(0.2), Some(0.97)],
             axis_point_hull_mm: [None; 3],
             sigma_deg: Some(0.001),
+            azimuth_sigma_deg: Some(0.115),
             status: "ok".into(),
             status_detail: None,
             azimuth_reference: "global".into(),

@@ -563,6 +563,20 @@ pub fn inclination_sigma_deg(axis: &Vec3, cov: &Mat3) -> f64 {
     var.max(0.0).sqrt().to_degrees()
 }
 
+/// 1σ of the azimuth of `axis` (upward, global) with covariance `cov`, degrees: the axis's
+/// spread across its lean (horizontal, at right angles to it) over the lean's own size, the
+/// sine of the inclination. Capped at 180°: a pile vertical within its σ leans any way.
+pub fn azimuth_sigma_deg(axis: &Vec3, cov: &Mat3) -> f64 {
+    let h = axis.x.hypot(axis.y);
+    let across = Vec3::new(-axis.y, axis.x, 0.0) / h.max(f64::MIN_POSITIVE);
+    let spread = (across.transpose() * cov * across)[(0, 0)].max(0.0).sqrt();
+    if h > 0.0 && spread < std::f64::consts::PI * h {
+        (spread / h).to_degrees()
+    } else {
+        180.0
+    }
+}
+
 /// What fusion checks and adds to the uncertainty (the fusion node's keys).
 #[derive(Debug, Clone, Copy)]
 pub struct SolveParams {
@@ -751,6 +765,7 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
         axis_global: nan3,
         axis_hull: nan3,
         sigma_deg: f64::NAN,
+        azimuth_sigma_deg: f64::NAN,
         attitude_deg: nan3,
         latest_sample_deg: nan3,
         ..PileMeasurement::default()
@@ -901,6 +916,7 @@ pub fn measure(pair: &Pair, cameras: &[CameraModel], att: &Interpolated, p: &Sol
         cov_g += d * d.transpose() * (s * s * noise_factor + b * b);
     }
     m.sigma_deg = inclination_sigma_deg(&axis_global, &cov_g);
+    m.azimuth_sigma_deg = azimuth_sigma_deg(&axis_global, &cov_g);
     m.verticality_deg = angles.verticality_deg;
     m.roll_deg = angles.roll_deg;
     m.pitch_deg = angles.pitch_deg;
@@ -951,6 +967,7 @@ pub fn null_unless_ok(m: &mut PileMeasurement) {
         &mut m.inclination_deg,
         &mut m.azimuth_deg,
         &mut m.sigma_deg,
+        &mut m.azimuth_sigma_deg,
     ] {
         *v = f64::NAN;
     }
@@ -1044,6 +1061,39 @@ mod tests {
         let r = plumb_model::rotation_from_euler_deg(roll_deg, 0.0, 0.0);
         let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
         AttitudeSample { t_ns, global_from_hull_wxyz: [q.w, q.i, q.j, q.k], ..AttitudeSample::default() }
+    }
+
+    #[test]
+    fn the_azimuths_sigma_is_the_spread_of_the_lean_direction_and_any_way_when_near_vertical() {
+        // Axes drawn about a lean of 0.5° towards 30° with 0.01° of isotropic spread: the
+        // azimuth's spread is 0.01/0.5 rad, 1.15°, and what the function says.
+        let (incl, az) = (0.5f64.to_radians(), 30f64.to_radians());
+        let axis = Vec3::new(incl.sin() * az.sin(), incl.sin() * az.cos(), incl.cos());
+        let s = 0.01f64.to_radians();
+        let cov = (Mat3::identity() - axis * axis.transpose()) * (s * s);
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let mut gauss = || (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+        let (e1, e2) = (Vec3::new(az.cos(), -az.sin(), 0.0), axis.cross(&Vec3::new(az.cos(), -az.sin(), 0.0)));
+        let n = 20_000;
+        let azimuths: Vec<f64> = (0..n)
+            .map(|_| {
+                let a = axis + e1 * (s * gauss()) + e2 * (s * gauss());
+                a.x.atan2(a.y).to_degrees()
+            })
+            .collect();
+        let mean = azimuths.iter().sum::<f64>() / n as f64;
+        let spread = (azimuths.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        let said = azimuth_sigma_deg(&axis, &cov);
+        assert!((said - 1.146).abs() < 0.01, "{said}");
+        assert!((spread / said - 1.0).abs() < 0.03, "drawn {spread}°, said {said}°");
+        // A lean of 0.002° with 0.01° of spread points any way.
+        let near = Vec3::new(0.0, 0.002f64.to_radians(), 1.0).normalize();
+        assert_eq!(azimuth_sigma_deg(&near, &cov), 180.0);
+        assert_eq!(azimuth_sigma_deg(&Vec3::z(), &cov), 180.0);
     }
 
     #[test]

@@ -248,10 +248,11 @@ pub fn run(cfg: &PipelineConfig, spec: &NodeSpec, out_dir: &Path, viz: &Viz) -> 
             let band = tolerance_band::name(m.tolerance).unwrap_or("-");
             let alarm = if m.flags & measurement_flags::ALARM != 0 { "  ALARM" } else { "" };
             plumb_runtime::outln!(
-                "verticality {:>8.4}°  inclination {:>7.4}°  azimuth {:>6.1}°  σ {:.4}°  {:>4.1} Hz  {}  {band}{alarm}",
+                "verticality {:>8.4}°  inclination {:>7.4}°  azimuth {:>6.1}° ±{:.1}°  σ {:.4}°  {:>4.1} Hz  {}  {band}{alarm}",
                 m.verticality_deg,
                 m.inclination_deg,
                 m.azimuth_deg,
+                m.azimuth_sigma_deg,
                 m.sigma_deg,
                 rate,
                 measurement_status::name(m.status, camera)

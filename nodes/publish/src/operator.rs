@@ -200,9 +200,16 @@ fn readout(m: &PileMeasurement, status: &str, tol: &Tolerance, hull: bool, alarm
     }
     let towards = if hull { "relative to the bow (no heading)" } else { "from north (+X)" };
     format!(
-        "# Inclination {:.3}°\n\n## Verticality {:.3}°\n\n## Leaning towards {:.1}° {towards}\n\n\
+        "# Inclination {:.3}°\n\n## Verticality {:.3}°\n\n## Leaning towards {:.1}° ± {:.1}° {towards}\n\n\
          roll {:.3}°  ·  pitch {:.3}°  ·  σ {:.4}°\n\n{alarm_line}\n\nseq {}",
-        m.inclination_deg, m.verticality_deg, m.azimuth_deg, m.roll_deg, m.pitch_deg, m.sigma_deg, m.seq
+        m.inclination_deg,
+        m.verticality_deg,
+        m.azimuth_deg,
+        m.azimuth_sigma_deg,
+        m.roll_deg,
+        m.pitch_deg,
+        m.sigma_deg,
+        m.seq
     )
 }
 
