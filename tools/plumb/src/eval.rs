@@ -2,13 +2,13 @@
 //! HoughLinesP midline + Eq. 4) on simulated scenes, frame by frame, through the same fusion
 //! checks as the pipeline, with the true attitude (a moving scene is seen at 10 Hz). It prints,
 //! per scene, the share of pairs that are ok, the errors of the ok ones, and how honest σ is
-//! (the share within 3σ, the median σ); with `--max-deg` it fails when a scene misses a target,
-//! so CI can hold the accuracy line.
+//! (the share within 3σ, the median σ; and the share whose azimuth is within 3 of its own σ);
+//! with `--max-deg` it fails when a scene misses a target, so CI can hold the accuracy line.
 
 use anyhow::{Context, Result};
 use plumb_fusion::solve::{measure, narrowest_width_px, null_unless_ok, Interpolated, Pair, PileHistory, SolveParams};
 use plumb_model::angles::upward;
-use plumb_model::angles::wrap_diff_half_turn_deg;
+use plumb_model::angles::{wrap_diff_deg, wrap_diff_half_turn_deg};
 use plumb_model::plane::axis_from_planes_weighted;
 use plumb_model::stats::{median, ErrorStats};
 use plumb_model::{PileAngles, Vec3};
@@ -47,14 +47,18 @@ struct Stats {
     /// σ of each ok pair, and how many were within 3σ.
     sigmas: Vec<f64>,
     within_3_sigma: usize,
+    /// Ok pairs with an azimuth σ, and how many had their azimuth within 3 of it.
+    azimuth_sigmas: usize,
+    azimuth_within_3_sigma: usize,
     by_status: BTreeMap<String, usize>,
 }
 
 impl Stats {
-    fn add(&mut self, got: Option<(PileAngles, f64)>, truth: &PileAngles, status: String) {
+    /// One pair: its angles, σ and azimuth σ when ok.
+    fn add(&mut self, got: Option<(PileAngles, f64, f64)>, truth: &PileAngles, status: String) {
         self.total += 1;
         *self.by_status.entry(status).or_default() += 1;
-        let Some((a, sigma)) = got else { return };
+        let Some((a, sigma, azimuth_sigma)) = got else { return };
         self.ok += 1;
         let dv = a.verticality_deg - truth.verticality_deg;
         self.vert.add(dv);
@@ -63,6 +67,11 @@ impl Stats {
         if sigma.is_finite() {
             self.sigmas.push(sigma);
             self.within_3_sigma += usize::from(dv.abs() <= 3.0 * sigma);
+        }
+        if azimuth_sigma.is_finite() {
+            self.azimuth_sigmas += 1;
+            let d = wrap_diff_deg(a.azimuth_deg, truth.azimuth_deg).abs();
+            self.azimuth_within_3_sigma += usize::from(d <= 3.0 * azimuth_sigma);
         }
     }
     fn rms_v(&self) -> f64 {
@@ -76,6 +85,13 @@ impl Stats {
             f64::NAN
         } else {
             self.within_3_sigma as f64 / self.sigmas.len() as f64
+        }
+    }
+    fn azimuth_share(&self) -> f64 {
+        if self.azimuth_sigmas == 0 {
+            f64::NAN
+        } else {
+            self.azimuth_within_3_sigma as f64 / self.azimuth_sigmas as f64
         }
     }
     fn median_sigma(&self) -> f64 {
@@ -113,6 +129,7 @@ impl Stats {
             "max_abs_verticality_deg": self.vert.max_abs, "rms_verticality_deg": self.rms_v(),
             "max_abs_roll_deg": self.max_roll, "max_abs_pitch_deg": self.max_pitch,
             "within_3_sigma": self.within_share(), "median_sigma_deg": self.median_sigma(),
+            "azimuth_within_3_sigma": self.azimuth_share(),
             "by_status": self.by_status,
             "ms_per_frame": self.ms_per_frame(),
         })
@@ -298,13 +315,16 @@ fn eval_scene(
                 azimuth_deg: m.azimuth_deg,
             },
             m.sigma_deg,
+            m.azimuth_sigma_deg,
         ));
         if verbose {
-            if let Some((a, s)) = &got {
+            if let Some((a, s, s_az)) = &got {
                 eprintln!(
-                    "{name} frame {f}: ok, Δvert {:+.5}°, σ {:.5}°",
+                    "{name} frame {f}: ok, Δvert {:+.5}°, σ {:.5}°, Δazimuth {:+.3}°, σ_az {:.3}°",
                     a.verticality_deg - truth.verticality_deg,
-                    s
+                    s,
+                    wrap_diff_deg(a.azimuth_deg, truth.azimuth_deg),
+                    s_az
                 );
             }
         }
@@ -315,7 +335,7 @@ fn eval_scene(
             let got_base = normals
                 .and_then(|n| axis_from_planes_weighted(&n, &vec![plumb_model::Mat3::zeros(); n.len()]))
                 .and_then(|a| PileAngles::from_axis_global(&upward(&(r_sg * a.axis))))
-                .map(|a| (a, f64::NAN));
+                .map(|a| (a, f64::NAN, f64::NAN));
             let status = if got_base.is_some() { "ok" } else { "not found" };
             base.add(got_base, &truth, status.into());
         }
@@ -381,7 +401,7 @@ pub fn run(
         plumb_runtime::outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         plumb_runtime::outln!(
-            "{:<26} {:<9} {:>9} {:>12} {:>11} {:>11} {:>12} {:>9} {:>10} {:>9}",
+            "{:<26} {:<9} {:>9} {:>12} {:>11} {:>11} {:>12} {:>9} {:>10} {:>9} {:>8}",
             "scene",
             "method",
             "ok/total",
@@ -391,7 +411,8 @@ pub fn run(
             "max|Δpitch|°",
             "≤3σ",
             "median σ°",
-            "ms/frame"
+            "ms/frame",
+            "az≤3σaz"
         );
         for (name, _, ours, base) in &rows {
             let methods: Vec<(&str, &Stats)> =
@@ -399,8 +420,10 @@ pub fn run(
             for (method, s) in methods {
                 let within =
                     if s.sigmas.is_empty() { "-".to_string() } else { format!("{:.0}%", 100.0 * s.within_share()) };
+                let azimuth =
+                    if s.azimuth_sigmas == 0 { "-".to_string() } else { format!("{:.0}%", 100.0 * s.azimuth_share()) };
                 plumb_runtime::outln!(
-                    "{:<26} {:<9} {:>9} {:>12.5} {:>11.5} {:>11.5} {:>12.5} {:>9} {:>10.5} {:>9.1}",
+                    "{:<26} {:<9} {:>9} {:>12.5} {:>11.5} {:>11.5} {:>12.5} {:>9} {:>10.5} {:>9.1} {:>8}",
                     name,
                     method,
                     format!("{}/{}", s.ok, s.total),
@@ -410,7 +433,8 @@ pub fn run(
                     s.max_pitch,
                     within,
                     s.median_sigma(),
-                    s.ms_per_frame()
+                    s.ms_per_frame(),
+                    azimuth
                 );
             }
             if ours.ok < ours.total {
