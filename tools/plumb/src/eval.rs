@@ -7,8 +7,7 @@
 
 use anyhow::{Context, Result};
 use plumb_fusion::solve::{measure, narrowest_width_px, null_unless_ok, Interpolated, Pair, PileHistory, SolveParams};
-use plumb_model::angles::upward;
-use plumb_model::angles::{wrap_diff_deg, wrap_diff_half_turn_deg};
+use plumb_model::angles::{upward, wrap_diff_deg, wrap_diff_half_turn_deg};
 use plumb_model::plane::axis_from_planes_weighted;
 use plumb_model::stats::{median, ErrorStats};
 use plumb_model::{PileAngles, Vec3};
