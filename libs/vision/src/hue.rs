@@ -5,8 +5,8 @@
 //! The measure: at strong colour edges across sampled rows, the spread of the hue's gradient
 //! across the edge against the luma's, as the difference of their variances. A hue carried at
 //! half resolution is the luma's blur convolved with the 2×2 cell and its upsampling, which adds
-//! about 1 px² whatever the blur: 0.79–1.60 px² on 4:2:0 frames of both renderers, against
-//! 0.02–0.67 px² at full chroma (BENCHMARKS.md, "Coarse hue told from the pixels").
+//! about 1 px² whatever the blur: 0.78–2.5 px² on 4:2:0 frames of both renderers, against
+//! −0.3 to 0.69 px² at full chroma (BENCHMARKS.md, "Coarse hue told from the pixels").
 
 use crate::image::{ImageView, Layout};
 
@@ -22,7 +22,7 @@ const MIN_GRADIENT: f32 = 6.0;
 /// ones, and measure 0.5–1.9 px² on the simulator's full-chroma `hard_gamma_blur`).
 const MAX_LUMA_PX2: f32 = 3.0;
 /// The median spread difference above which the hue is coarse, px²: between the largest at
-/// full chroma (0.67: JPEG 4:4:4 at quality 45, whose hue is quantised harder than its luma)
+/// full chroma (0.69: JPEG 4:4:4 at quality 45, whose hue is quantised harder than its luma)
 /// and the smallest at 4:2:0 (0.78).
 pub const COARSE_PX2: f32 = 0.75;
 /// Edges needed for a verdict, and frames to gather them over before giving up (a grey pile on
