@@ -448,7 +448,7 @@ fn weigh_chroma(d: [f32; 3], channels: usize, weight: f32) -> [f32; 3] {
 }
 
 /// Rec. 601 luma of a colour given per channel (one channel: itself).
-fn luma(c: &[f32]) -> f32 {
+pub(crate) fn luma(c: &[f32]) -> f32 {
     match c {
         [r, g, b] => 0.299 * r + 0.587 * g + 0.114 * b,
         [x, ..] => *x,

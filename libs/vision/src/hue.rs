@@ -8,6 +8,7 @@
 //! about 1 px² whatever the blur: 0.78–2.5 px² on 4:2:0 frames of both renderers, against
 //! −0.3 to 0.69 px² at full chroma (BENCHMARKS.md, "Coarse hue told from the pixels").
 
+use crate::edges::luma;
 use crate::image::{ImageView, Layout};
 
 /// Rows sampled per frame (each the mean of 5), evenly from 2% to 98% of the height.
@@ -103,7 +104,7 @@ pub fn edge_spreads(img: &ImageView, out: &mut Vec<f32>) -> usize {
         img.mean_rows(r - 2, r + 2, 0, w, &mut rgb);
         for u in 0..w {
             let (red, green, blue) = (rgb[u], rgb[w + u], rgb[2 * w + u]);
-            y[u] = 0.299 * red + 0.587 * green + 0.114 * blue;
+            y[u] = luma(&[red, green, blue]);
             cb[u] = blue - y[u];
             cr[u] = red - y[u];
         }
