@@ -151,6 +151,8 @@ pub struct EdgeScratch {
     segment: Vec<f32>,
     grad: Vec<f32>,
     proj: Vec<f32>,
+    /// The profile on the hue alone, for coarse chroma's blocks.
+    hue: Vec<f32>,
     /// The decoding table of `EdgeParams::gamma`, built on first use.
     tone: Option<ToneCurve>,
 }
@@ -401,6 +403,118 @@ fn fit_profile(row: &[f32], i: usize, hw: usize, u_area: f64, model: impl Fn(usi
     (u.is_finite() && (u - u_area).abs() <= 1.0).then_some(u)
 }
 
+/// Pixels across a coded block of a frame whose chroma is coarse: JPEG's 8×8 transform on
+/// chroma at half resolution spans 16 pixels (a video codec's 4×4 or 8×8 chroma transforms
+/// tile the same grid).
+pub const CHROMA_BLOCK_PX: usize = 16;
+/// How far from a step its hue still moves: the 2-pixel cell, the blur and the upsampling.
+const BLOCK_MARGIN_PX: usize = 4;
+/// Pixels each side of [`locate_over_blocks`]'s window whose mean is that side's level.
+const BLOCK_FLANK_PX: usize = 4;
+/// How far beyond a step [`locate_over_blocks`] reads: the margin, the block it falls in, the
+/// pixel the upsampling bleeds into, and a flank.
+const BLOCK_REACH_PX: usize = BLOCK_MARGIN_PX + CHROMA_BLOCK_PX + 1 + BLOCK_FLANK_PX;
+
+/// A hue step on a frame with coarse chroma, located by the area method over the whole coded
+/// blocks that hold it: the window runs from the boundary of the block that `row[i − 4]` lies
+/// in to the end of the block of `row[i + 4]`, and a pixel beyond each end (the upsampling
+/// gives it a quarter of the block's first or last cell), with a flat level each side from
+/// the `BLOCK_FLANK_PX` pixels beyond; `first_col` is the frame column of `row[0]` and `phase`
+/// where blocks begin ([`ImageView::block_phase`]). `None` when the row is too short, the
+/// levels are too close, the window's stretch outside the usual one is not flat (a wire, a
+/// ring: something else in the block) or the result falls outside the window.
+///
+/// Why: such chroma is averaged over 2×2 pixels, and its 8×8 transform of those cells then
+/// drops the fine frequencies, which spreads a step's hue over its whole block as ringing.
+/// Within a block that moves no colour in or out of it; the usual 7-pixel window cuts the
+/// ringing, and its located step sticks to one cell column while the limb crosses two
+/// (hard_cluttered_420, the yellow limb at the sea's grey: +0.5 px, then −0.6 px, a tilt of
+/// 1.3 px along 900 rows; over whole blocks 0.01 px, BENCHMARKS.md "Hue over whole blocks").
+fn locate_over_blocks(row: &[f32], i: usize, first_col: usize, phase: usize, p: &EdgeParams) -> Option<f64> {
+    let b = CHROMA_BLOCK_PX;
+    // Block boundaries in row indices: columns `c` with (c + b − phase) % b == 0.
+    let floor_to_block = |x: usize| {
+        let col = first_col + x;
+        let off = (col + b - phase % b) % b;
+        x.checked_sub(off)
+    };
+    let lo = floor_to_block(i.checked_sub(BLOCK_MARGIN_PX)?)?.checked_sub(1)?;
+    let hi = floor_to_block(i + BLOCK_MARGIN_PX)? + b + 1; // exclusive
+    let (flank_lo, flank_hi) = (lo.checked_sub(BLOCK_FLANK_PX)?, hi + BLOCK_FLANK_PX);
+    if flank_hi > row.len() {
+        return None;
+    }
+    let mean = |r: &[f32]| r.iter().sum::<f32>() / r.len() as f32;
+    let (a, c) = (mean(&row[flank_lo..lo]), mean(&row[hi..flank_hi]));
+    let step = c - a;
+    if step.abs() < p.min_contrast {
+        return None;
+    }
+    // Outside the usual window and flanks, the block holds the levels and their ringing, not
+    // another step: each side's RMS about its level within the flank residual's share.
+    let (near_lo, near_hi) =
+        (i.saturating_sub(p.half_window + p.flank).max(lo), (i + p.half_window + p.flank + 1).min(hi));
+    let rms = |r: &[f32], level: f32| {
+        if r.is_empty() {
+            0.0
+        } else {
+            (r.iter().map(|x| (x - level).powi(2)).sum::<f32>() / r.len() as f32).sqrt()
+        }
+    };
+    let outer = rms(&row[lo..near_lo], a).max(rms(&row[near_hi..hi], c));
+    if outer > p.max_flank_residual * step.abs() {
+        return None;
+    }
+    let covered: f32 = row[lo..hi].iter().map(|&x| (x - a) / step).sum();
+    let u = hi as f64 - 0.5 - f64::from(covered);
+    (u >= lo as f64 && u < hi as f64).then_some(u)
+}
+
+/// How far a point located on a frame with coarse chroma moves when the hue's part of it is
+/// located over whole blocks ([`locate_over_blocks`]) rather than in the usual window: the
+/// shift of the hue-only profile's step between the two, times the hue's share of the point's
+/// located step. `d` is the colour difference across the point, `chroma_weight` the hue's
+/// weight in the profile it was located on, and `(first_col, phase)` where the segment and
+/// the blocks begin; 0 when either location fails.
+///
+/// Why the hue alone: the luma is coded at full resolution, and a lit pile's luma rolls off
+/// towards its limb, which the usual window's line flank follows and a flat level beyond the
+/// blocks does not (o2, a light-green limb 13 levels of luma above the sky: located over whole
+/// blocks with its luma, 1 px into the pile).
+#[allow(clippy::too_many_arguments)] // the segment, the point, the grid and a scratch row
+fn hue_over_blocks_shift(
+    seg: &[f32],
+    n: usize,
+    i: usize,
+    d: [f32; 3],
+    chroma_weight: f32,
+    (first_col, phase): (usize, usize),
+    p: &EdgeParams,
+    hue: &mut Vec<f32>,
+) -> f64 {
+    let along_luma = weigh_chroma(d, 3, 0.0);
+    let chroma = [0, 1, 2].map(|c| d[c] - along_luma[c]);
+    let norm2 = |v: [f32; 3]| v.iter().map(|x| x * x).sum::<f32>();
+    let (luma2, chroma2) = (norm2(along_luma), norm2(chroma));
+    let norm = chroma2.sqrt();
+    if norm < p.min_contrast {
+        return 0.0;
+    }
+    let unit = chroma.map(|x| x / norm);
+    hue.clear();
+    hue.extend((0..n).map(|x| unit[0] * seg[x] + unit[1] * seg[n + x] + unit[2] * seg[2 * n + x]));
+    // Located as the point was (the area method, or the profile's fit), so that only the
+    // window's cut of the blocks is taken out.
+    let window = subpixel_edge(hue, i, p).map(|(u, ..)| u);
+    let (Some(window), Some(blocks)) = (window, locate_over_blocks(hue, i, first_col, phase, p)) else {
+        return 0.0;
+    };
+    // Each part's share of the point's step in the profile it was located on: the luma's
+    // |d_Y|², the hue's `chroma_weight`·|d_C|².
+    let hue_share = chroma_weight * chroma2 / (luma2 + chroma_weight * chroma2);
+    f64::from(hue_share) * (blocks - window)
+}
+
 /// The step to take in `grad[lo..=hi]` (a two-pixel difference magnitude): of the local maxima
 /// at least half as strong as the strongest, the one nearest `centre`; `None` when even the
 /// strongest is weaker than half the contrast floor. Nearest, not strongest: a wire or another
@@ -528,6 +642,10 @@ fn push_edge_points(
     let (w, nc) = (img.width(), img.channels());
     let (hw, fl) = (p.half_window, p.flank);
     let chroma_weight = if img.coarse_chroma() { p.subsampled_chroma_weight } else { p.chroma_weight };
+    // Coarse hue is located over whole blocks, which reach further than the usual window.
+    let over_blocks = img.coarse_chroma() && nc == 3 && p.subsampled_chroma_weight > 0.0;
+    let fetch = if over_blocks { reach.max(p.search_px + BLOCK_REACH_PX + 1) } else { reach };
+    let phase = img.block_phase(CHROMA_BLOCK_PX);
     let step = p.row_step.max(1);
     if let Some(c) = Some(predict(rows.start as f64)).filter(|c| c.is_finite() && *c >= 0.0) {
         // The rows of the first few samples, which the hints below come too late for.
@@ -545,10 +663,10 @@ fn push_edge_points(
             continue;
         }
         let c = c.round() as i64;
-        let (lo, hi) = (c - reach as i64, c + reach as i64);
-        if lo < 0 || hi >= w as i64 {
+        if c - (reach as i64) < 0 || c + reach as i64 >= w as i64 {
             continue;
         }
+        let (lo, hi) = ((c - fetch as i64).max(0), (c + fetch as i64).min(w as i64 - 1));
         let (lo, n) = (lo as usize, (hi - lo + 1) as usize);
         // The rows that the row `AHEAD` samples on adds to its average, fetched now: by the
         // time it is reached they are in cache (the edge barely moves over a few rows, and a
@@ -629,6 +747,7 @@ fn push_edge_points(
         let (a, b) = (i - hw - fl, i + hw + fl);
         s.proj.clear();
         s.proj.resize(n, 0.0);
+        let hue_over_blocks = over_blocks && chroma_weight > 0.0 && (p.gamma == 1.0 || p.profile_fit);
         let located = if p.gamma == 1.0 || p.profile_fit {
             // The unit colour difference, so each pixel costs a dot product, not a division
             // (grey: the level, signed).
@@ -697,6 +816,11 @@ fn push_edge_points(
         if residual > p.max_flank_residual * step.abs() {
             continue;
         }
+        let u = if hue_over_blocks {
+            u + hue_over_blocks_shift(seg, n, i, d0, chroma_weight, (lo, phase), p, &mut s.hue)
+        } else {
+            u
+        };
         let step = step * weight_scale;
         // The edge's spread: the RMS width of the projected profile's derivative.
         let (mut m0, mut m2) = (0.0f32, 0.0f32);
@@ -851,7 +975,9 @@ mod tests {
         assert!(luma_alone.chroma_share == 0.0 && plain.chroma_share > 0.0, "{luma_alone:?} {plain:?}");
         // ... and where its luma is not enough, it keeps the subsampled weight of its hue.
         let weak_luma = on_coarse(61.0);
-        assert_eq!(weak_luma, luma);
+        // (Its hue, located over its blocks, moves it by its 0.2% share of the step.)
+        assert!((weak_luma.u - luma.u).abs() < 1e-3, "{weak_luma:?} {luma:?}");
+        assert_eq!(EdgePoint { u: luma.u, ..weak_luma }, luma);
         assert!(weak_luma.chroma_share > 0.0 && weak_luma.chroma_share < plain.chroma_share, "{weak_luma:?}");
     }
 
@@ -910,6 +1036,71 @@ mod tests {
         edge_points_both(&img, 3..h, [&left, &right], [&pl, &pr], &mut s, &mut l2, &mut r2);
         assert!(l1.len() > 140 && r1.len() > 140, "{} {}", l1.len(), r1.len());
         assert_eq!((l1, r1), (l2, r2));
+    }
+
+    /// A row of hue through 4:2:0 coding without its noise: a step at `e` (Gaussian blur
+    /// σ 0.9 px, area-sampled), averaged over 2-pixel cells, each block of 8 cells keeping
+    /// only its 3 coarsest cosines (a hard quantiser's ringing), and upsampled as libjpeg does
+    /// (¾ of a pixel's own cell, ¼ of the next one's).
+    fn coded_hue_row(n: usize, e: f64) -> Vec<f64> {
+        let big_f = |z: f64| {
+            let (c, d) = normal_cdf_pdf(z);
+            z * c + d
+        };
+        let step: Vec<f64> =
+            (0..n).map(|x| 0.9 * (big_f((x as f64 + 0.5 - e) / 0.9) - big_f((x as f64 - 0.5 - e) / 0.9))).collect();
+        let cells: Vec<f64> = step.chunks(2).map(|c| 0.5 * (c[0] + c[1])).collect();
+        let basis = |k: usize, x: usize| {
+            let scale = if k == 0 { (1.0f64 / 8.0).sqrt() } else { (2.0f64 / 8.0).sqrt() };
+            scale * ((2 * x + 1) as f64 * k as f64 * std::f64::consts::PI / 16.0).cos()
+        };
+        let mut coded = vec![0.0; cells.len()];
+        for (block, out) in cells.chunks(8).zip(coded.chunks_mut(8)) {
+            let coefficients: Vec<f64> = (0..3).map(|k| (0..8).map(|x| basis(k, x) * block[x]).sum()).collect();
+            for (x, o) in out.iter_mut().enumerate() {
+                *o = coefficients.iter().enumerate().map(|(k, c)| c * basis(k, x)).sum();
+            }
+        }
+        let m = coded.len();
+        (0..n)
+            .map(|x| {
+                let (cell, next) = (x / 2, if x % 2 == 0 { (x / 2).saturating_sub(1) } else { (x / 2 + 1).min(m - 1) });
+                0.75 * coded[cell] + 0.25 * coded[next]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn coarse_hue_is_located_over_its_whole_blocks() {
+        // A change of hue at one luma (red up, green down: Rec. 601 sees no step) crossing a
+        // block boundary (column 48), coded as coarse chroma is.
+        let (w, h) = (128usize, 12usize);
+        let p = EdgeParams::default();
+        let (mut coarse_err, mut window_err) = (0.0f64, 0.0f64);
+        let mut e = 40.0;
+        while e <= 56.0 {
+            let t = coded_hue_row(w, e);
+            let raw: Vec<u8> = (0..h)
+                .flat_map(|_| {
+                    t.iter().flat_map(|&t| [110.0 + 70.0 * t, 146.0 - 35.66 * t, 80.0]).map(|c| c.round() as u8)
+                })
+                .collect();
+            let img = ImageView::new(&raw, w, h, 3 * w, crate::image::Layout::Rgb).unwrap();
+            let mut s = EdgeScratch::default();
+            let mut out = Vec::new();
+            let predict = |_: f64| e.round();
+            edge_points_near(&img.with_subsampled_chroma(true), 5..7, predict, &p, &mut s, &mut out);
+            let coarse = out.first().map(|pt| pt.u).unwrap_or(f64::NAN);
+            edge_points_near(&img, 5..7, predict, &p, &mut s, &mut out);
+            let window = out.first().map(|pt| pt.u).unwrap_or(f64::NAN);
+            coarse_err = coarse_err.max((coarse - e).abs());
+            window_err = window_err.max((window - e).abs());
+            e += 0.25;
+        }
+        // The usual window cuts the block's ringing (up to 3.1 px off); over whole blocks its
+        // hue is all counted (0.07 px).
+        assert!(coarse_err < 0.1, "over blocks: {coarse_err} px");
+        assert!(window_err > 1.0, "the usual window: {window_err} px");
     }
 
     #[test]

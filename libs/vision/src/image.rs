@@ -88,6 +88,19 @@ impl<'a> ImageView<'a> {
         self.subsampled_chroma
     }
 
+    /// Where the coded blocks of a frame with coarse chroma begin along its rows: block
+    /// boundaries fall just before the columns `u` with `u % block == phase`. JPEG and video
+    /// codecs tile the frame as it was sent from its top-left pixel, so an upright view's
+    /// phase is 0; a view turned so that its columns run back along the buffer takes the
+    /// buffer's size modulo the block.
+    pub fn block_phase(&self, block: usize) -> usize {
+        match self.turn {
+            Turn::Upright | Turn::ThreeQuarters => 0,
+            Turn::Quarter => self.height % block.max(1),
+            Turn::Half => self.width % block.max(1),
+        }
+    }
+
     /// An 8-bit grey image.
     pub fn gray(data: &'a [u8], width: usize, height: usize, stride: usize) -> Option<Self> {
         Self::new(data, width, height, stride, Layout::Gray)
@@ -465,5 +478,23 @@ mod tests {
         assert_eq!(out, vec![10.0, 20.0, 15.0, 15.0, 100.0, 100.0]);
         assert!(ImageView::new(&rgb[..10], w, h, 3 * w, Layout::Rgb).is_none());
         assert!(ImageView::new(&rgb, w, h, w, Layout::Rgb).is_none(), "stride shorter than a row");
+    }
+
+    #[test]
+    fn coded_blocks_begin_where_the_buffers_do_in_every_turn() {
+        // A 37 × 21 frame: neither side a multiple of the block.
+        let (w, h, block) = (37usize, 21usize, 16usize);
+        let data = vec![0u8; w * h];
+        for turn in [Turn::Upright, Turn::Quarter, Turn::Half, Turn::ThreeQuarters] {
+            let view = ImageView::gray(&data, w, h, w).unwrap().turned(turn);
+            let phase = view.block_phase(block);
+            for u in 1..view.width() {
+                // A block begins at u when u and the column before it lie in different blocks
+                // of the buffer (along whichever of its axes the view's rows run).
+                let (a, b) = (turn.back_px(u - 1, 0, w, h), turn.back_px(u, 0, w, h));
+                let (a, b) = if a.0 != b.0 { (a.0, b.0) } else { (a.1, b.1) };
+                assert_eq!(u % block == phase, a / block != b / block, "{turn:?} at u {u}");
+            }
+        }
     }
 }
