@@ -593,6 +593,12 @@ pub struct SolveParams {
     /// The pile's diameter when known (mm): each camera's implied radius must match it too.
     pub pile_diameter_mm: Option<f64>,
     /// A measurement whose σ is over this (degrees) is `imprecise`, not ok.
+    ///
+    /// Why 0.01°: ok promises what plumb claims, an error within 0.02°, and at this σ that is
+    /// 2σ (at 0.015° it was 1.3σ: o6, a 1 Mpx view of a small pile, had one pair ok at σ
+    /// 0.0146° and 0.034° off, honestly 2.3σ). Of the catalogue's 83 scenes and the other
+    /// renderer's 16 cases only o6 has ok pairs with σ over 0.01° (BENCHMARKS.md, "The
+    /// precision gate at 0.01°"); 3σ stays within an eighth of a 0.25° tolerance.
     pub max_sigma_deg: f64,
 }
 
@@ -605,7 +611,7 @@ impl Default for SolveParams {
             radius_tolerance: 0.015,
             radius_tolerance_px: 2.5,
             pile_diameter_mm: None,
-            max_sigma_deg: 0.015,
+            max_sigma_deg: 0.01,
         }
     }
 }
