@@ -1,6 +1,6 @@
 //! Axis extraction of one 2048×4096 8-bit frame: tracked (the steady state), full search (start-up
 //! and loss), and the Canny + HoughLinesP baseline, on the default pipeline's scene and on scenes
-//! of the catalogue.
+//! of the catalogue; and a colour frame through 4:2:0 JPEG, tracked as coarse and as full chroma.
 //!
 //! Run single-core: `taskset -c 0 cargo bench -p plumb-vision --bench extract`.
 
@@ -91,6 +91,37 @@ fn bench(c: &mut Criterion) {
         g.bench_function(name, |b| b.iter(|| black_box(baseline_plane(&view, &cam).ok())));
         g.finish();
     }
+    // A colour frame through 4:2:0 JPEG (hard_cluttered_420: a yellow pile whose shaded limb is
+    // told from the sea by hue alone), tracked as it comes (coarse: luma first, the hue over
+    // whole blocks) and the same pixels as if their chroma were full.
+    let (scene, img) = frame_rgb("hard_cluttered_420");
+    let cam = scene.cameras[0].model;
+    let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+    let params = ExtractParams {
+        edges: EdgeParams { row_step: EdgeParams::row_step_for(cam.intrinsics.height), ..EdgeParams::default() },
+        detect_coarse_hue: false,
+        ..ExtractParams::default()
+    };
+    for (label, coarse) in [("coarse", true), ("as_full_chroma", false)] {
+        let view =
+            ImageView::new(&img, w, h, 3 * w, plumb_vision::image::Layout::Rgb).unwrap().with_subsampled_chroma(coarse);
+        let mut tracked = Extractor::new(params);
+        tracked.extract(&view, &cam).unwrap();
+        c.bench_function(&format!("extract/tracked_rgb420/{label}"), |b| {
+            b.iter(|| black_box(tracked.extract(&view, &cam).unwrap()))
+        });
+    }
+}
+
+/// A catalogue scene's first frame in its colour output (3 bytes a pixel).
+fn frame_rgb(scene: &str) -> (Scene, Vec<u8>) {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let s = Scene::from_file(&root.join("scenes").join(format!("{scene}.toml"))).unwrap();
+    let cam = s.cameras[0].model;
+    let (w, h) = (cam.intrinsics.width as usize, cam.intrinsics.height as usize);
+    let mut img = vec![0u8; 3 * w * h];
+    assert!(Renderer::new().render(&s, &cam, 0, 0.0, 0, &mut img, 3 * w));
+    (s, img)
 }
 
 criterion_group!(benches, bench);
