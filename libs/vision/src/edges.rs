@@ -1090,9 +1090,9 @@ mod tests {
             let mut out = Vec::new();
             let predict = |_: f64| e.round();
             edge_points_near(&img.with_subsampled_chroma(true), 5..7, predict, &p, &mut s, &mut out);
-            let coarse = out.first().map(|pt| pt.u).unwrap_or(f64::NAN);
+            let coarse = out.first().map(|pt| pt.u).expect("the coarse frame's point");
             edge_points_near(&img, 5..7, predict, &p, &mut s, &mut out);
-            let window = out.first().map(|pt| pt.u).unwrap_or(f64::NAN);
+            let window = out.first().map(|pt| pt.u).expect("the full-chroma frame's point");
             coarse_err = coarse_err.max((coarse - e).abs());
             window_err = window_err.max((window - e).abs());
             e += 0.25;
