@@ -406,7 +406,7 @@ fn fit_profile(row: &[f32], i: usize, hw: usize, u_area: f64, model: impl Fn(usi
 /// Pixels across a coded block of a frame whose chroma is coarse: JPEG's 8×8 transform on
 /// chroma at half resolution spans 16 pixels (a video codec's 4×4 or 8×8 chroma transforms
 /// tile the same grid).
-pub const CHROMA_BLOCK_PX: usize = 16;
+const CHROMA_BLOCK_PX: usize = 16;
 /// How far from a step its hue still moves: the 2-pixel cell, the blur and the upsampling.
 const BLOCK_MARGIN_PX: usize = 4;
 /// Pixels each side of [`locate_over_blocks`]'s window whose mean is that side's level.
@@ -429,7 +429,8 @@ const BLOCK_REACH_PX: usize = BLOCK_MARGIN_PX + CHROMA_BLOCK_PX + 1 + BLOCK_FLAN
 /// Within a block that moves no colour in or out of it; the usual 7-pixel window cuts the
 /// ringing, and its located step sticks to one cell column while the limb crosses two
 /// (hard_cluttered_420, the yellow limb at the sea's grey: +0.5 px, then −0.6 px, a tilt of
-/// 1.3 px along 900 rows; over whole blocks 0.01 px, BENCHMARKS.md "Hue over whole blocks").
+/// 1.3 px along 900 rows; over whole blocks 0.01 px in the prototype, and the scene's edges'
+/// RMS tilt 0.255 → 0.114 px: BENCHMARKS.md, "Hue over whole blocks").
 fn locate_over_blocks(row: &[f32], i: usize, first_col: usize, phase: usize, p: &EdgeParams) -> Option<f64> {
     let b = CHROMA_BLOCK_PX;
     // Block boundaries in row indices: columns `c` with (c + b − phase) % b == 0.
@@ -454,14 +455,7 @@ fn locate_over_blocks(row: &[f32], i: usize, first_col: usize, phase: usize, p: 
     // another step: each side's RMS about its level within the flank residual's share.
     let (near_lo, near_hi) =
         (i.saturating_sub(p.half_window + p.flank).max(lo), (i + p.half_window + p.flank + 1).min(hi));
-    let rms = |r: &[f32], level: f32| {
-        if r.is_empty() {
-            0.0
-        } else {
-            (r.iter().map(|x| (x - level).powi(2)).sum::<f32>() / r.len() as f32).sqrt()
-        }
-    };
-    let outer = rms(&row[lo..near_lo], a).max(rms(&row[near_hi..hi], c));
+    let outer = flank_residual(&row[lo..near_lo], 0.0, (a, 0.0)).max(flank_residual(&row[near_hi..hi], 0.0, (c, 0.0)));
     if outer > p.max_flank_residual * step.abs() {
         return None;
     }
