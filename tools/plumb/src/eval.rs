@@ -417,10 +417,10 @@ pub fn run(
             let methods: Vec<(&str, &Stats)> =
                 if baseline { vec![("plumb", ours), ("baseline", base)] } else { vec![("plumb", ours)] };
             for (method, s) in methods {
-                let within =
-                    if s.sigmas.is_empty() { "-".to_string() } else { format!("{:.0}%", 100.0 * s.within_share()) };
-                let azimuth =
-                    if s.azimuth_sigmas == 0 { "-".to_string() } else { format!("{:.0}%", 100.0 * s.azimuth_share()) };
+                // A share is NaN when it has no pairs: "-".
+                let percent =
+                    |share: f64| if share.is_nan() { "-".to_string() } else { format!("{:.0}%", 100.0 * share) };
+                let (within, azimuth) = (percent(s.within_share()), percent(s.azimuth_share()));
                 plumb_runtime::outln!(
                     "{:<26} {:<9} {:>9} {:>12.5} {:>11.5} {:>11.5} {:>12.5} {:>9} {:>10.5} {:>9.1} {:>8}",
                     name,
